@@ -19,9 +19,15 @@ Modules
     Uncertainty ratios (Eqs. 4-6, Table 14), elasticities, ratio convergence, Sobol indices.
 :mod:`seatwin.trust.table`
     The trust table (Tables 5/15), envelope status, non-regression, reports and plots.
+:mod:`seatwin.trust.assess`
+    The driver: :func:`~seatwin.trust.assess.assess` runs validation, verification, robustness
+    and the trust table of any model from a study file, every evaluation through the batch
+    runner (parallel, resumable); not imported here (it needs :mod:`seatwin.assembly`).
+:mod:`seatwin.trust.cli`
+    The ``seatwin trust MODEL`` command (``add_trust_parser``, ``cmd_trust``, ``TRUST_MODELS``).
 
 Nothing here knows about a particular model: results come in as DataFrames of inputs and
-outputs (from any batch runner) and go out as DataFrames and tables.
+outputs (from any batch runner) and go out as DataFrames and tables.  See ``docs/trust.md``.
 """
 
 from .robustness import (

@@ -21,27 +21,36 @@ Unknown keys are errors (they are usually typos).
     ``"load_pct"``).
 
 ``[model]``
-    Free-form; not interpreted here (e.g. ``factory = "pkg.mod:make_evaluator"``, ``kwargs``).
+    How to build the model for :func:`seatwin.trust.assess.assess` (carried through, never
+    imported here): ``factory`` (str ``"package.module:callable"`` returning an evaluator of the
+    batch runner), ``kwargs`` (table of keyword arguments), ``model_hash`` (str).  Optional: the
+    command line and :func:`~seatwin.trust.assess.assess` may give the model instead.
 
 ``[inputs.<name>]`` - one table per input, in the order of the file
     ``kind``: ``"environment"``, ``"anomaly"`` or ``"operating"`` (which trust-table column an
     input informs; operating conditions such as load are neither).
     ``unit`` (str), ``description`` (str), ``nominal`` (number), ``u`` (standard uncertainty,
-    >= 0, used for the V&V 20 input uncertainty).
+    >= 0, used for the V&V 20 input uncertainty), ``model_name`` (str: the model's name of the
+    input, e.g. the dotted parameter ``"sea.T"``; default: the table's name).
     Range or distribution: ``distribution`` = ``"uniform"`` (``low`` < ``high``; the default when
     only ``low``/``high`` are given), ``"normal"`` (``mean``, ``sd`` > 0, optional truncation
     ``low``/``high``) or ``"triangular"`` (``low`` <= ``mode`` <= ``high``).  An input without
     any can be fixed or take levels but cannot be sampled.
 
 ``[outputs.<name>]``
-    ``unit`` (str), ``description`` (str).
+    ``unit`` (str), ``description`` (str), ``model_name`` (str: the model's name of the output,
+    default the table's name), ``resolution`` (number >= 0, output unit, default 0: within one
+    group of a sampled case, a spread ``max - min`` below it is numerical noise of the solver
+    and the output is taken as constant there), ``u_num`` (number >= 0, output unit: standard
+    numerical uncertainty of the output for the V&V 20 comparison; unknown when absent).
 
 ``[[reference]]`` - one table per reference value
     ``output`` (declared output), ``condition`` (a scalar - the value of
     ``study.condition_input`` - or an inline table of input values, ``{load_pct = 100}``),
     ``value`` (number), ``u_meas`` (standard measurement uncertainty, >= 0) or ``u_meas_pct``
     (the same in percent of ``value``) - optional, ``status`` (required: ``"published"``,
-    ``"derived"`` or ``"estimated"``), ``source`` (str).
+    ``"derived"``, ``"estimated"`` or ``"synthetic"`` - produced by a model, not measured),
+    ``source`` (str).
 
 ``[tradeoffs.<input>]``
     ``<output> = +1 | -1``: the expected direction of the output when the input increases.
@@ -341,6 +350,12 @@ class InputSpec:
     mode: float | None = None
     nominal: float | None = None
     u: float | None = None
+    model_name: str | None = None
+
+    @property
+    def model_key(self) -> str:
+        """Name of the input in the model (``model_name``, else ``name``)."""
+        return self.model_name or self.name
 
     def _frozen(self):
         from scipy import stats
@@ -379,11 +394,24 @@ class InputSpec:
 
 @dataclass(frozen=True)
 class OutputSpec:
-    """One output: ``name``, ``unit``, ``description``."""
+    """One output: ``name``, ``unit``, ``description``, ``model_name``, ``resolution``, ``u_num``.
+
+    ``resolution`` [output unit]: spreads below it within one group of a sampled case are
+    solver noise (the output is then held constant there); ``u_num`` [output unit]: standard
+    numerical uncertainty for the V&V 20 comparison (None: unknown).
+    """
 
     name: str
     unit: str = ""
     description: str = ""
+    model_name: str | None = None
+    resolution: float = 0.0
+    u_num: float | None = None
+
+    @property
+    def model_key(self) -> str:
+        """Name of the output in the model (``model_name``, else ``name``)."""
+        return self.model_name or self.name
 
 
 @dataclass(frozen=True)
@@ -648,10 +676,7 @@ def _build(raw: dict, ck: _Checker, source: str) -> StudySpec | None:
     desc = ck.string(st, "description", ("study",), default="")
     version = ck.string(st, "version", ("study",), default="")
     cond_in = ck.string(st, "condition_input", ("study",))
-    model = raw.get("model", {})
-    if not isinstance(model, dict):
-        ck.err(("model",), f"expected a table, got {_tname(model)}")
-        model = {}
+    model = _model(raw.get("model", {}), ck)
 
     inputs = _inputs(raw.get("inputs", {}), ck)
     if cond_in is not None and cond_in not in inputs:
@@ -684,6 +709,24 @@ def _build(raw: dict, ck: _Checker, source: str) -> StudySpec | None:
     )
 
 
+def _model(raw: Any, ck: _Checker) -> dict:
+    """``[model]``: ``factory`` ("module:callable"), ``kwargs`` (table), ``model_hash`` (str)."""
+    p = ("model",)
+    t = ck.table(raw, p, {"factory", "kwargs", "model_hash"})
+    factory = ck.string(t, "factory", p)
+    if factory is not None:
+        module, sep, attr = factory.partition(":")
+        if not (sep and module.strip() and attr.strip()):
+            ck.err(
+                (*p, "factory"),
+                f"expected 'package.module:callable' (a module and a callable), got {factory!r}",
+            )
+    if "kwargs" in t and not isinstance(t["kwargs"], dict):
+        ck.err((*p, "kwargs"), f"expected a table of keyword arguments, got {_tname(t['kwargs'])}")
+    ck.string(t, "model_hash", p)
+    return dict(t)
+
+
 def _inputs(raw: Any, ck: _Checker) -> dict[str, InputSpec]:
     path = ("inputs",)
     if not isinstance(raw, dict) or not raw:
@@ -701,6 +744,7 @@ def _inputs(raw: Any, ck: _Checker) -> dict[str, InputSpec]:
         "mode",
         "nominal",
         "u",
+        "model_name",
     }
     out = {}
     for name, t in raw.items():
@@ -759,8 +803,30 @@ def _inputs(raw: Any, ck: _Checker) -> dict[str, InputSpec]:
             mode=mode,
             nominal=nominal,
             u=u,
+            model_name=_model_name(t, p, ck),
         )
+    _check_model_names(out, ("inputs",), ck)
     return out
+
+
+def _model_name(t: dict, p: Sequence, ck: _Checker) -> str | None:
+    v = ck.string(t, "model_name", p)
+    if v is not None and not v.strip():
+        ck.err((*p, "model_name"), "expected a non-empty string (the model's name)")
+        return None
+    return v
+
+
+def _check_model_names(items: Mapping[str, Any], path: Sequence, ck: _Checker) -> None:
+    seen: dict[str, str] = {}
+    for name, item in items.items():
+        key = item.model_key
+        if key in seen:
+            ck.err(
+                (*path, name),
+                f"maps to the model name {key!r} already used by {seen[key]!r}",
+            )
+        seen.setdefault(key, name)
 
 
 def _outputs(raw: Any, ck: _Checker) -> dict[str, OutputSpec]:
@@ -771,12 +837,16 @@ def _outputs(raw: Any, ck: _Checker) -> dict[str, OutputSpec]:
     out = {}
     for name, t in raw.items():
         p = (*path, name)
-        t = ck.table(t, p, {"unit", "description"})
+        t = ck.table(t, p, {"unit", "description", "model_name", "resolution", "u_num"})
         out[name] = OutputSpec(
             name,
             ck.string(t, "unit", p, default=""),
             ck.string(t, "description", p, default=""),
+            model_name=_model_name(t, p, ck),
+            resolution=ck.num(t, "resolution", p, nonneg=True, default=0.0),
+            u_num=ck.num(t, "u_num", p, nonneg=True),
         )
+    _check_model_names(out, path, ck)
     return out
 
 

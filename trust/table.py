@@ -824,14 +824,14 @@ def plot_validation(rows: pd.DataFrame, path: str | os.PathLike, title: str = ""
 
     The shaded band is the effective limit ``+-limit_eff_pct`` at every condition; markers are
     green when the row passes and red when it fails, shaped by the reference status
-    (o published, s derived, ^ estimated).  Saved as PNG.
+    (o published, s derived, ^ estimated, D synthetic).  Saved as PNG.
     """
     plt = _plt()
     outs = list(dict.fromkeys(rows["output"]))
     ncol = min(3, len(outs))
     nrow = math.ceil(len(outs) / ncol)
     fig, axes = plt.subplots(nrow, ncol, figsize=(3.4 * ncol, 2.6 * nrow), squeeze=False)
-    marker = {"published": "o", "derived": "s", "estimated": "^"}
+    marker = {"published": "o", "derived": "s", "estimated": "^", "synthetic": "D"}
     for k, out in enumerate(outs):
         ax = axes[k // ncol][k % ncol]
         r = rows[rows["output"] == out].reset_index(drop=True)

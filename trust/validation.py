@@ -19,7 +19,8 @@ Two complementary answers to "does the model agree with the reference data?"
 Rows are identified by ``(output, condition)``; ``condition`` is the label of the operating
 point (for an engine, the load).  The reference table is the one produced by
 :meth:`seatwin.trust.spec.StudySpec.reference_frame`: columns ``output``, ``condition``,
-``value``, ``u_meas``, ``status`` (``published`` / ``derived`` / ``estimated``), optionally
+``value``, ``u_meas``, ``status`` (``published`` / ``derived`` / ``estimated`` /
+``synthetic``), optionally
 ``unit`` and ``source``.  The status of each reference value is carried into every result row.
 """
 
@@ -48,8 +49,8 @@ __all__ = [
     "vv20_validation",
 ]
 
-#: Allowed provenance of a reference value.
-REFERENCE_STATUSES = ("published", "derived", "estimated")
+#: Allowed provenance of a reference value (``"synthetic"``: produced by a model, not measured).
+REFERENCE_STATUSES = ("published", "derived", "estimated", "synthetic")
 
 #: V&V 20 verdict texts.
 VV20_EXCEEDS = "error exceeds validation uncertainty (model error real)"
@@ -331,8 +332,8 @@ def validation_verdict(rows: pd.DataFrame, vv20: pd.DataFrame | None = None) -> 
     passes, ``"partial"`` otherwise (paper Section 5.4.1: "For cases where validation of only
     specific parameters is achieved, the DT is considered partially validated").  No rows gives
     ``"not assessed"``.  The reason names the failing parameters, the worst error, how many rows
-    rest on ``derived`` or ``estimated`` reference values and, when ``vv20`` rows are given, the
-    rows whose error V&V 20 finds real.
+    rest on ``derived``, ``estimated`` or ``synthetic`` reference values and, when ``vv20`` rows
+    are given, the rows whose error V&V 20 finds real.
 
     Returns
     -------
@@ -358,7 +359,7 @@ def validation_verdict(rows: pd.DataFrame, vv20: pd.DataFrame | None = None) -> 
             f"max |E| {fmt_num(ae.iloc[i])} % ({rows['output'].iloc[i]} at "
             f"{rows['condition'].iloc[i]})"
         )
-    soft = rows["status"].isin(["derived", "estimated"])
+    soft = rows["status"].isin(["derived", "estimated", "synthetic"])
     if soft.any():
         counts = rows.loc[soft, "status"].value_counts()
         parts.append(

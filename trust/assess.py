@@ -1,0 +1,1195 @@
+"""The trust-assessment driver: the whole framework of the paper for any model, from a study file.
+
+:func:`assess` reads a :class:`~seatwin.trust.spec.StudySpec` (TOML, see
+:mod:`seatwin.trust.spec`) and a model (a :class:`~seatwin.assembly.study.ModelSpec`: an
+importable factory returning an evaluator of the batch runner) and runs the three steps of
+Jeon & Theotokatos (2024, Section 4.1, Fig. 3, Table 5):
+
+1. **Validation** (Section 5.4.1, Eq. 2, Table 10): the model at the operating points of the
+   reference data; percentage errors ``E = (OP - RD) / RD * 100`` against the acceptance limits
+   (:func:`~seatwin.trust.validation.percentage_validation`; partial validation when only some
+   parameters pass).  When the study gives input standard uncertainties ``u``, also the
+   ASME V&V 20-2009 comparison (:func:`~seatwin.trust.validation.vv20_validation`) with
+   ``u_input^2 = sum_i (dS/dx_i u_xi)^2`` from the evaluator's ``sensitivity`` kind
+   (``d(OUT)/d(PARAM)`` columns, :func:`~seatwin.trust.validation.input_uncertainty`); skipped,
+   with the reason, when the evaluator offers no sensitivities.
+2. **Verification** (Section 5.4.2, Eq. 3, Tables 11-13): every ``kind = "verification"`` case
+   (Latin hypercube of its ``vary`` inputs at every combination of its ``levels``, Table 8
+   H2/A1); Spearman coefficients with bootstrap CIs per group; a trade-off direction is
+   confirmed only when its CI excludes zero and its sign matches
+   (:func:`~seatwin.trust.verification.tradeoff_checks`).
+3. **Robustness** (Section 5.4.3, Eqs. 4-6, Table 14): every ``kind = "robustness"`` case
+   (Monte Carlo of ``samples`` points per group, or a Saltelli design); min-max normalised
+   uncertainty ratios ``R = S_out^2 / S_in^2`` per input and per group, pass below
+   ``uncertainty_ratio_max`` (:func:`~seatwin.trust.robustness.uncertainty_ratios`), with
+   bootstrap CIs, the convergence of R with the sample size, elasticities
+   ``d ln y / d ln x`` (:func:`~seatwin.trust.robustness.elasticity_regression`) and, for
+   ``design = "sobol"`` cases, Sobol indices (:func:`~seatwin.trust.robustness.sobol_from_design`).
+
+The trust table (Tables 5/15) has one column per case ``scope`` (environment, anomaly): a cell
+collects the results of the cases of that scope, with a reason and the validated-envelope status
+of its cases (:func:`~seatwin.trust.table.envelope_status`); overall verdict ``"trustworthy"``,
+``"partial"`` or ``"not trustworthy"`` (:meth:`~seatwin.trust.table.TrustTable.verdict`).
+
+Every model evaluation goes through :func:`seatwin.assembly.study.run_study`: in this process
+(``workers=0``) or on one local Dask cluster shared by all steps (``workers=N``), with a
+progress line, and resumable: each step writes one Parquet file in ``out_dir``
+(``validation.parquet``, ``validation_sensitivity.parquet``, ``doe_<case>.parquet``,
+``mc_<case>.parquet``) and keeps finished chunks of an interrupted step in ``<file>.parts/``,
+so running the same assessment again evaluates only what is missing.
+
+Nothing here knows a particular model; the statistics are those of :mod:`seatwin.trust`.
+"""
+
+from __future__ import annotations
+
+import difflib
+import json
+import math
+import os
+import sys
+import time
+import warnings
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from seatwin.assembly.study import (
+    ModelSpec,
+    RunMismatchError,
+    StudyError,
+    get_evaluator,
+    run_study,
+)
+
+from ._util import FAIL, NOT_ASSESSED, PARTIAL, PASS, frame_to_html, frame_to_markdown
+from .robustness import (
+    elasticity_regression,
+    robustness_verdict,
+    sobol_from_design,
+    uncertainty_ratios,
+    uncertainty_ratios_separate,
+)
+from .spec import CaseSpec, StudySpec, load_spec
+from .table import (
+    CONDITIONS,
+    Assessment,
+    Cell,
+    TrustTable,
+    envelope_status,
+    plot_histograms,
+    write_report,
+)
+from .validation import (
+    REFERENCE_STATUSES,
+    input_uncertainty,
+    percentage_validation,
+    validation_verdict,
+    vv20_validation,
+)
+from .verification import tradeoff_checks, tradeoff_verdict
+
+__all__ = [
+    "SENSITIVITY_FILE",
+    "VALIDATION_FILE",
+    "AssessError",
+    "SensitivityEvaluator",
+    "TrustAssessment",
+    "assess",
+    "model_from_spec",
+    "sensitivity_evaluator",
+    "sensitivity_name",
+    "step_file",
+]
+
+#: Result file of the validation step (model at the reference operating points).
+VALIDATION_FILE = "validation.parquet"
+#: Result file of the sensitivities at the reference points (V&V 20 input uncertainty).
+SENSITIVITY_FILE = "validation_sensitivity.parquet"
+_PREFIX = {"verification": "doe", "robustness": "mc"}
+#: Group label of the results of a case without multi-valued ``levels``.
+ALL = "all"
+#: Smallest number of converged points of a group for the bootstrap (see bootstrap_ci).
+_MIN_POINTS = 3
+
+
+class AssessError(StudyError):
+    """The assessment cannot run as asked (model/study mismatch, bad reference data, ...)."""
+
+
+def step_file(case: CaseSpec) -> str:
+    """File name of a case's results: ``doe_<code>.parquet`` (verification) or ``mc_<code>...``."""
+    return f"{_PREFIX.get(case.kind, case.kind)}_{case.code}.parquet"
+
+
+def sensitivity_name(output: str, wrt: str) -> str:
+    """Column name of ``d output / d wrt`` in the evaluator protocol: ``"d(OUT)/d(PARAM)"``."""
+    return f"d({output})/d({wrt})"
+
+
+# --------------------------------------------------------------------------------------------
+# Sensitivities through the runner
+class SensitivityEvaluator:
+    """Evaluator exposing another evaluator's ``d(OUT)/d(PARAM)`` columns as its outputs.
+
+    The batch runner keeps only the requested outputs of an evaluator; the ``sensitivity`` kind
+    of :class:`seatwin.assembly.evaluation.ModelEvaluator` returns the derivative columns
+    ``d(OUT)/d(PARAM)`` beside the outputs.  This wrapper (built by
+    :func:`sensitivity_evaluator` in every worker) names them as outputs so that they go
+    through :func:`~seatwin.assembly.study.run_study` (parallel, resumable).  A derivative the
+    inner evaluator does not return is NaN.
+    """
+
+    kinds = ("steady", "sensitivity")
+
+    def __init__(self, model: Mapping[str, Any], outputs: Sequence[str], wrt: Sequence[str]):
+        self.inner = get_evaluator(
+            ModelSpec(model["factory"], dict(model.get("kwargs", {})), model.get("model_hash"))
+        )
+        self.input_names = list(self.inner.input_names)
+        self.required_inputs = list(getattr(self.inner, "required_inputs", ()) or ())
+        self.base_outputs = list(outputs)
+        self.wrt = list(wrt)
+        self.output_names = [sensitivity_name(o, p) for o in self.base_outputs for p in self.wrt]
+        self.model_hash = getattr(self.inner, "model_hash", None)
+
+    def evaluate_chunk(
+        self, inputs: pd.DataFrame, kind: str, outputs: list[str], seeds: np.ndarray
+    ) -> pd.DataFrame:
+        """The inner evaluator's ``sensitivity`` kind; returns the requested derivatives."""
+        raw = self.inner.evaluate_chunk(inputs, "sensitivity", self.base_outputs, seeds)
+        out = pd.DataFrame(index=raw.index)
+        for c in outputs:
+            out[c] = raw[c].to_numpy(dtype=float) if c in raw.columns else np.nan
+        out["status"] = raw["status"].to_numpy()
+        out["message"] = raw["message"].to_numpy() if "message" in raw.columns else ""
+        return out
+
+
+def sensitivity_evaluator(
+    model: Mapping[str, Any], outputs: Sequence[str], wrt: Sequence[str]
+) -> SensitivityEvaluator:
+    """Factory for ``ModelSpec("seatwin.trust.assess:sensitivity_evaluator", ...)``.
+
+    ``model`` is :meth:`ModelSpec.to_dict` of the model; ``outputs`` and ``wrt`` are the model's
+    names of the outputs and of the parameters to differentiate with respect to.
+    """
+    return SensitivityEvaluator(model, outputs, wrt)
+
+
+# --------------------------------------------------------------------------------------------
+# The result
+@dataclass(frozen=True)
+class TrustAssessment(Assessment):
+    """An :class:`~seatwin.trust.table.Assessment` with what the driver adds.
+
+    Extra fields: ``study`` (name, version, source, description), ``model``
+    (:meth:`ModelSpec.to_dict`), ``envelope`` (:func:`~seatwin.trust.table.envelope_status` of
+    every case), ``convergence`` (uncertainty ratio over growing sample prefixes), ``cases``
+    (per case: kind, scope, design, points, failed points, file, verdict, reason),
+    ``validation_info`` (verdict, reason, points, V&V 20 skip reason), ``samples`` (the
+    Monte Carlo results per robustness case, input and output columns by the study's names,
+    with ``group``), ``files`` (step name -> Parquet path), ``notes``, ``elapsed_s`` [s].
+    """
+
+    study: Mapping[str, Any] = field(default_factory=dict)
+    model: Mapping[str, Any] = field(default_factory=dict)
+    envelope: pd.DataFrame | None = None
+    convergence: pd.DataFrame | None = None
+    cases: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+    validation_info: Mapping[str, Any] = field(default_factory=dict)
+    samples: Mapping[str, pd.DataFrame] = field(default_factory=dict)
+    files: Mapping[str, str] = field(default_factory=dict)
+    notes: tuple[str, ...] = ()
+    elapsed_s: float = 0.0
+
+    @property
+    def verdict(self) -> str:
+        """``"trustworthy"``, ``"partial"`` or ``"not trustworthy"``."""
+        return self.table.verdict()
+
+    def to_json_dict(self) -> dict[str, Any]:
+        """JSON-safe summary (NaN -> None).
+
+        Keys: ``validation`` (``percentage``, ``vv20``, ``vv20_skipped``, ``verdict``,
+        ``reason``, ``points``, ``failed``), ``verification`` (``tradeoffs``, ``grid``,
+        ``cases``), ``robustness`` (``ratios``, ``sobol``, ``elasticities``, ``convergence``,
+        ``cases``), ``table`` (one record per step: ``step``, ``criterion``, ``environment``,
+        ``anomaly`` and the reasons), ``verdict``, ``condition_verdicts``, ``reason``,
+        ``envelope``, ``study``, ``model``, ``files``, ``notes``, ``elapsed_s``, ``label``.
+        """
+        d = super().to_json_dict()
+
+        def recs(df: pd.DataFrame | None) -> list | None:
+            if df is None:
+                return None
+            return json.loads(df.to_json(orient="records", double_precision=15))
+
+        d["validation"].update(_jsonable(dict(self.validation_info)))
+        for kind, key in (("verification", "verification"), ("robustness", "robustness")):
+            d[key]["cases"] = _jsonable(
+                {c: info for c, info in self.cases.items() if info.get("kind") == kind}
+            )
+        d["robustness"]["convergence"] = recs(self.convergence)
+        d["reason"] = self.table.verdict_reason()
+        d["envelope"] = recs(self.envelope)
+        d["study"] = _jsonable(dict(self.study))
+        d["model"] = _jsonable(dict(self.model))
+        d["files"] = {k: str(v) for k, v in self.files.items()}
+        d["notes"] = list(self.notes)
+        d["elapsed_s"] = round(float(self.elapsed_s), 3)
+        return d
+
+    def write_report(self, outdir: str | os.PathLike, title: str | None = None) -> dict[str, Path]:
+        """Markdown/HTML report with PNG plots (:func:`seatwin.trust.table.write_report`).
+
+        Adds to the standard files one histogram per robustness case (``mc_<case>.png``,
+        outputs overlaid per group) and sections for the ratio convergence and the runs.
+        Returns ``{file name: path}`` of everything written; every PNG the report links is
+        among them.
+        """
+        out = Path(outdir)
+        title = title or f"Trustworthiness assessment: {self.study.get('name', '')}".rstrip(": ")
+        mc = None
+        if self.samples:
+            outs = list(self.study.get("outputs", []))
+            frames = [
+                df[[c for c in outs if c in df.columns]].assign(case=code)
+                for code, df in self.samples.items()
+            ]
+            mc = pd.concat(frames, ignore_index=True)
+        files = write_report(
+            out, self, samples=mc, samples_by="case" if mc is not None else None, title=title
+        )
+        extra: list[tuple[str, pd.DataFrame | None, str | None]] = []
+        for code, df in self.samples.items():
+            cols = [
+                c
+                for c in (*self.cases[code].get("vary", ()), *self.study.get("outputs", ()))
+                if c in df.columns
+            ]
+            name = f"mc_{code}.png"
+            by = "group" if "group" in df.columns and df["group"].nunique() > 1 else None
+            files[name] = plot_histograms(
+                df, out / name, columns=cols, by=by, title=f"Monte Carlo case {code}"
+            )
+            extra.append((f"Robustness — Monte Carlo histograms of case {code}", None, name))
+        if self.convergence is not None and len(self.convergence):
+            extra.append(
+                (
+                    "Robustness — convergence of the uncertainty ratios (R at half the sample "
+                    "relative to R at the full sample)",
+                    _convergence_summary(self.convergence),
+                    None,
+                )
+            )
+        runs = pd.DataFrame(
+            [
+                {
+                    "case": code,
+                    "kind": info.get("kind", ""),
+                    "scope": info.get("scope", ""),
+                    "points": info.get("points", 0),
+                    "failed": info.get("failed", 0),
+                    "file": info.get("file", ""),
+                    "verdict": info.get("verdict", ""),
+                }
+                for code, info in self.cases.items()
+            ]
+        )
+        if len(runs):
+            extra.append(("Assessment runs", runs, None))
+        if self.notes:
+            extra.append(("Notes", pd.DataFrame({"note": list(self.notes)}), None))
+        md = [(out / "report.md").read_text(encoding="utf-8")]
+        ht = (out / "report.html").read_text(encoding="utf-8").rsplit("</body></html>", 1)[0]
+        parts = [ht]
+        for head, df, img in extra:
+            md.append(f"\n## {head}\n")
+            parts.append(f"<h2>{_esc(head)}</h2>")
+            if df is not None:
+                md.append(frame_to_markdown(df))
+                parts.append(frame_to_html(df))
+            if img:
+                md.append(f"\n![{head}]({img})\n")
+                parts.append(f"<img src='{_esc(img)}' alt='{_esc(head)}'>")
+        parts.append("</body></html>")
+        (out / "report.md").write_text("\n".join(md), encoding="utf-8")
+        (out / "report.html").write_text("\n".join(parts), encoding="utf-8")
+        return files
+
+
+def _esc(text: str) -> str:
+    import html
+
+    return html.escape(str(text))
+
+
+def _jsonable(obj: Any) -> Any:
+    """Plain JSON types (numpy scalars -> Python, NaN -> None, tuples -> lists)."""
+    if isinstance(obj, Mapping):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.generic):
+        obj = obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    if isinstance(obj, Path):
+        return str(obj)
+    return obj
+
+
+def _convergence_summary(conv: pd.DataFrame) -> pd.DataFrame:
+    keys = [k for k in ("case", "group", "input", "output") if k in conv.columns]
+    recs = []
+    for key, g in conv.groupby(keys, sort=False, dropna=False):
+        g = g.sort_values("n")
+        n_full = int(g["n"].iloc[-1])
+        half = g[g["n"] <= n_full / 2]
+        r_half = float(half["ratio"].iloc[-1]) if len(half) else np.nan
+        r_full = float(g["ratio"].iloc[-1])
+        rec = dict(zip(keys, key if isinstance(key, tuple) else (key,), strict=True))
+        rec.update(
+            {
+                "n": n_full,
+                "ratio": r_full,
+                "n_half": int(half["n"].iloc[-1]) if len(half) else 0,
+                "ratio_half": r_half,
+                "rel_change": r_half / r_full - 1.0 if r_full else np.nan,
+            }
+        )
+        recs.append(rec)
+    return pd.DataFrame(recs)
+
+
+# --------------------------------------------------------------------------------------------
+# Running the steps
+def model_from_spec(spec: StudySpec) -> ModelSpec | None:
+    """The :class:`ModelSpec` of the study's ``[model]`` table, or None when it names none."""
+    m = spec.model or {}
+    if "factory" not in m:
+        return None
+    return ModelSpec(m["factory"], dict(m.get("kwargs", {})), m.get("model_hash"))
+
+
+def _as_model(spec: StudySpec, model: ModelSpec | str | None) -> ModelSpec:
+    if isinstance(model, ModelSpec):
+        return model
+    if isinstance(model, str):
+        return ModelSpec(model, {})
+    if model is None:
+        m = model_from_spec(spec)
+        if m is None:
+            raise AssessError(
+                f"no model: {spec.source} has no [model] factory and none was given "
+                "(pass model=ModelSpec(...) or 'package.module:callable')"
+            )
+        return m
+    raise AssessError(f"model must be a ModelSpec or 'module:callable', got {type(model).__name__}")
+
+
+class _Runner:
+    """Runs the designs of the steps through run_study; one Dask cluster for all of them."""
+
+    def __init__(
+        self,
+        model: ModelSpec,
+        spec: StudySpec,
+        out_dir: Path,
+        workers: int | None,
+        scheduler: Any,
+        progress: bool,
+        overwrite: bool,
+    ):
+        self.model = model
+        self.spec = spec
+        self.out_dir = out_dir
+        self.workers = workers
+        self.scheduler = scheduler
+        self.progress = progress
+        self.overwrite = overwrite
+        self.client = None
+        self.cluster = None
+        self.files: dict[str, str] = {}
+        self.in_map = {n: i.model_key for n, i in spec.inputs.items()}
+        self.out_map = {n: o.model_key for n, o in spec.outputs.items()}
+        self.evaluator = get_evaluator(model)
+        self._check_names()
+
+    def _check_names(self) -> None:
+        ev = self.evaluator
+        problems = []
+        for what, mapping, names in (
+            ("input", self.in_map, list(getattr(ev, "input_names", []) or [])),
+            ("output", self.out_map, list(getattr(ev, "output_names", []) or [])),
+        ):
+            if not names:
+                continue
+            for study_name, model_name in mapping.items():
+                if model_name not in names:
+                    close = difflib.get_close_matches(model_name, names, n=3)
+                    hint = f" (did you mean {', '.join(close)}?)" if close else ""
+                    alias = f" (model_name {model_name!r})" if model_name != study_name else ""
+                    problems.append(
+                        f"{what} {study_name!r}{alias} is not an {what} of the model{hint}"
+                    )
+        if problems:
+            raise AssessError(
+                f"study {self.spec.source} does not fit model {self.model.factory!r}: "
+                + "; ".join(problems)
+                + ". Set model_name in [inputs.<name>]/[outputs.<name>] to the model's names."
+            )
+
+    def note(self, text: str) -> None:
+        if self.progress:
+            print(f"trust: {text}", file=sys.stderr, flush=True)
+
+    def _executor(self, path: Path, fresh: bool = False) -> dict:
+        """run_study arguments: a finished step (``path`` exists) needs no cluster."""
+        if self.scheduler is not None:
+            return {"scheduler": self.scheduler}
+        if self.workers == 0 or (path.exists() and not fresh):
+            return {"workers": 0}
+        if self.client is None:
+            import logging
+
+            from distributed import Client, LocalCluster
+
+            n = self.workers or os.cpu_count() or 1
+            self.note(f"starting a local Dask cluster of {n} worker process(es)")
+            try:
+                self.cluster = LocalCluster(
+                    n_workers=n,
+                    threads_per_worker=1,
+                    processes=True,
+                    host="127.0.0.1",
+                    dashboard_address=None,
+                    scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
+                    silence_logs=logging.ERROR,
+                )
+            except Exception as exc:
+                raise AssessError(
+                    f"cannot start a local Dask cluster of {n} worker(s): {exc}. Worker "
+                    "processes are spawned: in a script call assess() under "
+                    "`if __name__ == '__main__':`, or use workers=0"
+                ) from exc
+            self.client = Client(self.cluster)
+        return {"scheduler": self.client}
+
+    def run(
+        self,
+        file: str,
+        design: pd.DataFrame,
+        outputs: Sequence[str],
+        label: str,
+        seed: int = 0,
+        model: ModelSpec | None = None,
+        rename_out: Mapping[str, str] | None = None,
+    ) -> pd.DataFrame:
+        """Evaluate ``design`` (study names) into ``out_dir/file``; results by study names."""
+        model = model or self.model
+        cols = [c for c in design.columns if c in self.in_map]
+        d = design[cols].rename(columns=self.in_map).reset_index(drop=True)
+        d.index.name = "point"
+        out_map = dict(rename_out) if rename_out is not None else self.out_map
+        model_outs = [out_map[o] for o in outputs]
+        path = self.out_dir / file
+        self.note(f"{label}: {len(d)} point(s) -> {path}")
+        kwargs = {
+            "kind": "steady",
+            "outputs": model_outs,
+            "out": path,
+            "seed": int(seed),
+            "progress": self.progress,
+        }
+        try:
+            df, _ = run_study(model, d, **kwargs, **self._executor(path))
+        except RunMismatchError as exc:
+            if not self.overwrite:
+                raise AssessError(
+                    f"{label}: {exc} (the study file or model changed since these results were "
+                    "made; pass overwrite=True / --overwrite to recompute this step)"
+                ) from exc
+            self.note(f"{label}: results in {path} are stale; recomputing")
+            df, _ = run_study(model, d, **kwargs, overwrite=True, **self._executor(path, True))
+        self.files[label] = str(path)
+        back_in = {v: k for k, v in self.in_map.items()}
+        back_out = {v: k for k, v in out_map.items()}
+        df = df.rename(columns={**back_in, **back_out})
+        df.index = design.index
+        return df
+
+    def close(self) -> None:
+        if self.client is not None:
+            self.client.close()
+            self.client = None
+        if self.cluster is not None:
+            self.cluster.close()
+            self.cluster = None
+
+
+def _label_group(df: pd.DataFrame, groups: np.ndarray | None) -> None:
+    """Give results of an ungrouped case the group label :data:`ALL` (uniform columns)."""
+    if groups is None and "group" not in df.columns:
+        df.insert(0, "group", ALL)
+
+
+def _group_labels(design: pd.DataFrame, case: CaseSpec) -> np.ndarray | None:
+    """``"name=value"`` label of each row's combination of the case's multi-valued levels."""
+    names = [n for n, v in case.levels.items() if len(v) > 1]
+    if not names:
+        return None
+    cols = [design[n].to_numpy(dtype=float) for n in names]
+    rows = zip(*cols, strict=True)
+    labels = [",".join(f"{n}={v:g}" for n, v in zip(names, r, strict=True)) for r in rows]
+    return np.array(labels, dtype=object)
+
+
+def _hold_constant(
+    Y: pd.DataFrame, groups: np.ndarray | None, spec: StudySpec
+) -> tuple[pd.DataFrame, list[str]]:
+    """Outputs whose spread in a group is below their ``resolution`` are held at the group mean.
+
+    A steady state is converged to the solver tolerance only, so an output that the model
+    holds constant (e.g. a controlled temperature) scatters at that level; ranks and min-max
+    normalised variances of that scatter would be noise.  Returns the new frame and
+    ``"output@group"`` of every output held.
+    """
+    Y = Y.copy()
+    held = []
+    labels = np.zeros(len(Y), dtype=object) if groups is None else np.asarray(groups)
+    for o in Y.columns:
+        res = spec.outputs[o].resolution if o in spec.outputs else 0.0
+        if not res:
+            continue
+        v = Y[o].to_numpy(dtype=float)
+        for lab in dict.fromkeys(labels.tolist()):
+            m = labels == lab
+            vm = v[m]
+            finite = vm[np.isfinite(vm)]
+            if finite.size and finite.max() - finite.min() < res:
+                v = v.copy()
+                v[m & np.isfinite(v)] = finite.mean()
+                held.append(o if groups is None else f"{o}@{lab}")
+        Y[o] = v
+    return Y, held
+
+
+def _num_key(c: Any) -> tuple:
+    if isinstance(c, int | float | np.integer | np.floating) and not isinstance(c, bool):
+        return ("num", float(c))
+    try:
+        return ("num", float(str(c)))
+    except ValueError:
+        return ("str", str(c))
+
+
+def _reference_frame(spec: StudySpec, override: Any) -> pd.DataFrame:
+    if override is None:
+        return spec.reference_frame()
+    if isinstance(override, str | os.PathLike):
+        p = Path(override)
+        try:
+            ref = pd.read_csv(p)
+        except (OSError, ValueError) as exc:
+            raise AssessError(f"cannot read reference data {str(p)!r}: {exc}") from exc
+        where = str(p)
+    elif isinstance(override, pd.DataFrame):
+        ref, where = override.copy(), "reference_override"
+    else:
+        raise AssessError(
+            f"reference_override must be a DataFrame or a CSV path, got {type(override).__name__}"
+        )
+    missing = [c for c in ("output", "condition", "value", "status") if c not in ref.columns]
+    if missing:
+        raise AssessError(
+            f"{where}: missing column(s) {missing}; expected output, condition, value, status "
+            "and optionally u_meas, source"
+        )
+    bad = sorted(set(ref["output"]) - set(spec.outputs))
+    if bad:
+        raise AssessError(f"{where}: output(s) {bad} are not outputs of the study")
+    bad = sorted(set(ref["status"]) - set(REFERENCE_STATUSES))
+    if bad:
+        raise AssessError(f"{where}: status {bad} not one of {list(REFERENCE_STATUSES)}")
+    if "u_meas" not in ref.columns:
+        ref["u_meas"] = np.nan
+    ref["unit"] = [spec.outputs[o].unit for o in ref["output"]]
+    if "source" not in ref.columns:
+        ref["source"] = where
+    cols = ["output", "condition", "value", "u_meas", "status", "unit", "source"]
+    return ref[cols].reset_index(drop=True)
+
+
+def _reference_points(spec: StudySpec, ref: pd.DataFrame) -> pd.DataFrame:
+    """Operating points of the reference conditions: ``condition`` + input columns.
+
+    Inputs take their ``nominal`` values, then the ``fixed`` values of the study's validation
+    case (when there is exactly one), then the values the condition sets.
+    """
+    base = {n: i.nominal for n, i in spec.inputs.items() if i.nominal is not None}
+    val_cases = [c for c in spec.cases.values() if c.kind == "validation"]
+    if len(val_cases) == 1:
+        base.update(val_cases[0].fixed)
+    known = {_num_key(r.condition): dict(r.at) for r in spec.reference}
+    recs = []
+    for cond in dict.fromkeys(ref["condition"].tolist()):
+        key = _num_key(cond)
+        if key in known:
+            at = known[key]
+        elif key[0] == "num" and spec.condition_input is not None:
+            at = {spec.condition_input: key[1]}
+        elif key[0] == "str" and "=" in key[1]:
+            at = {}
+            for part in key[1].split(","):
+                n, _, v = part.partition("=")
+                n = n.strip()
+                if n not in spec.inputs:
+                    raise AssessError(f"reference condition {cond!r}: {n!r} is not a study input")
+                try:
+                    at[n] = float(v)
+                except ValueError:
+                    raise AssessError(f"reference condition {cond!r}: {v!r} is no number") from None
+        else:
+            raise AssessError(
+                f"reference condition {cond!r}: cannot tell the operating point (give a number "
+                "for study.condition_input or 'input=value,...')"
+            )
+        recs.append({"condition": cond, **base, **at})
+    return pd.DataFrame(recs)
+
+
+# --------------------------------------------------------------------------------------------
+# Steps
+def _validation_step(spec: StudySpec, runner: _Runner, ref: pd.DataFrame) -> dict:
+    if len(ref) == 0:
+        return {"rows": None, "vv20": None, "skipped": "no reference data", "points": 0}
+    pts = _reference_points(spec, ref)
+    design = pts.drop(columns=["condition"])
+    res = runner.run(VALIDATION_FILE, design, list(spec.outputs), "validation")
+    ok = (res["status"] == "converged").to_numpy()
+    pred = pd.DataFrame(
+        [
+            {
+                "output": o,
+                "condition": c,
+                "predicted": float(res[o].iloc[k]) if ok[k] else np.nan,
+            }
+            for k, c in enumerate(pts["condition"])
+            for o in spec.outputs
+        ]
+    )
+    rows = percentage_validation(ref, pred, spec.limits, combine=spec.acceptance.combine)
+    info: dict[str, Any] = {
+        "rows": rows,
+        "vv20": None,
+        "skipped": None,
+        "points": len(pts),
+        "failed": int((~ok).sum()),
+        "design": pts,
+    }
+    u_x = {n: float(i.u) for n, i in spec.inputs.items() if i.u is not None}
+    if not u_x:
+        info["skipped"] = "V&V 20 skipped: the study gives no input standard uncertainty u"
+        return info
+    kinds = getattr(runner.evaluator, "kinds", None)
+    if kinds is not None and "sensitivity" not in kinds:
+        info["skipped"] = (
+            f"V&V 20 skipped: the model's evaluator offers no 'sensitivity' kind (kinds: "
+            f"{', '.join(kinds)}), so the input uncertainty cannot be propagated"
+        )
+        return info
+    outs = [o for o in spec.outputs if o in set(ref["output"])]
+    wrt = list(u_x)
+    sens_model = ModelSpec(
+        "seatwin.trust.assess:sensitivity_evaluator",
+        {
+            "model": runner.model.to_dict(),
+            "outputs": [runner.out_map[o] for o in outs],
+            "wrt": [runner.in_map[i] for i in wrt],
+        },
+    )
+    names = {
+        sensitivity_name(runner.out_map[o], runner.in_map[i]): sensitivity_name(o, i)
+        for o in outs
+        for i in wrt
+    }
+    sres = runner.run(
+        SENSITIVITY_FILE,
+        design,
+        list(names.values()),
+        "validation sensitivities",
+        model=sens_model,
+        rename_out={v: k for k, v in names.items()},
+    )
+    sok = (sres["status"] == "converged").to_numpy()
+    cols = list(names.values())
+    if not np.isfinite(sres.loc[sok, cols].to_numpy(dtype=float)).any():
+        msg = "; ".join(sorted(set(sres["message"].astype(str)) - {""}))[:300]
+        info["skipped"] = (
+            "V&V 20 skipped: the evaluator's sensitivity kind gave no d(OUT)/d(PARAM) columns "
+            f"for {', '.join(wrt)}" + (f" ({msg})" if msg else "")
+        )
+        return info
+    u_in = {}
+    partial = []
+    for o in outs:
+        S = sres[[sensitivity_name(o, i) for i in wrt]].copy()
+        S.columns = wrt
+        S.loc[~sok] = np.nan
+        if S.isna().any().any():
+            partial.append(o)
+        u = input_uncertainty(S, u_x)
+        u_in.update({(o, c): float(v) for c, v in zip(pts["condition"], u, strict=True)})
+    u_num = {o: (np.nan if spec.outputs[o].u_num is None else spec.outputs[o].u_num) for o in outs}
+    info["vv20"] = vv20_validation(ref, pred, u_num=u_num, u_input=u_in, k=spec.acceptance.k)
+    if partial:
+        info["skipped"] = (
+            "V&V 20: input uncertainty unknown where a sensitivity is missing (outputs "
+            f"{', '.join(partial)})"
+        )
+    return info
+
+
+def _subsets(design: pd.DataFrame, case: CaseSpec) -> list[tuple[list[str], np.ndarray]]:
+    """(inputs, row mask) pairs: one per varied input for ``separate`` cases, else one."""
+    vary = list(case.vary) or [n for n, v in case.levels.items() if len(v) > 1]
+    if case.separate and "varied" in design.columns:
+        return [([n], (design["varied"] == n).to_numpy()) for n in case.vary]
+    return [(vary, np.ones(len(design), dtype=bool))]
+
+
+def _verification_case(
+    spec: StudySpec, case: CaseSpec, res: pd.DataFrame, design: pd.DataFrame
+) -> tuple[pd.DataFrame | None, list[str]]:
+    acc = spec.acceptance
+    ok = (res["status"] == "converged").to_numpy()
+    groups = _group_labels(design, case)
+    if not case.vary:
+        groups = None
+    Y, held = _hold_constant(res[list(spec.outputs)], groups, spec)
+    frames = []
+    for names, m in _subsets(design, case):
+        use = m & ok
+        if groups is not None:
+            counts = pd.Series(groups[use]).value_counts()
+            use &= np.isin(groups, counts.index[counts >= _MIN_POINTS].to_numpy())
+        if use.sum() < _MIN_POINTS:
+            continue
+        expected = {i: dict(spec.tradeoffs[i]) for i in names if i in spec.tradeoffs}
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            checks = tradeoff_checks(
+                design.loc[use, names].reset_index(drop=True),
+                Y.loc[use].reset_index(drop=True),
+                expected,
+                n_boot=acc.n_boot,
+                level=acc.ci_level,
+                method=acc.ci_method,
+                seed=case.seed,
+                groups=None if groups is None else groups[use],
+                sources=spec.tradeoff_sources,
+            )
+        _label_group(checks, groups)
+        checks.insert(0, "case", case.code)
+        frames.append(checks)
+    if not frames:
+        return None, held
+    return pd.concat(frames, ignore_index=True), held
+
+
+def _ratios(
+    spec: StudySpec,
+    case: CaseSpec,
+    X: pd.DataFrame,
+    Y: pd.DataFrame,
+    groups: np.ndarray | None,
+    n_boot: int,
+    seed: int,
+) -> pd.DataFrame:
+    acc = spec.acceptance
+    kw = {
+        "threshold": acc.uncertainty_ratio_max,
+        "normalise": acc.ratio_normalisation,
+        "n_boot": n_boot,
+        "level": acc.ci_level,
+        "seed": seed,
+    }
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        if case.separate and "varied" in X.columns:
+            return uncertainty_ratios_separate(
+                X.assign(group=groups) if groups is not None else X,
+                Y,
+                varied="varied",
+                groups="group" if groups is not None else None,
+                **kw,
+            )
+        return uncertainty_ratios(X, Y, groups=groups, **kw)
+
+
+def _robustness_case(
+    spec: StudySpec, case: CaseSpec, res: pd.DataFrame, design: pd.DataFrame
+) -> dict:
+    acc = spec.acceptance
+    outs = list(spec.outputs)
+    ok = (res["status"] == "converged").to_numpy()
+    groups_all = _group_labels(design, case)
+    out: dict[str, Any] = {"ratios": None, "sobol": None, "elasticities": None, "conv": None}
+    sobol_frames = []
+    sample = np.ones(len(design), dtype=bool)
+    if case.design == "sobol":
+        labels = np.zeros(len(design), dtype=object) if groups_all is None else groups_all
+        Ys, _ = _hold_constant(res[outs], groups_all, spec)
+        for lab in dict.fromkeys(labels.tolist()):
+            m = labels == lab
+            if not ok[m].all():
+                continue  # a Saltelli design needs every point of its blocks
+            for o in outs:
+                s = sobol_from_design(
+                    design.loc[m].reset_index(drop=True),
+                    Ys.loc[m, o].to_numpy(dtype=float),
+                    names=list(case.vary),
+                    n_boot=min(acc.n_boot, 500),
+                    level=acc.ci_level,
+                    seed=case.seed,
+                )
+                s.insert(0, "output", o)
+                s.insert(0, "group", ALL if groups_all is None else lab)
+                s.insert(0, "case", case.code)
+                sobol_frames.append(s)
+        sample = (design["block"] == "A").to_numpy()
+    use = ok & sample
+    groups = None if groups_all is None else groups_all[use]
+    d = design.loc[use].reset_index(drop=True)
+    Y, held = _hold_constant(res.loc[use, outs].reset_index(drop=True), groups, spec)
+    out["held"] = held
+    if sobol_frames:
+        out["sobol"] = pd.concat(sobol_frames, ignore_index=True)
+    if len(d) < _MIN_POINTS:
+        return out
+    Xcols = [*case.vary, *(["varied"] if case.separate and "varied" in d.columns else [])]
+    X = d[Xcols]
+    ratios = _ratios(spec, case, X, Y, groups, acc.n_boot, case.seed)
+    _label_group(ratios, groups)
+    ratios.insert(0, "case", case.code)
+    out["ratios"] = ratios
+    # elasticities d ln y / d ln x of a linear surrogate, per varied subset and group
+    el = []
+    labels = np.zeros(len(d), dtype=object) if groups is None else groups
+    for names, m in _subsets(d, case):
+        for lab in dict.fromkeys(labels.tolist()):
+            mm = m & (labels == lab)
+            if mm.sum() < _MIN_POINTS:
+                continue
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)
+                e = elasticity_regression(
+                    d.loc[mm, names].reset_index(drop=True), Y.loc[mm].reset_index(drop=True)
+                )
+            e.insert(0, "group", ALL if groups is None else lab)
+            e.insert(0, "case", case.code)
+            el.append(e)
+    if el:
+        out["elasticities"] = pd.concat(el, ignore_index=True)
+    # convergence: R on the first n points of every group (and varied input), n growing
+    keys = [labels]
+    if case.separate and "varied" in d.columns:
+        keys.append(d["varied"].to_numpy())
+    sidx = (
+        pd.DataFrame({f"k{j}": k for j, k in enumerate(keys)})
+        .groupby([f"k{j}" for j in range(len(keys))], sort=False)
+        .cumcount()
+        .to_numpy()
+    )
+    n_max = int(sidx.max()) + 1
+    ns = np.unique(np.geomspace(min(10, n_max), n_max, 6).round().astype(int))
+    conv = []
+    for n in ns:
+        m = sidx < n
+        if m.sum() < _MIN_POINTS:
+            continue
+        r = _ratios(
+            spec,
+            case,
+            X.loc[m].reset_index(drop=True),
+            Y.loc[m].reset_index(drop=True),
+            None if groups is None else groups[m],
+            0,
+            case.seed,
+        )
+        _label_group(r, groups)
+        r = r[["group", "input", "output", "ratio"]].assign(n=int(n))
+        r.insert(0, "case", case.code)
+        conv.append(r)
+    if conv:
+        out["conv"] = pd.concat(conv, ignore_index=True)
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# The trust table
+def _envelope_text(env: pd.DataFrame | None, codes: Sequence[str]) -> str:
+    if env is None:
+        return "no validated envelope declared"
+    e = env.set_index("case")
+    inside = [c for c in codes if c in e.index and bool(e.loc[c, "inside"])]
+    outside = [c for c in codes if c in e.index and not bool(e.loc[c, "inside"])]
+    parts = []
+    if inside:
+        parts.append(f"{', '.join(inside)} inside the validated envelope")
+    for c in outside:
+        parts.append(f"{c} outside the validated envelope ({e.loc[c, 'outside']})")
+    return "; ".join(parts)
+
+
+def _case_suffix(cases: Mapping[str, Mapping[str, Any]], codes: Sequence[str], env) -> str:
+    bits = []
+    for c in codes:
+        info = cases[c]
+        txt = f"{c}: {info['points']} points"
+        if info.get("failed"):
+            txt += f", {info['failed']} not converged (excluded)"
+        if info.get("held"):
+            outs = [h.split("@")[0] for h in info["held"]]
+            counts = {o: outs.count(o) for o in dict.fromkeys(outs)}
+            txt += ", constant within resolution: " + ", ".join(
+                o if n == 1 else f"{o} ({n} groups)" for o, n in counts.items()
+            )
+        bits.append(txt)
+    return f" [cases {'; '.join(bits)}; {_envelope_text(env, codes)}]"
+
+
+def _cell(verdict: str, reason: str, failed: int) -> Cell:
+    if failed and verdict == PASS:
+        return Cell(
+            PARTIAL,
+            reason + f"; {failed} point(s) did not converge, so the criterion is not shown "
+            "over the whole case",
+        )
+    return Cell(verdict, reason)
+
+
+def _trust_table(
+    spec: StudySpec,
+    val: dict,
+    checks: dict[str, pd.DataFrame | None],
+    ratios: dict[str, pd.DataFrame | None],
+    cases: dict[str, dict],
+    env: pd.DataFrame | None,
+    notes: Sequence[str],
+) -> TrustTable:
+    cells: dict[tuple[str, str], Cell] = {}
+    if val.get("rows") is not None:
+        v, r = validation_verdict(val["rows"], val.get("vv20"))
+        if val.get("skipped"):
+            r += f"; {val['skipped']}"
+        if val.get("failed"):
+            r += f"; {val['failed']} reference point(s) did not converge"
+        vcodes = [c for c, k in spec.cases.items() if k.kind == "validation"]
+        if vcodes:
+            r += f" [{_envelope_text(env, vcodes)}]"
+        cells[("Validation", "environment")] = Cell(v, r)
+    for step, results, verdict_of in (
+        ("Verification", checks, tradeoff_verdict),
+        ("Robustness", ratios, robustness_verdict),
+    ):
+        kind = step.lower()
+        for scope in CONDITIONS:
+            codes = [c for c, k in spec.cases.items() if k.kind == kind and k.scope == scope]
+            if not codes:
+                cells[(step, scope)] = Cell(
+                    NOT_ASSESSED, f"no {kind} case with scope {scope!r} in the study"
+                )
+                continue
+            frames = [results[c] for c in codes if results.get(c) is not None]
+            failed = sum(int(cases[c].get("failed", 0)) for c in codes)
+            suffix = _case_suffix(cases, codes, env)
+            if not frames:
+                cells[(step, scope)] = Cell(
+                    FAIL, f"no case gave enough converged points for the statistics{suffix}"
+                )
+                continue
+            df = pd.concat(frames, ignore_index=True)
+            v, r = verdict_of(df)
+            cells[(step, scope)] = _cell(v, r + suffix, failed)
+    return TrustTable(
+        cells=cells,
+        label=spec.version or spec.name,
+        envelope=env,
+        notes=tuple(notes),
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# The driver
+def assess(
+    spec: StudySpec | str | os.PathLike,
+    model: ModelSpec | str | None = None,
+    out_dir: str | os.PathLike = "trust_out",
+    workers: int | None = 0,
+    progress: bool = True,
+    reference_override: pd.DataFrame | str | os.PathLike | None = None,
+    *,
+    scheduler: Any = None,
+    overwrite: bool = False,
+) -> TrustAssessment:
+    """Assess the trustworthiness of a model from a study file (see the module docstring).
+
+    Parameters
+    ----------
+    spec:
+        The study (a :class:`StudySpec` or the path of its TOML file).
+    model:
+        The model: a :class:`ModelSpec`, ``"package.module:callable"`` or None (the study's
+        ``[model]`` table).
+    out_dir:
+        Folder of the step results (one Parquet file per step; created).  Running again with
+        the same folder reuses finished points.
+    workers:
+        ``0``: every evaluation in this process; ``N > 0``: one local Dask cluster of ``N``
+        single-threaded processes for all steps (started only if something is left to
+        evaluate); None: one worker per core.
+    progress:
+        Step lines and the runner's progress on stderr.
+    reference_override:
+        Reference data replacing the study's ``[[reference]]``: a DataFrame or CSV file with
+        columns ``output``, ``condition``, ``value``, ``status`` and optionally ``u_meas``
+        (standard uncertainty, output unit) and ``source``.  A condition is one of the study's
+        reference conditions, a number for ``study.condition_input`` or ``"input=value,..."``.
+    scheduler:
+        Address or ``distributed.Client`` of a running Dask scheduler (instead of ``workers``).
+    overwrite:
+        Recompute a step whose file holds results of another design or model (after the study
+        file changed) instead of raising :class:`AssessError`.
+
+    Returns
+    -------
+    TrustAssessment
+        The :class:`~seatwin.trust.table.Assessment` with the trust table (``.table``,
+        ``.verdict``), every step's results, ``to_json_dict()`` and ``write_report(dir)``.
+
+    Raises
+    ------
+    SpecError
+        The study file is malformed (every problem with its key and line).
+    AssessError
+        The study does not fit the model, bad reference data, stale step results.
+    StudyError
+        The model cannot be built or evaluated.
+    """
+    t0 = time.monotonic()
+    if not isinstance(spec, StudySpec):
+        spec = load_spec(spec)
+    model = _as_model(spec, model)
+    if workers is not None and (not isinstance(workers, int) or workers < 0):
+        raise AssessError(f"workers must be an integer >= 0 or None, got {workers!r}")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    ref = _reference_frame(spec, reference_override)
+    runner = _Runner(model, spec, out, workers, scheduler, progress, overwrite)
+    notes: list[str] = []
+    cases: dict[str, dict] = {}
+    checks: dict[str, pd.DataFrame | None] = {}
+    ratio_frames: dict[str, pd.DataFrame | None] = {}
+    sobol, elast, conv = [], [], []
+    samples: dict[str, pd.DataFrame] = {}
+    try:
+        val = _validation_step(spec, runner, ref)
+        for code, case in spec.cases.items():
+            if case.kind not in ("verification", "robustness"):
+                continue
+            design = spec.case_design(code)
+            res = runner.run(
+                step_file(case), design, list(spec.outputs), f"{case.kind} {code}", case.seed
+            )
+            n_failed = int((res["status"] != "converged").sum())
+            info: dict[str, Any] = {
+                "kind": case.kind,
+                "scope": case.scope,
+                "design": case.design,
+                "vary": list(case.vary),
+                "points": len(design),
+                "failed": n_failed,
+                "file": str(out / step_file(case)),
+                "description": case.description,
+            }
+            if case.kind == "verification":
+                c, held = _verification_case(spec, case, res, design)
+                checks[code] = c
+                info["held"] = held
+                if c is not None:
+                    info["verdict"], info["reason"] = tradeoff_verdict(c)
+            else:
+                r = _robustness_case(spec, case, res, design)
+                ratio_frames[code] = r["ratios"]
+                info["held"] = r.get("held", [])
+                for lst, key in ((sobol, "sobol"), (elast, "elasticities"), (conv, "conv")):
+                    if r.get(key) is not None:
+                        lst.append(r[key])
+                if r["ratios"] is not None:
+                    info["verdict"], info["reason"] = robustness_verdict(r["ratios"])
+                groups = _group_labels(design, case)
+                keep = [*case.vary, *spec.outputs]
+                s = res.loc[res["status"] == "converged", keep].copy()
+                if groups is not None:
+                    s["group"] = groups[(res["status"] == "converged").to_numpy()]
+                samples[code] = s.reset_index(drop=True)
+            if n_failed:
+                msgs = sorted(set(res.loc[res["status"] != "converged", "message"].astype(str)))
+                notes.append(
+                    f"case {code}: {n_failed}/{len(design)} points not converged, e.g. "
+                    f"{msgs[0][:200]}"
+                )
+            cases[code] = info
+    finally:
+        runner.close()
+    env = None
+    if spec.envelope:
+        env = envelope_status({c: spec.case_ranges(c) for c in spec.cases}, spec.envelope)
+    table = _trust_table(spec, val, checks, ratio_frames, cases, env, notes)
+
+    def cat(frames: list) -> pd.DataFrame | None:
+        frames = [f for f in frames if f is not None and len(f)]
+        return pd.concat(frames, ignore_index=True) if frames else None
+
+    vinfo = {
+        "verdict": table.cell("Validation", "environment").verdict,
+        "reason": table.cell("Validation", "environment").reason,
+        "vv20_skipped": val.get("skipped"),
+        "points": val.get("points", 0),
+        "failed": val.get("failed", 0),
+    }
+    result = TrustAssessment(
+        table=table,
+        label=spec.version or spec.name,
+        validation=val.get("rows"),
+        vv20=val.get("vv20"),
+        tradeoffs=cat(list(checks.values())),
+        ratios=cat(list(ratio_frames.values())),
+        sobol=cat(sobol),
+        elasticities=cat(elast),
+        study={
+            "name": spec.name,
+            "version": spec.version,
+            "description": spec.description,
+            "source": spec.source,
+            "inputs": list(spec.inputs),
+            "outputs": list(spec.outputs),
+        },
+        model=model.to_dict(),
+        envelope=env,
+        convergence=cat(conv),
+        cases=cases,
+        validation_info=vinfo,
+        samples=samples,
+        files=dict(runner.files),
+        notes=tuple(notes),
+        elapsed_s=time.monotonic() - t0,
+    )
+    runner.note(f"verdict: {table.verdict()} ({time.monotonic() - t0:.1f} s)")
+    return result

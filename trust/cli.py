@@ -1,0 +1,247 @@
+"""``seatwin trust MODEL``: assess a model's trustworthiness from its study file.
+
+::
+
+    seatwin trust MODEL [--study FILE] [--json] [--report DIR] [--workers N] [--out DIR]
+                        [--reference FILE.csv] [--overwrite] [--no-progress]
+
+``MODEL`` is looked up in :data:`TRUST_MODELS` (name -> model and default study file; add
+models with :func:`register_trust_model`), then in :data:`seatwin.models.registry.MODELS`
+(then ``--study`` is required), or is a factory ``"package.module:callable"``.  The assessment
+is :func:`seatwin.trust.assess.assess`; step results go to ``--out`` (default
+``out/trust/<MODEL>``), so an interrupted run started again resumes.  ``--json`` prints the
+summary (:meth:`~seatwin.trust.assess.TrustAssessment.to_json_dict`) on stdout, otherwise the
+trust table is printed; progress and errors go to stderr.  Exit code 0 when the assessment ran
+(whatever the verdict), 1 on an error (unknown model, malformed study file, model failure),
+130 when interrupted.
+
+Wiring into ``seatwin``: ``add_trust_parser(sub)`` on the sub-parsers object, then the
+command's ``func`` default is :func:`cmd_trust`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import difflib
+import json
+import os
+import re
+import sys
+from collections.abc import Mapping
+from pathlib import Path
+
+from seatwin.assembly.study import ModelSpec, StudyError
+
+from .spec import SpecError
+
+__all__ = [
+    "TRUST_MODELS",
+    "add_trust_parser",
+    "cmd_trust",
+    "main",
+    "register_trust_model",
+    "resolve_trust_model",
+]
+
+#: Folder of the built-in models and their study files.
+MODELS_DIR = Path(__file__).resolve().parents[1] / "models"
+try:  # the installed layout: seatwin.models next to seatwin.trust
+    import seatwin.models as _models
+
+    MODELS_DIR = Path(_models.__file__).resolve().parent
+except ImportError:  # pragma: no cover - models package absent
+    pass
+
+#: model name -> (model to evaluate, default study file or folder); see register_trust_model.
+TRUST_MODELS: dict[str, tuple[ModelSpec, Path]] = {}
+
+
+def register_trust_model(
+    name: str, model: ModelSpec | str, study: str | os.PathLike, *, replace: bool = True
+) -> None:
+    """Make ``seatwin trust NAME`` assess ``model`` with the default study file ``study``.
+
+    Parameters
+    ----------
+    name:
+        Command-line name.
+    model:
+        :class:`ModelSpec` (or ``"package.module:callable"``) building the model's evaluator.
+    study:
+        Study TOML file, or a folder holding ``trust.toml``.
+    replace:
+        Replace an existing entry (else ``ValueError``).
+    """
+    if not replace and name in TRUST_MODELS:
+        raise ValueError(f"trust model {name!r} is already registered")
+    spec = model if isinstance(model, ModelSpec) else ModelSpec(str(model), {})
+    TRUST_MODELS[name] = (spec, Path(study))
+
+
+def _register_builtin() -> None:
+    try:
+        from seatwin.models.registry import model_spec
+    except ImportError:  # pragma: no cover - models package absent
+        return
+    register_trust_model(
+        "cooling_circuit", model_spec("cooling_circuit"), MODELS_DIR / "cooling_circuit_trust.toml"
+    )
+
+
+_register_builtin()
+
+
+def _study_file(path: Path) -> Path:
+    return path / "trust.toml" if path.is_dir() else path
+
+
+def resolve_trust_model(
+    name: str, registry: Mapping[str, tuple[ModelSpec | str, str | os.PathLike]] | None = None
+) -> tuple[ModelSpec, Path | None]:
+    """``(model, default study file or None)`` of a command-line model name.
+
+    Looked up in ``registry`` (default :data:`TRUST_MODELS`), then in the model registry
+    :data:`seatwin.models.registry.MODELS` (no default study), then taken as a factory
+    ``"package.module:callable"``.
+
+    Raises
+    ------
+    LookupError
+        Unknown name; the message lists the known models.
+    """
+    reg = TRUST_MODELS if registry is None else registry
+    if name in reg:
+        model, study = reg[name]
+        spec = model if isinstance(model, ModelSpec) else ModelSpec(str(model), {})
+        return spec, _study_file(Path(study))
+    other: dict = {}
+    try:
+        from seatwin.models.registry import MODELS, model_spec
+
+        other = MODELS
+    except ImportError:  # pragma: no cover - models package absent
+        model_spec = None
+    if name in other and model_spec is not None:
+        return model_spec(name), None
+    if ":" in name:
+        return ModelSpec(name, {}), None
+    known = sorted(reg)
+    plain = sorted(set(other) - set(reg))
+    close = difflib.get_close_matches(name, [*known, *plain], n=3)
+    msg = f"unknown model {name!r}; models with a study file: {', '.join(known) or '(none)'}"
+    if plain:
+        msg += f"; other models (give --study FILE): {', '.join(plain)}"
+    if close:
+        msg += f" (did you mean {', '.join(close)}?)"
+    raise LookupError(msg + "; or give a factory 'package.module:callable'")
+
+
+def add_trust_parser(subparsers) -> argparse.ArgumentParser:
+    """Add the ``trust`` sub-command to an ``argparse`` sub-parsers object.
+
+    Returns the new sub-parser; its ``func`` default is :func:`cmd_trust` (``args.func(args)``
+    returns the exit code).
+    """
+    p = subparsers.add_parser(
+        "trust",
+        help="assess a model's trustworthiness (validation, verification, robustness)",
+        description=(
+            "Run the trust assessment of MODEL from a study file: validation against the "
+            "reference data, verification of the trade-offs (LHS, Spearman with bootstrap CIs), "
+            "robustness (Monte Carlo uncertainty ratios) and the trust table. Step results are "
+            "kept in --out; running the same command again resumes."
+        ),
+    )
+    p.add_argument(
+        "model",
+        metavar="MODEL",
+        help=f"a model with a study file ({', '.join(sorted(TRUST_MODELS)) or 'none yet'}), "
+        "another registered model with --study, or 'module:callable' with --study",
+    )
+    p.add_argument("--study", metavar="FILE", help="study TOML file (default: the model's own)")
+    p.add_argument("--json", action="store_true", help="print the JSON summary on stdout")
+    p.add_argument("--report", metavar="DIR", help="write report.md/.html with PNG plots here")
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=0,
+        metavar="N",
+        help="0: evaluate in this process (default); N: local Dask cluster of N processes",
+    )
+    p.add_argument("--out", metavar="DIR", help="step results (default: out/trust/MODEL)")
+    p.add_argument(
+        "--reference", metavar="FILE.csv", help="reference data replacing the study's own"
+    )
+    p.add_argument(
+        "--overwrite", action="store_true", help="recompute steps whose results are stale"
+    )
+    p.add_argument("--no-progress", action="store_true", help="no progress lines on stderr")
+    p.set_defaults(func=cmd_trust)
+    return p
+
+
+def _err(text: str) -> int:
+    print(f"seatwin trust: error: {text}", file=sys.stderr)
+    return 1
+
+
+def cmd_trust(
+    args: argparse.Namespace,
+    registry: Mapping[str, tuple[ModelSpec | str, str | os.PathLike]] | None = None,
+) -> int:
+    """Run ``seatwin trust``; returns the exit code (see the module docstring)."""
+    from .assess import assess
+
+    try:
+        model, default_study = resolve_trust_model(args.model, registry)
+    except LookupError as exc:
+        return _err(str(exc.args[0]))
+    study = Path(args.study) if args.study else default_study
+    if study is None:
+        return _err(f"model {args.model!r} has no default study file; give --study FILE")
+    out = (
+        Path(args.out) if args.out else Path("out") / "trust" / re.sub(r"[^\w.-]", "_", args.model)
+    )
+    if args.workers is not None and args.workers < 0:
+        return _err(f"--workers must be >= 0, got {args.workers}")
+    try:
+        result = assess(
+            study,
+            model,
+            out_dir=out,
+            workers=args.workers,
+            progress=not args.no_progress,
+            reference_override=args.reference,
+            overwrite=args.overwrite,
+        )
+        if args.report:
+            files = result.write_report(args.report)
+            print(f"seatwin trust: report {files['report.html']}", file=sys.stderr)
+    except SpecError as exc:
+        return _err(str(exc))
+    except (StudyError, OSError, ValueError) as exc:
+        return _err(f"{type(exc).__name__}: {exc}")
+    except KeyboardInterrupt:
+        print(
+            f"seatwin trust: interrupted; finished points are kept in {out}, run the same "
+            "command to resume",
+            file=sys.stderr,
+        )
+        return 130
+    if args.json:
+        print(json.dumps(result.to_json_dict(), indent=1))
+    else:
+        print(result.table.to_markdown())
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Standalone entry point: ``python -m seatwin.trust.cli trust MODEL ...``."""
+    parser = argparse.ArgumentParser(prog="seatwin")
+    add_trust_parser(parser.add_subparsers(dest="command", required=True))
+    args = parser.parse_args(argv)
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
