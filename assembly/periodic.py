@@ -90,6 +90,8 @@ class PeriodicSolution:
     weights: np.ndarray = None  # quadrature weights of the stage points (sum = period)
     _lu: object = None
     _solver: object = None
+    scale: np.ndarray = None  # row scale of the convergence test (reused by chord warm starts)
+    lu_exact: bool = True  # False: _lu factorises a nearby point's Jacobian (chord solve)
 
     def values(self, names: list[str]) -> pd.DataFrame:
         """The named variables at every stage time (DataFrame with a ``time`` column)."""
@@ -136,6 +138,7 @@ class PeriodicSolver:
         self.model, self.T, self.N, self.s = model, float(period), int(n_intervals), stages
         self.h = self.T / self.N
         self.nonmonotone = 3  # Newton steps allowed to raise the residual before Armijo rules
+        self.last_scale = None  # row scale of the last Newton solve's convergence test
         c, A = RADAU[stages]
         self.c, self.A = c, A
         nx, nz = model.n_states, model.n_unknowns
@@ -332,6 +335,47 @@ class PeriodicSolver:
         return full[:, : self.nx], full[:, self.nx :]
 
     # ------------------------------------------------------------------ Newton
+    def chord(self, W0, p, u, lu, scale, tol=1e-5, max_iter=12, rate=0.5, fixed_point=None):
+        """Simplified (chord) Newton with the factorised Jacobian ``lu`` of a nearby solution.
+
+        W <- W - J0^-1 R(W, p): each step costs one residual and one back substitution (about a
+        seventh of a Newton step with a fresh Jacobian). ``fixed_point(W, p) -> p`` updates
+        parameters that depend on the solution (a friction law's peak pressure) between steps.
+        Returns ``(W, p, iterations, scaled residual)`` when the scaled residual is below ``tol``
+        (and ``fixed_point`` has settled), or None as soon as a step contracts the residual by
+        less than ``rate`` (the caller then runs full Newton). The default ``tol`` 1e-5 is looser
+        than full Newton's: on the W8L50DF engine a scaled residual of 1e-6 leaves the outputs
+        within 3e-5 of the fully converged ones (tests/test_engine.py), far below the collocation
+        error; the achieved residual is kept in the solution.
+        """
+        W = np.asarray(W0, float).copy()
+        p = np.asarray(p, float).copy()
+        prev = np.inf
+        for it in range(max_iter + 1):
+            r = np.asarray(self.R(W, p, u)).ravel()
+            if not np.all(np.isfinite(r)):
+                return None
+            rel = float(np.max(np.abs(r) / scale)) if r.size else 0.0
+            _log.info("chord %d: scaled residual %.3e", it, rel)
+            settled = True
+            if fixed_point is not None:
+                p_new = fixed_point(W, p)
+                settled = bool(np.all(p_new == p))
+                p = p_new
+            if rel < tol and settled:
+                return W, p, it, rel
+            if rel > rate * prev and it > 1 or it == max_iter:
+                return None
+            prev = rel
+            W = W - lu.solve(r)
+        return None
+
+    def row_scale(self, J, W):
+        """Row scale of the convergence test: sum_j |J_ij| max(nominal_j, |W_j|)."""
+        mag = np.maximum(self.nominal, np.abs(W))
+        scale = np.asarray(abs(J) @ mag).ravel()
+        return np.where(scale > 0, scale, 1.0)
+
     def solve(self, W0, p, u, tol=1e-9, max_iter=30, what="periodic steady state"):
         """Newton on the collocation equations: plain steps while they keep the residual finite
         and decreasing on the whole, halved steps (Armijo on the scaled residual) otherwise.
@@ -353,8 +397,8 @@ class PeriodicSolver:
             # row scale: size of the row's terms at the variables' nominal or actual magnitude
             # (whichever is larger, so a poor nominal value cannot make rounding look large)
             mag = np.maximum(nom, np.abs(W))
-            scale = np.asarray(abs(Js) @ mag).ravel()
-            scale = np.where(scale > 0, scale, 1.0)
+            scale = self.row_scale(Js, W)
+            self.last_scale = scale
             rel = np.max(np.abs(r) / scale) if r.size else 0.0
             try:
                 lu = spla.splu(Js.tocsc())
@@ -414,9 +458,35 @@ class PeriodicSolver:
             partial=W,
         )
 
+    def factorise(self, sol: PeriodicSolution) -> None:
+        """Give ``sol`` the factorised Jacobian at its own solution (after a chord solve)."""
+        if not sol.lu_exact:
+            _, J = self.RJ(sol.W, sol.p, sol.u)
+            sol._lu = spla.splu(J.tocsc())
+            sol.lu_exact = True
+
+    def predict(self, sol: PeriodicSolution, p_new) -> np.ndarray:
+        """Tangent predictor W + dW/dp (p_new - p): one directional derivative of the residual
+        (forward mode, dR/dp dp) and one back substitution."""
+        dp = np.asarray(p_new, float) - sol.p
+        if not np.any(dp):
+            return sol.W.copy()
+        if "Rp_dir" not in self._sens_cache:
+            ins, r_loc = self._interval_sx
+            dps = ca.SX.sym("dp", ins[4].numel())
+            jt = ca.jtimes(r_loc, ins[4], dps)
+            self._sens_cache["Rp_dir"] = ca.Function("radau_interval_dpdir", [*ins, dps], [jt]).map(
+                self.N, "thread", 2
+            )
+        f = self._sens_cache["Rp_dir"]
+        ins = self._interval_inputs(sol.W, sol.p, sol.u)
+        d = np.asarray(f(*ins, np.tile(dp[:, None], (1, self.N)))).T.ravel()
+        return sol.W - sol._lu.solve(d)
+
     def sensitivity(self, sol: PeriodicSolution, wrt: list[str]) -> np.ndarray:
         """dW/dp = -(dR/dW)^-1 dR/dp for the parameters ``wrt`` (implicit function theorem)."""
         m = self.model
+        self.factorise(sol)
         pidx = [m._pindex[n] for n in wrt]
         if "Rp" not in self._sens_cache:
             ins, r_loc = self._interval_sx
@@ -493,6 +563,9 @@ def periodic_steady_state(
     max_iter=30,
     warmup_periods: int = 3,
     predictor: bool = True,
+    chord: bool = True,
+    fixed_point=None,
+    chord_tol: float = 1e-5,
 ) -> PeriodicSolution:
     """Periodic steady state of ``model`` with ``period`` [s], solved directly (see module doc).
 
@@ -500,6 +573,11 @@ def periodic_steady_state(
     only parameters changed), ``"simulate"`` (run ``warmup_periods`` periods with IDAS from the
     start values and use the last one), or None (start values everywhere; falls back to
     ``"simulate"`` if Newton fails). ``shift``: per-period increments of states such as angles.
+
+    Warm starts with ``chord`` first try simplified Newton with the guess's factorised Jacobian
+    to ``chord_tol`` (:meth:`PeriodicSolver.chord`; the solution's ``lu_exact`` is then False and sensitivities
+    refactorise once); ``fixed_point(W, p) -> p`` updates solution-dependent parameters during
+    those steps (the returned solution's ``p`` holds the settled values).
     """
     p = model.parameter_vector(params)
     u = model.input_vector(inputs)
@@ -575,15 +653,43 @@ def periodic_steady_state(
 
     from .solvers import OperatingPoint
 
+    def solution(W, it, norm, lu, p, exact=True, scale=None):
+        X, Z = solver.expand(W)
+        sol = PeriodicSolution(
+            model,
+            float(period),
+            int(n_intervals),
+            stages,
+            solver.t,
+            X,
+            Z,
+            p,
+            u,
+            W,
+            key,
+            it,
+            norm,
+            solver.weights,
+            lu,
+            solver,
+        )
+        sol.scale = solver.last_scale if scale is None else scale
+        sol.lu_exact = exact
+        return sol
+
     if isinstance(guess, OperatingPoint):
         tries = [lambda: from_point(guess)]
     elif isinstance(guess, PeriodicSolution) and guess.key == key:
         W0 = guess.W
         if predictor and guess._lu is not None and np.any(guess.p != p):
-            dp = p - guess.p
-            changed = np.nonzero(dp)[0]
-            names = [model.param_names[i] for i in changed]
-            W0 = guess.W + solver.sensitivity(guess, names) @ dp[changed]
+            W0 = solver.predict(guess, p)
+        if chord and guess._lu is not None and guess.scale is not None:
+            done = solver.chord(
+                W0, p, u, guess._lu, guess.scale, chord_tol, fixed_point=fixed_point
+            )
+            if done is not None:
+                Wc, pc, it, norm = done
+                return solution(Wc, it, norm, guess._lu, pc, exact=False, scale=guess.scale)
         tries = [W0]
     elif isinstance(guess, PeriodicSolution):
         tries = (
@@ -606,23 +712,5 @@ def periodic_steady_state(
         except ConvergenceError as err:
             last_err = err
             continue
-        X, Z = solver.expand(W)
-        return PeriodicSolution(
-            model,
-            float(period),
-            int(n_intervals),
-            stages,
-            solver.t,
-            X,
-            Z,
-            p,
-            u,
-            W,
-            key,
-            it,
-            norm,
-            solver.weights,
-            lu,
-            solver,
-        )
+        return solution(W, it, norm, lu, p)
     raise last_err

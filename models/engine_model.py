@@ -204,7 +204,34 @@ class Engine:
             f"solve ({last}); check the parameters or give a guess"
         ) from last
 
-    def _solve(self, params, guess):
+    def _pressure_function(self, npts):
+        key = ("engine_cylinder_pressures", npts)
+        if key not in self.model._cache:
+            names = [f"unit{k}.cyl.p" for k in range(1, self.spec.cylinders + 1)]
+            self.model._cache[key] = self.model.function(names).map(npts)
+        return self.model._cache[key]
+
+    def _pmax_fixed_point(self, solver, pmax_tol):
+        """``fixed_point(W, p)`` for chord solves: crank.p_max <- the highest cylinder pressure of
+        W when it moved by ``pmax_tol`` [Pa] or more (the friction law's input)."""
+        i = self.model._pindex["crank.p_max"]
+
+        def update(W, p):
+            X, Z = solver.expand(W)
+            n = X.shape[0]
+            P = self._pressure_function(n)(
+                solver.t, X.T, Z.T, np.zeros((self.model.u.numel(), n)), np.tile(p[:, None], n)
+            )
+            pmax = float(np.max(P))
+            if abs(pmax - p[i]) < pmax_tol:
+                return p
+            q = p.copy()
+            q[i] = pmax
+            return q
+
+        return update
+
+    def _solve(self, params, guess, fixed_point=None, chord=True):
         return periodic_steady_state(
             self.model,
             self.spec.period,
@@ -215,17 +242,48 @@ class Engine:
             symmetry=self.symmetry,
             shift=self.shift,
             max_iter=40,
+            fixed_point=fixed_point,
+            chord=chord,
         )
 
-    def _solve_robust(self, params, start):
-        """Periodic solve from ``start`` (a solution) or from a transient; on failure, run the
-        transient on for more cycles from where it ended and try again (twice)."""
+    def _continuation(self, params, start, depth=3, chord=True):
+        """Solve at ``params`` from the solution ``start`` by parameter continuation: the
+        changed parameters move half way, that point is solved (recursively, ``depth`` levels:
+        steps down to 1/8 of the change), then the target from it."""
+        m = self.model
+        p_target = m.parameter_vector(params)
+        dp = p_target - start.p
+        changed = [m.param_names[i] for i in np.nonzero(dp)[0]]
+        mid = dict(params)
+        for n in changed:
+            mid[n] = float(start.p[m._pindex[n]] + 0.5 * dp[m._pindex[n]])
+        try:
+            half = self._solve(mid, start, chord=chord)
+        except (ConvergenceError, SolverError):
+            if depth <= 1:
+                raise
+            half = self._continuation(mid, start, depth - 1, chord)
+        try:
+            return self._solve(params, half, chord=chord)
+        except (ConvergenceError, SolverError):
+            if depth <= 1:
+                raise
+            return self._continuation(params, half, depth - 1, chord)
+
+    def _solve_robust(self, params, start, fixed_point=None, chord=True):
+        """Periodic solve from ``start`` (a solution) or from a transient. From a solution: a
+        warm start (chord steps, then Newton), then parameter continuation from it. Otherwise,
+        or when those fail: a transient guess, run on for more cycles on failure (twice)."""
         errors = []
         if start is not None:
             try:
-                return self._solve(params, start)
+                return self._solve(params, start, fixed_point, chord)
             except (ConvergenceError, SolverError) as err:
                 errors.append(f"warm start: {err}")
+            try:
+                return self._continuation(params, start, chord=chord)
+            except (ConvergenceError, SolverError) as err:
+                errors.append(f"parameter continuation: {err}")
         op = self._transient_guess(params)
         for attempt in range(3):
             try:
@@ -256,12 +314,16 @@ class Engine:
         guess: EnginePoint | str | None = "nearest",
         pmax_tol: float = 0.2e5,
         max_pmax_iterations: int = 4,
+        chord: bool = True,
     ) -> EnginePoint:
         """Periodic steady state at ``load_pct`` [%], ``ambient_temperature`` [K] (default: the
         parameter file's), ``overrides`` {parameter: SI value}.
 
         ``guess``: ``"nearest"`` (the closest point solved so far, else a short transient),
-        an :class:`EnginePoint`, or ``"transient"``. Raises
+        an :class:`EnginePoint`, or ``"transient"``. ``chord``: warm starts may stop at the chord
+        tolerance (scaled residual 1e-5, outputs within about 3e-5 of full convergence; see
+        :func:`~seatwin.assembly.periodic.periodic_steady_state`); False converges every point
+        fully (finite-difference checks). Raises
         :class:`~seatwin.assembly.errors.ConvergenceError` saying why a point did not converge.
         """
         t_start = time.perf_counter()
@@ -289,8 +351,11 @@ class Engine:
         for n_pmax in range(1, max_pmax_iterations + 1):  # noqa: B007 (used after the loop)
             if not user_pmax:
                 params["crank.p_max"] = pmax
+            fixed_point = None
+            if not user_pmax and start is not None:
+                fixed_point = self._pmax_fixed_point(start._solver, pmax_tol)
             try:
-                sol = self._solve_robust(params, start)
+                sol = self._solve_robust(params, start, fixed_point, chord)
             except ConvergenceError as err:
                 raise ConvergenceError(
                     f"engine {self.spec.name!r} at {load_pct:g} % load, ambient {amb_T:g} K did "
@@ -299,6 +364,7 @@ class Engine:
                 ) from err
             iterations += sol.iterations
             start = sol
+            pmax = float(sol.p[self.model._pindex["crank.p_max"]])  # chord steps may update it
             new_pmax = float(np.max(self._pmax_cyl(sol))) * 1e5
             settled = user_pmax or abs(new_pmax - pmax) < pmax_tol
             pmax = new_pmax

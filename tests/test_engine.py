@@ -25,7 +25,9 @@ def engine():
 
 @pytest.fixture(scope="module")
 def point75(engine):
-    return engine.steady(75.0)
+    # chord=False: every friction fixed-point pass converged by full Newton (scaled residual
+    # 1e-9), so the balances below are checked at the Newton tolerance
+    return engine.steady(75.0, chord=False)
 
 
 def test_builder_returns_an_editable_system_with_provenance():
@@ -105,8 +107,10 @@ def test_sensitivity_matches_finite_differences(engine, point75):
     p0 = float(point75.solution.p[engine.model._pindex[name]])
     h = 1e-4 * p0  # central difference: truncation O(h^2), well below the 2 % band
     over = {"crank.p_max": float(point75.solution.p[engine.model._pindex["crank.p_max"]])}
-    up = engine.steady(75.0, overrides={**over, name: p0 + h}, guess=point75)
-    dn = engine.steady(75.0, overrides={**over, name: p0 - h}, guess=point75)
+    # chord=False: both points fully converged (the chord tolerance's 3e-5 output error would
+    # swamp a 1e-4 step)
+    up = engine.steady(75.0, overrides={**over, name: p0 + h}, guess=point75, chord=False)
+    dn = engine.steady(75.0, overrides={**over, name: p0 - h}, guess=point75, chord=False)
     for out in ("TC_RPM", "CA_P", "Exh_T"):
         fd = (up.outputs[out] - dn.outputs[out]) / (2 * h)
         # 2 %: the collocation solution is C1 but not C2 in the parameters (valve-lift and
@@ -121,3 +125,15 @@ def test_cli_rejects_unknown_parameter_names(capsys):
 
     with pytest.raises(SystemExit, match="close matches: unit3.ev.leak_lift"):
         main(["steady", "w8l50df", "--load", "75", "--set", "unit3.ev.leak_lft=1e-4"])
+
+
+def test_chord_warm_start_agrees_with_full_newton(engine, point75):
+    # a warm point from the chord iteration (stale Jacobian, scaled residual <= 1e-5) against
+    # the same point converged by full Newton: 1e-4 relative is 1/20 of the collocation error
+    # (about 2e-3 between 240 and 480 intervals) and 1/100 of the shop-trial uncertainties
+    ambient = 308.0
+    fast = engine.steady(75.0, ambient, guess=point75)
+    full = engine.steady(75.0, ambient, guess=point75, chord=False)
+    assert not fast.solution.lu_exact  # the chord path was taken
+    for k in ("TC_RPM", "Exh_T", "Exh_T_after_turbine", "Pmax", "CA_P", "CA_T", "FOC"):
+        assert fast.outputs[k] == pytest.approx(full.outputs[k], rel=1e-4), k
