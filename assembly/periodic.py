@@ -575,7 +575,8 @@ def periodic_steady_state(
     ``"simulate"`` if Newton fails). ``shift``: per-period increments of states such as angles.
 
     Warm starts with ``chord`` first try simplified Newton with the guess's factorised Jacobian
-    to ``chord_tol`` (:meth:`PeriodicSolver.chord`; the solution's ``lu_exact`` is then False and sensitivities
+    to ``chord_tol`` (:meth:`PeriodicSolver.chord`; the solution's ``lu_exact`` is then False and
+    sensitivities
     refactorise once); ``fixed_point(W, p) -> p`` updates solution-dependent parameters during
     those steps (the returned solution's ``p`` holds the settled values).
     """
