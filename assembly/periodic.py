@@ -92,6 +92,7 @@ class PeriodicSolution:
     _solver: object = None
     scale: np.ndarray = None  # row scale of the convergence test (reused by chord warm starts)
     lu_exact: bool = True  # False: _lu factorises a nearby point's Jacobian (chord solve)
+    pin_values: np.ndarray = None  # start values of phase-pinned states (crank angles) [their unit]
 
     def values(self, names: list[str]) -> pd.DataFrame:
         """The named variables at every stage time (DataFrame with a ``time`` column)."""
@@ -131,7 +132,15 @@ class PeriodicSolver:
     """Builds and caches the collocation residual of a model for one grid and symmetry pattern."""
 
     def __init__(
-        self, model, period, n_intervals, stages=2, symmetry=None, active=None, shift=None
+        self,
+        model,
+        period,
+        n_intervals,
+        stages=2,
+        symmetry=None,
+        active=None,
+        shift=None,
+        pin_phase=False,
     ):
         if stages not in RADAU:
             raise ValueError(f"stages must be one of {sorted(RADAU)}, got {stages}")
@@ -224,6 +233,16 @@ class PeriodicSolver:
                 raise KeyError(f"shift: {n!r} is not a state of model {model.name!r}")
             shift_vec[model.x_names.index(n)] = v
         self.shift_vec = shift_vec
+        # phase pinning: the shifted states (crank angles) start the period at fixed values (those
+        # of the guess) instead of closing periodically; see periodic_steady_state
+        self.pin = (
+            np.array(
+                [model.x_names.index(n) for n in self.shift_names if where[n] in fpos], dtype=int
+            )
+            if pin_phase
+            else np.zeros(0, dtype=int)
+        )
+        self.pin_values = np.zeros(len(self.pin))
         keep_local = np.array([j * nv + r for j in range(s) for r in keep], dtype=np.int64)
         self.n_keep = len(keep_local)
         interval = self._interval_function(keep_local)
@@ -242,6 +261,9 @@ class PeriodicSolver:
             x0_cols = idx[(k - 1) % N, s - 1, :nx]
             X_cols = idx[k, :, :nx].ravel()  # stage-major, as X[j*nx + i]
             Z_cols = idx[k, :, nx:].ravel()
+            if k == 0 and len(self.pin):
+                x0_cols = x0_cols.copy()
+                x0_cols[self.pin] = n_w  # pinned start values: constants, no Jacobian column
             col_of[k] = np.concatenate([x0_cols, X_cols, Z_cols])
         col_of[col_of >= n_w] = -1
         rows_l, cols_l = self._J_loc_sp.get_triplet()
@@ -299,6 +321,8 @@ class PeriodicSolver:
         full = Wext[self.idx.reshape(N * s, -1)] + self.offset  # (N*s, nv)
         x0 = full[self.last, :nx].copy()
         x0[0] -= self.shift_vec
+        if len(self.pin):
+            x0[0, self.pin] = self.pin_values
         pts = full.reshape(N, s, -1)
         X = pts[:, :, :nx].reshape(N, s * nx)
         Z = pts[:, :, nx:].reshape(N, -1)
@@ -306,6 +330,15 @@ class PeriodicSolver:
         P = np.tile(np.asarray(p, float)[:, None], (1, N))
         U = np.tile(np.asarray(u, float).reshape(-1, 1), (1, N))
         return [x0.T, X.T, Z.T, tk[None, :], P, U]
+
+    def start_phase(self, W) -> np.ndarray:
+        """Values of the pinned states at t = 0 that W implies when it closes periodically (the
+        phase of a guess)."""
+        if not len(self.pin):
+            return np.zeros(0)
+        Wext = np.concatenate([W, self.dead_values]) if self.dead else np.asarray(W, float)
+        full = Wext[self.idx.reshape(self.N * self.s, -1)] + self.offset
+        return full[self.last[0], self.pin] - self.shift_vec[self.pin]
 
     def R(self, W, p, u):
         """Collocation residual at W (kept rows, interval-major)."""
@@ -350,6 +383,7 @@ class PeriodicSolver:
         """
         W = np.asarray(W0, float).copy()
         p = np.asarray(p, float).copy()
+        self.pin_values = self.start_phase(W)
         prev = np.inf
         for it in range(max_iter + 1):
             r = np.asarray(self.R(W, p, u)).ravel()
@@ -385,6 +419,7 @@ class PeriodicSolver:
         magnitude (the rounding floor).
         """
         W = np.asarray(W0, float).copy()
+        self.pin_values = self.start_phase(W)
         nom = self.nominal
         lu = None
         best = np.inf
@@ -461,6 +496,7 @@ class PeriodicSolver:
     def factorise(self, sol: PeriodicSolution) -> None:
         """Give ``sol`` the factorised Jacobian at its own solution (after a chord solve)."""
         if not sol.lu_exact:
+            self.pin_values = sol.pin_values
             _, J = self.RJ(sol.W, sol.p, sol.u)
             sol._lu = spla.splu(J.tocsc())
             sol.lu_exact = True
@@ -479,6 +515,7 @@ class PeriodicSolver:
                 self.N, "thread", 2
             )
         f = self._sens_cache["Rp_dir"]
+        self.pin_values = sol.pin_values
         ins = self._interval_inputs(sol.W, sol.p, sol.u)
         d = np.asarray(f(*ins, np.tile(dp[:, None], (1, self.N)))).T.ravel()
         return sol.W - sol._lu.solve(d)
@@ -494,6 +531,7 @@ class PeriodicSolver:
             self._sens_cache["Rp"] = ca.Function("radau_interval_dp", ins, [Jp]).map(
                 self.N, "thread", 2
             )
+        self.pin_values = sol.pin_values
         Jp = np.asarray(self._sens_cache["Rp"](*self._interval_inputs(sol.W, sol.p, sol.u)))
         # mapped output is (n_keep, N * n_p): block k holds interval k
         n_p = len(sol.p)
@@ -566,6 +604,7 @@ def periodic_steady_state(
     chord: bool = True,
     fixed_point=None,
     chord_tol: float = 1e-5,
+    pin_phase: bool = False,
 ) -> PeriodicSolution:
     """Periodic steady state of ``model`` with ``period`` [s], solved directly (see module doc).
 
@@ -575,10 +614,17 @@ def periodic_steady_state(
     ``"simulate"`` if Newton fails). ``shift``: per-period increments of states such as angles.
 
     Warm starts with ``chord`` first try simplified Newton with the guess's factorised Jacobian
-    to ``chord_tol`` (:meth:`PeriodicSolver.chord`; the solution's ``lu_exact`` is then False and
-    sensitivities
-    refactorise once); ``fixed_point(W, p) -> p`` updates solution-dependent parameters during
-    those steps (the returned solution's ``p`` holds the settled values).
+    to ``chord_tol`` (:meth:`PeriodicSolver.chord`; the solution's ``lu_exact`` is then False
+    and sensitivities refactorise once); ``fixed_point(W, p) -> p`` updates solution-dependent
+    parameters during those steps (the returned solution's ``p`` holds the settled values).
+
+    ``pin_phase``: the ``shift`` states (crank angles) start the period at the values of the
+    guess instead of closing periodically. An autonomous periodic orbit can be moved along
+    itself (any time shift of a solution is a solution), and each angle that only integrates a
+    common speed adds one such freedom per cylinder when the kinematic tie between them has
+    been differentiated away; the Jacobian is then singular. Pinning the angles fixes the
+    phase; the speed's own periodicity (a governor's integral action) still makes every angle
+    advance by its shift over the period.
     """
     p = model.parameter_vector(params)
     u = model.input_vector(inputs)
@@ -591,10 +637,11 @@ def periodic_steady_state(
         active,
         tuple(sorted((shift or {}).items())),
         repr(symmetry),
+        bool(pin_phase),
     )
     if key not in model._cache:
         model._cache[key] = PeriodicSolver(
-            model, period, n_intervals, stages, symmetry, active, shift
+            model, period, n_intervals, stages, symmetry, active, shift, pin_phase
         )
     solver: PeriodicSolver = model._cache[key]
     what = f"periodic steady state (T = {period:g} s, {n_intervals} intervals)"
@@ -676,6 +723,7 @@ def periodic_steady_state(
         )
         sol.scale = solver.last_scale if scale is None else scale
         sol.lu_exact = exact
+        sol.pin_values = solver.pin_values.copy()
         return sol
 
     if isinstance(guess, OperatingPoint):

@@ -244,6 +244,7 @@ class Engine:
             max_iter=40,
             fixed_point=fixed_point,
             chord=chord,
+            pin_phase=True,
         )
 
     def _continuation(self, params, start, depth=3, chord=True):

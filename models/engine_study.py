@@ -1,0 +1,101 @@
+"""The reference engine as a batch-study evaluator (calibration, trust checks, datasets).
+
+``ModelSpec("seatwin.models.engine_study:engine_evaluator", {...})`` builds one
+:class:`~seatwin.models.engine_model.Engine` per worker and evaluates design rows with it:
+
+- design columns: ``load_pct`` [% of rated power] (required) and any engine parameter by its
+  dotted name in SI units (``amb.T`` [K], ``unit1.ev.leak_lift`` [m], ``turb.flow_scale`` [-],
+  ...); columns that are neither are an error naming them;
+- outputs: :data:`~seatwin.models.engine_model.OUTPUTS` except the per-cylinder list
+  (``TC_RPM`` [rev/min], ``Exh_T`` [K], ``Exh_T_after_turbine`` [K], ``Pmax`` [bar], ``CA_P``
+  [bar], ``CA_T`` [K], ``FOC`` [g/kWh], ``air_mass_flow`` [kg/s], ``brake_power`` [kW],
+  ``fuel_per_cycle`` [g], ``speed_rpm`` [rev/min]) and ``Pmax_cyl1`` .. ``Pmax_cylN`` [bar];
+- kinds ``steady`` and ``sensitivity`` (adds exact ``d(OUT)/d(PARAM)`` columns for the
+  parameter columns of the design, see :meth:`Engine.sensitivity`).
+
+Rows are solved in the order given, each warm-started from the nearest point solved before
+(the runner orders chunks for continuation), so a DOE costs a cold start per worker and
+warm points after it. A point that does not converge is reported (status ``failed`` and the
+solver's message); the chunk goes on.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from seatwin.assembly.errors import ConvergenceError, SolverError
+
+from .engine_model import OUTPUTS, W8L50DF, Engine
+
+#: outputs with a sensitivity (:meth:`Engine.sensitivity` rows)
+SENSITIVE = ("TC_RPM", "Exh_T", "Exh_T_after_turbine", "Pmax", "CA_P", "CA_T", "FOC")
+
+
+class EngineEvaluator:
+    """Evaluates an :class:`Engine` over design rows (the runner's Evaluator protocol)."""
+
+    kinds = ("steady", "sensitivity")
+    required_inputs = ["load_pct"]
+
+    def __init__(self, engine: Engine):
+        self.engine = engine
+        self.input_names = ["load_pct", *engine.parameter_names]
+        n = engine.spec.cylinders
+        self.output_names = [k for k in OUTPUTS if k != "Pmax_cyl"] + [
+            f"Pmax_cyl{k}" for k in range(1, n + 1)
+        ]
+        text = engine.model.describe() + repr(engine.model.default_p.tolist())
+        self.model_hash = hashlib.sha256(text.encode()).hexdigest()[:16]
+
+    def _row(self, point) -> dict:
+        out = {k: v for k, v in point.outputs.items() if k != "Pmax_cyl"}
+        for k, v in enumerate(point.outputs["Pmax_cyl"], start=1):
+            out[f"Pmax_cyl{k}"] = v
+        return out
+
+    def evaluate_chunk(self, inputs: pd.DataFrame, kind: str, outputs, seeds) -> pd.DataFrame:
+        outputs = list(outputs)
+        params = [c for c in inputs.columns if c != "load_pct"]
+        self.engine.check_names(params)
+        cols = list(outputs)
+        wrt = [c for c in params if c != "crank.p_max"]
+        if kind == "sensitivity":
+            cols += [f"d({o})/d({p})" for o in outputs if o in SENSITIVE for p in wrt]
+        values = np.full((len(inputs), len(cols)), np.nan)
+        status = ["converged"] * len(inputs)
+        message = [""] * len(inputs)
+        for k, (_, row) in enumerate(inputs.iterrows()):
+            overrides = {c: float(row[c]) for c in params}
+            try:
+                pt = self.engine.steady(float(row["load_pct"]), overrides=overrides)
+                res = self._row(pt)
+                values[k, : len(outputs)] = [res[o] for o in outputs]
+                if kind == "sensitivity" and wrt:
+                    sens = self.engine.sensitivity(pt, wrt)
+                    j = len(outputs)
+                    for o in outputs:
+                        if o in SENSITIVE:
+                            values[k, j : j + len(wrt)] = [sens[o][p] for p in wrt]
+                            j += len(wrt)
+            except (ConvergenceError, SolverError, ValueError, RuntimeError) as err:
+                status[k] = "failed"
+                message[k] = f"{type(err).__name__}: {err}"
+        out = pd.DataFrame(values, index=inputs.index, columns=cols)
+        out["status"] = status
+        out["message"] = message
+        return out
+
+
+def engine_evaluator(
+    folder: str | None = None, parameter_file: str | None = None, n_intervals: int = 240
+) -> EngineEvaluator:
+    """Study factory: the engine of ``folder`` (default W8L50DF) with ``parameter_file``."""
+    engine = Engine(
+        Path(folder) if folder else W8L50DF,
+        parameter_file=parameter_file,
+        n_intervals=int(n_intervals),
+    )
+    return EngineEvaluator(engine)
