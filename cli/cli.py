@@ -135,6 +135,14 @@ def cmd_steady(args) -> int:
 
 
 def cmd_simulate(args) -> int:
+    from seatwin.models.registry import ENGINES
+
+    if args.model in ENGINES:
+        from .engine_commands import cmd_simulate_engine
+
+        return cmd_simulate_engine(args)
+    if args.load_step:
+        raise SystemExit(f"--load-step applies to the engines ({', '.join(ENGINES)})")
     model = _build(args.model)
     t = np.linspace(0.0, args.duration, args.points)
     df = model.simulate(t, params=_parse_sets(args.set), variables=args.outputs)
@@ -180,67 +188,9 @@ def cmd_conformance(args) -> int:
     return 0 if all(r["pass"] for r in rows) else 1
 
 
-def engine_report(out: Path, loads=(100.0, 75.0, 50.0)) -> list[dict]:
-    """Solve the reference engine at ``loads``, compare with the shop-trial targets, write
-    ``engine_points.json``, ``engine_comparison.csv`` and ``cylinder_pressure.png`` to ``out``."""
-    import pandas as pd
-    from seatwin.assembly.errors import SolverError
-    from seatwin.models.engine_model import W8L50DF, Engine
-
-    engine = Engine()
-    points, records = [], []
-    for load in sorted(loads, reverse=True):
-        try:
-            pt = engine.steady(load)
-        except SolverError as err:
-            records.append({"load_pct": load, "error": str(err)})
-            print(f"W8L50DF at {load:g} % load did not converge: {str(err)[:300]}")
-            continue
-        points.append(pt)
-        records.append(pt.as_dict())
-    (out / "engine_points.json").write_text(json.dumps(records, indent=2))
-    ref = pd.read_csv(W8L50DF / "shop_trial.csv")
-    rows = []
-    for p in points:
-        for _, r in ref[ref.load_pct == p.load_pct].iterrows():
-            if r.parameter in p.outputs:
-                pred = p.outputs[r.parameter]
-                rows.append(
-                    {
-                        "parameter": r.parameter,
-                        "load_pct": p.load_pct,
-                        "reference": r.value,
-                        "predicted": pred,
-                        "error_pct": (pred - r.value) / r.value * 100.0,
-                        "status": r.status,
-                    }
-                )
-    table = pd.DataFrame(rows)
-    table.to_csv(out / "engine_comparison.csv", index=False)
-    print("W8L50DF (uncalibrated; reference values marked estimated are not measurements):")
-    print(table.to_string(index=False, float_format=lambda v: f"{v:.4g}"))
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(7, 4))
-    for p in points:
-        df = p.solution.values(["unit1.cyl.p", "unit1.cyl.theta"])
-        theta = (np.degrees(df["unit1.cyl.theta"].to_numpy()) + 360.0) % 720.0 - 360.0
-        order = np.argsort(theta)
-        ax.plot(theta[order], df["unit1.cyl.p"].to_numpy()[order] / 1e5, label=f"{p.load_pct:g} %")
-    ax.set_xlabel("crank angle from cylinder 1 firing TDC [deg]")
-    ax.set_ylabel("cylinder 1 pressure [bar]")
-    ax.legend()
-    fig.tight_layout()
-    fig.savefig(out / "cylinder_pressure.png", dpi=120)
-    plt.close(fig)
-    return records
-
-
 def cmd_demo(args) -> int:
-    """Main job: the core's conformance, then the reference engine's operating points."""
+    """Main job: the core's conformance, then the reference engine: calibrated parameters,
+    Table 10 validation, trust assessment and the HTML report."""
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     rows = run_conformance()
@@ -251,7 +201,9 @@ def cmd_demo(args) -> int:
             f"  {r['case']:52s} {r['column']:16s} {r['relative']:.2e}  "
             f"{'pass' if r['pass'] else 'FAIL'}"
         )
-    engine_report(out)
+    from .engine_commands import demo_engine
+
+    demo_engine(out, trust=not args.no_trust, workers=args.workers)
     from seatwin.models.examples import build_first
 
     model = build_first().build()
@@ -269,6 +221,8 @@ def main(argv: list[str] | None = None) -> int:
 
     p = sub.add_parser("demo", help="the main job: run the built-in example and write a report")
     p.add_argument("--out", default="out/demo", help="output folder")
+    p.add_argument("--no-trust", action="store_true", help="leave out the trust assessment")
+    p.add_argument("--workers", type=int, default=2, help="Dask workers of the trust assessment")
     p.set_defaults(func=cmd_demo)
 
     p = sub.add_parser("conformance", help="compare MSL examples with the reference results")
@@ -306,6 +260,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--set", nargs="*", metavar="NAME=VALUE")
     p.add_argument("--outputs", nargs="*")
     p.add_argument("--out")
+    p.add_argument(
+        "--load-step",
+        nargs="*",
+        metavar="FROM:TO@T",
+        help="engines: load steps, e.g. 50:75@2 (from 50 to 75 %% at t = 2 s)",
+    )
+    p.add_argument("--ambient-temperature", type=float, help="engines: ambient temperature [K]")
+    p.add_argument("--params", help="engines: parameter file")
     p.set_defaults(func=cmd_simulate)
 
     try:
@@ -314,6 +276,12 @@ def main(argv: list[str] | None = None) -> int:
         register = None
     if register is not None:
         register(sub)
+    from seatwin.trust.cli import add_trust_parser
+
+    from .engine_commands import add_engine_parsers
+
+    add_trust_parser(sub)
+    add_engine_parsers(sub)
 
     args = parser.parse_args(argv)
     if args.command is None:

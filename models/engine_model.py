@@ -22,7 +22,9 @@ about 1 % per 10 bar, so two or three solves reach 0.1 bar).
 from __future__ import annotations
 
 import difflib
+import fnmatch
 import math
+import re
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -50,6 +52,65 @@ OUTPUTS = {
     "fuel_per_cycle": ("g", "fuel per cylinder and cycle"),
     "speed_rpm": ("rev/min", "mean crank speed"),
 }
+
+
+#: true signals a transient records: name -> unit
+TRANSIENT_SIGNALS = {
+    "crank.w": "rad/s",
+    "shaft.w": "rad/s",
+    "exh.T": "K",
+    "turb.T_out": "K",
+    "rec.p": "Pa",
+    "rec.T": "K",
+    "inj.fuel_flow.y": "kg/s",
+    "unit1.cyl.p": "Pa",
+}
+#: transient sensors: signal -> (lag tau [s], noise sigma [signal unit], noise hold [s]);
+#: estimates for engine instrumentation (thermocouples lag seconds, pressure transmitters
+#: tens of milliseconds, the pick-ups of the speeds none to speak of)
+SENSORS = {
+    "TC_RPM": (0.05, 20.0, 0.1),
+    "speed_rpm": (0.02, 0.5, 0.1),
+    "exh.T": (3.0, 2.0, 0.1),
+    "turb.T_out": (3.0, 2.0, 0.1),
+    "rec.p": (0.05, 500.0, 0.1),
+    "rec.T": (2.0, 0.5, 0.1),
+}
+#: safety monitor on the true signals: overspeed trip at 115 % of rated (generator sets),
+#: turbocharger overspeed, exhaust temperature before the turbine (estimated limits)
+SAFETY_LIMITS = {
+    "crank.w": (None, 1.15 * 514.0 * math.pi / 30.0),
+    "shaft.w": (None, 24000.0 * math.pi / 30.0),
+    "exh.T": (None, 900.0),
+}
+
+
+def sensor_response(t, u, tau, sigma, hold, seed, name):
+    """Measured signal of a first-order lag sensor with held Gaussian noise.
+
+    ``tau dx/dt = u - x``, x(0) = u(0), integrated exactly for u linear between samples:
+    with a = exp(-dt / tau) and slope s = (u_k+1 - u_k) / dt,
+    ``x_k+1 = u_k+1 - s tau + a (x_k - u_k + s tau)``;
+    ``y = x + sigma w[floor(t / hold)]`` with ``w = noise_table(seed, name)`` as in
+    :class:`~seatwin.components.sensors.Sensor`. Units: those of ``u``; t, tau, hold [s].
+    """
+    from seatwin.components.sensors import noise_table
+
+    t = np.asarray(t, float)
+    u = np.asarray(u, float)
+    x = np.empty_like(u)
+    x[0] = u[0]
+    for k in range(len(t) - 1):
+        dt = t[k + 1] - t[k]
+        a = math.exp(-dt / tau)
+        slope = (u[k + 1] - u[k]) / dt
+        # exact solution of tau x' = u - x with u = u_k + slope (t - t_k)
+        x[k + 1] = u[k + 1] - slope * tau + a * (x[k] - u[k] + slope * tau)
+    if sigma > 0:
+        idx = np.floor((t - t[0]) / hold).astype(int)
+        w = noise_table(seed, name, int(idx.max()) + 1)
+        x = x + sigma * w[idx]
+    return x
 
 
 #: cycle-mean variables the outputs (and their sensitivities) are made from
@@ -132,11 +193,27 @@ class Engine:
     def parameter_names(self) -> list[str]:
         return list(self.model.param_names)
 
+    def expand(self, name: str) -> list[str]:
+        """Parameter names a name stands for: itself, or every match of a ``*`` pattern
+        (``unit*.cyl.soc``: the start of combustion of every cylinder)."""
+        if "*" not in name:
+            return [name]
+        return [n for n in self.model.param_names if fnmatch.fnmatchcase(n, name)]
+
+    @property
+    def shared_parameter_names(self) -> list[str]:
+        """``unit*.NAME`` for every parameter all cylinders have (one value for the engine)."""
+        n = self.spec.cylinders
+        unit_params = [k for k in self.model.param_names if k.startswith("unit")]
+        names = dict.fromkeys(re.sub(r"^unit\d+\.", "unit*.", k) for k in unit_params)
+        return [k for k in names if len(self.expand(k)) == n]
+
     def check_names(self, names) -> None:
-        """Raise KeyError for unknown parameter names, listing close matches."""
+        """Raise KeyError for unknown parameter names (or patterns matching none), listing close
+        matches."""
         known = self.model._pindex
         for n in names:
-            if n not in known:
+            if n not in known and not ("*" in n and self.expand(n)):
                 close = difflib.get_close_matches(n, list(known), n=5, cutoff=0.6)
                 raise KeyError(
                     f"engine {self.spec.name!r} has no parameter {n!r}"
@@ -157,7 +234,10 @@ class Engine:
         values = {"crank.load_torque": self.load_torque(load_pct)}
         if ambient_temperature is not None:
             values["amb.T"] = float(ambient_temperature)
-        values.update(overrides or {})
+        self.check_names(list(overrides or {}))
+        for k, v in (overrides or {}).items():
+            for name in self.expand(k):
+                values[name] = v
         self.check_names(values)
         return values
 
@@ -395,6 +475,95 @@ class Engine:
             points[i] = self.steady(loads[i], ambient_temperature, overrides)
         return points
 
+    # ------------------------------------------------------------------ transient
+    def start_point(self, point: EnginePoint):
+        """The state at the start of a solved cycle as an OperatingPoint (a transient's start):
+        the periodic solution's last stage values (t = T) with the crank angles brought back
+        by one cycle."""
+        from seatwin.assembly.solvers import OperatingPoint
+
+        sol = point.solution
+        x = sol.X[-1].copy()
+        for name, v in self.shift.items():
+            x[self.model.x_names.index(name)] -= v
+        return OperatingPoint(self.model, 0.0, x, sol.Z[-1].copy(), sol.u, sol.p.copy(), "steady")
+
+    def transient(
+        self,
+        load_steps: list[tuple[float, float]],
+        duration: float,
+        start_load: float | None = None,
+        ambient_temperature: float | None = None,
+        overrides: dict | None = None,
+        output_step: float = 0.01,
+        sensors: dict | None = None,
+        limits: dict | None = None,
+        seed: int = 0,
+        rtol: float = 1e-7,
+    ):
+        """Load steps from the periodic steady state at ``start_load`` [%], with the governor and
+        the waste-gate controller acting.
+
+        ``load_steps``: [(time [s], load [%]), ...] in time order; ``duration`` [s]; output
+        every ``output_step`` [s]. Returns a DataFrame (``time`` and every true signal of
+        :data:`TRANSIENT_SIGNALS`, then the sensor signals ``<name>_meas``): each sensor is the
+        first-order lag ``tau dx/dt = u - x`` (exact for piecewise-linear u between output
+        samples) plus held Gaussian noise ``sigma w[k]`` with the noise sequence of
+        :class:`~seatwin.components.sensors.Sensor` (``noise_table(seed, name)``), starting in
+        equilibrium. ``sensors``: {signal: (tau [s], sigma [unit], hold [s])}, default
+        :data:`SENSORS`. ``limits``: the safety monitor's {signal: (low, high)} on the true
+        signals, default :data:`SAFETY_LIMITS`; a trip stops the run and raises
+        :class:`~seatwin.assembly.errors.SolverError` with the rows so far in ``partial``.
+        ``rtol``: IDAS relative tolerance (1e-7: at 1e-5 the corrector fails right after a
+        load step of 5 % and more).
+        """
+        import pandas as pd
+        from seatwin.components.sensors import SafetyMonitor
+
+        steps = sorted((float(t), float(v)) for t, v in load_steps)
+        if start_load is None:
+            raise ValueError("transient: give start_load, the load [%] before the first step")
+        point = self.steady(start_load, ambient_temperature, overrides)
+        op = self.start_point(point)
+        names = list(TRANSIENT_SIGNALS)
+        monitor = SafetyMonitor(SAFETY_LIMITS if limits is None else limits)
+        bounds = [0.0] + [t for t, _ in steps if 0.0 < t < duration] + [float(duration)]
+        loads = [start_load] + [v for t, v in steps if 0.0 < t < duration]
+        frames = []
+        for (t0, t1), load in zip(zip(bounds[:-1], bounds[1:], strict=True), loads, strict=True):
+            n = max(int(round((t1 - t0) / output_step)), 1)
+            grid = np.linspace(t0, t1, n + 1)
+            params = self.operating_parameters(load, ambient_temperature, overrides)
+            params["crank.p_max"] = float(point.solution.p[self.model._pindex["crank.p_max"]])
+            try:
+                df, op = self.model.simulate(
+                    grid,
+                    params=params,
+                    variables=names,
+                    initial=op,
+                    rtol=rtol,
+                    atol=1e-6,
+                    monitor=monitor,
+                    return_point=True,
+                )
+            except SolverError as err:
+                done = pd.concat([*frames, err.partial]) if err.partial is not None else None
+                raise SolverError(
+                    f"engine {self.spec.name!r} transient stopped at load {load:g} %: {err}",
+                    partial=done,
+                ) from err
+            df = df.reset_index() if "time" not in df.columns else df
+            df["load_pct"] = load
+            frames.append(df if not frames else df.iloc[1:])
+        out = pd.concat(frames, ignore_index=True)
+        out["TC_RPM"] = out["shaft.w"] * 30.0 / math.pi
+        out["speed_rpm"] = out["crank.w"] * 30.0 / math.pi
+        for name, (tau, sigma, hold) in (SENSORS if sensors is None else sensors).items():
+            out[f"{name}_meas"] = sensor_response(
+                out["time"].to_numpy(), out[name].to_numpy(), tau, sigma, hold, seed, name
+            )
+        return out
+
     # ------------------------------------------------------------------ outputs
     def _pmax_cyl(self, sol) -> np.ndarray:
         n = self.spec.cylinders
@@ -439,6 +608,13 @@ class Engine:
         import casadi as ca
 
         self.check_names(wrt)
+        patterns = {w: self.expand(w) for w in wrt if "*" in w}
+        if patterns:  # d/d(pattern) = sum of the derivatives by every matching parameter
+            names = list(dict.fromkeys(n for w in wrt for n in self.expand(w)))
+            d = self.sensitivity(point, names)
+            return {
+                o: {w: sum(row[n] for n in self.expand(w)) for w in wrt} for o, row in d.items()
+            }
         sol, m = point.solution, self.model
         solver = sol._solver
         n = self.spec.cylinders

@@ -5,7 +5,8 @@
 
 - design columns: ``load_pct`` [% of rated power] (required) and any engine parameter by its
   dotted name in SI units (``amb.T`` [K], ``unit1.ev.leak_lift`` [m], ``turb.flow_scale`` [-],
-  ...); columns that are neither are an error naming them;
+  ...) or ``unit*.NAME`` for all cylinders at once (``unit*.cyl.soc`` [rad]); columns that are
+  neither are an error naming them;
 - outputs: :data:`~seatwin.models.engine_model.OUTPUTS` except the per-cylinder list
   (``TC_RPM`` [rev/min], ``Exh_T`` [K], ``Exh_T_after_turbine`` [K], ``Pmax`` [bar], ``CA_P``
   [bar], ``CA_T`` [K], ``FOC`` [g/kWh], ``air_mass_flow`` [kg/s], ``brake_power`` [kW],
@@ -42,7 +43,8 @@ class EngineEvaluator:
 
     def __init__(self, engine: Engine):
         self.engine = engine
-        self.input_names = ["load_pct", *engine.parameter_names]
+        # parameters by name, and unit*.NAME for a value shared by all cylinders
+        self.input_names = ["load_pct", *engine.parameter_names, *engine.shared_parameter_names]
         n = engine.spec.cylinders
         self.output_names = [k for k in OUTPUTS if k != "Pmax_cyl"] + [
             f"Pmax_cyl{k}" for k in range(1, n + 1)

@@ -137,3 +137,102 @@ def test_chord_warm_start_agrees_with_full_newton(engine, point75):
     assert not fast.solution.lu_exact  # the chord path was taken
     for k in ("TC_RPM", "Exh_T", "Exh_T_after_turbine", "Pmax", "CA_P", "CA_T", "FOC"):
         assert fast.outputs[k] == pytest.approx(full.outputs[k], rel=1e-4), k
+
+
+# ---------------------------------------------------------------- trade-offs (Tables 12-13)
+SIX = ("TC_RPM", "Exh_T", "Pmax", "CA_P", "CA_T", "FOC")
+# seed paper Table 12 (warmer ambient) and Table 13 (either valve leaking): +1 up, -1 down
+TABLE12_WARMER = {"TC_RPM": 1, "Exh_T": 1, "Pmax": -1, "CA_P": -1, "CA_T": 1, "FOC": 1}
+TABLE13_LEAK = {"TC_RPM": 1, "Exh_T": 1, "Pmax": -1, "CA_P": 1, "CA_T": 1, "FOC": 1}
+
+
+def test_ambient_temperature_tradeoffs_of_table_12(engine, point75):
+    # 75 % load, 288 K and 318 K (the paper's 15-45 degC range around ISO 298 K): the sign of
+    # every output's change must match Table 12
+    hot = engine.steady(75.0, 318.0, guess=point75)
+    cold = engine.steady(75.0, 288.0, guess=point75)
+    for k in SIX:
+        assert np.sign(hot.outputs[k] - cold.outputs[k]) == TABLE12_WARMER[k], k
+
+
+@pytest.mark.parametrize("valve", ["ev", "iv"])
+def test_valve_leakage_tradeoffs_of_table_13(engine, point75, valve):
+    # 0.3 mm residual lift on cylinder 1 ("slight leakage", Table 9): the leaking cylinder's
+    # peak pressure falls, the others' boost and the fuel consumption rise (Table 13). The
+    # point breaks the cylinder symmetry, so all eight cylinders are solved.
+    leak = engine.steady(75.0, overrides={f"unit1.{valve}.leak_lift": 0.3e-3}, guess=point75)
+    base = dict(point75.outputs, Pmax=point75.outputs["Pmax_cyl"][0])
+    out = dict(leak.outputs, Pmax=leak.outputs["Pmax_cyl"][0])
+    for k in SIX:
+        assert np.sign(out[k] - base[k]) == TABLE13_LEAK[k], k
+    # cylinder 1 is the one that lost pressure: below every healthy cylinder of that point
+    assert leak.outputs["Pmax_cyl"][0] < min(leak.outputs["Pmax_cyl"][1:])
+
+
+def test_wildcard_parameters_set_and_differentiate_every_cylinder(engine, point75):
+    # unit*.cyl.soc stands for the eight cylinders' start of combustion; its derivative is the
+    # sum of the eight (chain rule on a shared value)
+    d = engine.sensitivity(point75, ["unit*.cyl.soc", "unit1.cyl.soc", "unit2.cyl.soc"])
+    names = [f"unit{k}.cyl.soc" for k in range(1, 9)]
+    each = engine.sensitivity(point75, names)
+    for out in ("TC_RPM", "Pmax"):
+        assert d[out]["unit*.cyl.soc"] == pytest.approx(sum(each[out].values()), rel=1e-12)
+    # earlier combustion (soc more negative) raises the peak pressure
+    assert d["Pmax"]["unit*.cyl.soc"] < 0
+    params = engine.operating_parameters(75.0, overrides={"unit*.cyl.soc": -0.2})
+    assert all(params[n] == -0.2 for n in names)
+
+
+def test_engine_evaluator_rows(engine, point75):
+    from seatwin.models.engine_study import EngineEvaluator
+
+    ev = EngineEvaluator(engine)
+    import pandas as pd
+
+    design = pd.DataFrame({"load_pct": [75.0, 75.0], "amb.T": [298.0, 303.0]}, index=[0, 1])
+    res = ev.evaluate_chunk(design, "sensitivity", ["TC_RPM", "Pmax_cyl1"], np.zeros(2))
+    assert list(res["status"]) == ["converged", "converged"]
+    # the first row is the module's 75 % point (warm start, chord): same TC speed to 1e-4
+    assert res.loc[0, "TC_RPM"] == pytest.approx(point75.outputs["TC_RPM"], rel=1e-4)
+    # Table 12: warmer air speeds the turbocharger up, both as a difference and a derivative
+    assert res.loc[1, "TC_RPM"] > res.loc[0, "TC_RPM"] and res.loc[0, "d(TC_RPM)/d(amb.T)"] > 0
+    bad = ev.evaluate_chunk(
+        pd.DataFrame({"load_pct": [75.0], "unit1.cyl.bore": [-1.0]}), "steady", ["TC_RPM"], [0]
+    )
+    assert bad.loc[0, "status"] == "failed" and bad.loc[0, "message"]
+
+
+def test_validation_table_has_roles_limits_and_status(point75):
+    from seatwin.models.engine_calibration import validation_table
+
+    table, verdict = validation_table([point75], calibration_loads=(100.0, 50.0))
+    # six Table 10 parameters at one load, all validation rows (75 % is not a calibration load)
+    assert sorted(table.parameter) == sorted(SIX) and set(table.role) == {"validation"}
+    # limits of Table 10's right column (from trust.toml): TC 2 %, CA_T 1.2 %
+    lim = table.set_index("parameter").limit_pct
+    assert lim["TC_RPM"] == pytest.approx(2.0) and lim["CA_T"] == pytest.approx(1.2)
+    # the 75 % TC speed is published (seed paper Table 4), the peak pressure estimated
+    st = table.set_index("parameter").status
+    assert st["TC_RPM"] == "published" and st["Pmax"] == "estimated"
+    assert verdict in ("pass", "partial", "fail")
+
+
+def test_sensor_response_is_an_exact_first_order_lag():
+    from seatwin.models.engine_model import sensor_response
+
+    # step at t = 0+ from 0 to 1 sampled at 1 ms: x(t) = 1 - exp(-t/tau) (RC charging); the
+    # discretisation is exact for inputs linear between samples, so a ramp held after the
+    # first sample is exact to rounding
+    t = np.linspace(0.0, 1.0, 1001)
+    u = np.minimum(t / 1e-3, 1.0)  # ramp over the first sample, then 1
+    x = sensor_response(t, u, 0.2, 0.0, 0.1, 0, "s")
+    tau = 0.2
+    # analytic response to that ramp: for t >= dt, 1 - (tau/dt)(1 - exp(-dt/tau)) exp(-(t-dt)/tau)
+    dt = 1e-3
+    exact = 1 - (tau / dt) * (1 - np.exp(-dt / tau)) * np.exp(-(t[1:] - dt) / tau)
+    assert np.max(np.abs(x[1:] - exact)) < 1e-12
+    # noise: held over 0.1 s and standard deviation sigma (5000 holds: sd within 5 %)
+    t = np.arange(0, 500.0, 0.05)
+    y = sensor_response(t, np.zeros_like(t), 0.2, 2.0, 0.1, 7, "noise")
+    assert np.all(y[::2] == y[1::2])  # two samples per hold
+    assert np.std(y[::2]) == pytest.approx(2.0, rel=0.05)

@@ -86,6 +86,11 @@ def _register_builtin() -> None:
     register_trust_model(
         "cooling_circuit", model_spec("cooling_circuit"), MODELS_DIR / "cooling_circuit_trust.toml"
     )
+    register_trust_model(
+        "w8l50df",
+        ModelSpec("seatwin.models.engine_study:engine_evaluator", {}),
+        MODELS_DIR / "w8l50df" / "trust.toml",
+    )
 
 
 _register_builtin()

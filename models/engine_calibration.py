@@ -1,0 +1,127 @@
+"""Calibration and validation of the W8L50DF reference engine (seed paper Sections 5.3, 5.4.1).
+
+The calibration machinery is generic (:mod:`seatwin.assembly.calibration`); this module holds
+the engine's cases:
+
+- :func:`table4_problem`: the paper's Table 4 case, turbine mass-flow and efficiency scale
+  factors at 75 % load against the TC speed and the turbine inlet and outlet temperatures
+  (16,690 rev/min, 749 K, 594 K: published);
+- :func:`wide_problem`: weighted least squares over a wider set (turbine and compressor map
+  multipliers, combustion timing and duration, compression ratio, charge-air cooler water
+  temperature, friction) against all six outputs and the air flow at the calibration loads;
+- :func:`validation_table`: the paper's Table 10 (Eq. 2 percentage errors per parameter and
+  load against the acceptable errors), each row marked as a calibration or validation point
+  and with its reference's status (published / estimated).
+
+The acceptable errors are read from the engine's study file (``w8l50df/trust.toml``,
+``[acceptance.limits]``: the paper's Table 10 right column), so validation and the trust
+assessment use one set of limits.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pandas as pd
+from seatwin.assembly.calibration import CalibrationProblem, TunedParameter, read_targets
+from seatwin.assembly.study import ModelSpec
+
+from .engine_model import W8L50DF
+
+#: the project's calibrated parameter file (written by ``seatwin calibrate``; the default of
+#: ``seatwin validate`` and ``seatwin demo``)
+CALIBRATED = W8L50DF / "parameters_calibrated.csv"
+#: loads [%] whose shop-trial values the least-squares calibration uses; the others validate
+CALIBRATION_LOADS = (100.0, 50.0)
+#: the outputs of the paper's Table 10
+TABLE10 = ("TC_RPM", "Exh_T", "Pmax", "CA_P", "CA_T", "FOC")
+
+
+def engine_spec(parameter_file: str | Path | None = None) -> ModelSpec:
+    """Batch-runner model of the engine with ``parameter_file`` (default: the model's own)."""
+    kwargs = {"parameter_file": str(Path(parameter_file).resolve())} if parameter_file else {}
+    return ModelSpec("seatwin.models.engine_study:engine_evaluator", kwargs)
+
+
+def table4_problem(parameter_file=None) -> CalibrationProblem:
+    """Seed paper Table 4: ``turb.flow_scale`` [-] and ``turb.eff_scale`` [-] at 75 % load."""
+    params = [
+        TunedParameter("turb.flow_scale", 0.33, 0.49, unit="1"),
+        TunedParameter("turb.eff_scale", 0.85, 1.10, unit="1"),
+    ]
+    targets = read_targets(
+        W8L50DF / "shop_trial.csv",
+        outputs=("TC_RPM", "Exh_T", "Exh_T_after_turbine"),
+        where={"load_pct": [75]},
+    )
+    return CalibrationProblem(engine_spec(parameter_file), params, targets)
+
+
+#: the wider least-squares set: name, lower, upper, unit (bounds: physically plausible ranges)
+WIDE_PARAMETERS = (
+    ("turb.flow_scale", 0.33, 0.49, "1"),
+    ("turb.eff_scale", 0.85, 1.10, "1"),
+    ("comp.eff_scale", 0.90, 1.05, "1"),
+    ("unit*.cyl.soc", -0.35, 0.05, "rad"),  # start of combustion, -20..+3 deg CA
+    ("unit*.cyl.duration", 0.6, 1.4, "rad"),  # Wiebe duration 34..80 deg CA
+    ("unit*.cyl.compression_ratio", 11.0, 15.0, "1"),
+    ("cac.T_coolant_in", 290.0, 325.0, "K"),  # LT water into the charge-air cooler
+    ("crank.fmep_A", 1.5e4, 7e4, "Pa"),  # Chen-Flynn constant friction term
+)
+
+
+def wide_problem(loads=CALIBRATION_LOADS, parameter_file=None, outputs=None) -> CalibrationProblem:
+    """Weighted least squares over :data:`WIDE_PARAMETERS` against the shop-trial values of
+    ``outputs`` (default: Table 10's six and the air flow) at ``loads`` [%]."""
+    params = [TunedParameter(n, lo, hi, unit=u) for n, lo, hi, u in WIDE_PARAMETERS]
+    outputs = tuple(outputs or (*TABLE10, "air_mass_flow"))
+    targets = read_targets(
+        W8L50DF / "shop_trial.csv",
+        outputs=outputs,
+        where={"load_pct": [float(v) for v in loads]},
+    )
+    return CalibrationProblem(engine_spec(parameter_file), params, targets)
+
+
+def acceptance_limits() -> dict:
+    """Table 10's acceptable errors, from the engine's study file: {output: AcceptanceLimit}."""
+    from seatwin.trust.spec import load_spec
+
+    return dict(load_spec(W8L50DF / "trust.toml").acceptance.limits)
+
+
+def validation_table(points, calibration_loads=CALIBRATION_LOADS) -> tuple[pd.DataFrame, str]:
+    """Table 10 rows of solved ``points`` (EnginePoints) and the verdict.
+
+    Rows: ``parameter, load_pct, reference, predicted, error_pct`` (Eq. 2: (OP - RD)/RD 100),
+    ``limit_pct, pass, status`` (of the reference: published / estimated) and ``role``
+    (``calibration`` when the load's values were calibration targets, else ``validation``).
+    Verdict: ``pass`` (every row), ``partial`` (some) or ``fail`` (none).
+    """
+    ref = pd.read_csv(W8L50DF / "shop_trial.csv", comment="#")
+    limits = acceptance_limits()
+    cal = {float(v) for v in calibration_loads}
+    rows = []
+    for pt in points:
+        for _, r in ref[(ref.load_pct == pt.load_pct) & ref.parameter.isin(TABLE10)].iterrows():
+            pred = float(pt.outputs[r.parameter])
+            err = (pred - r.value) / r.value * 100.0
+            limit = limits[r.parameter]
+            lim_pct = 100.0 * limit.effective_abs(r.value) / abs(r.value)
+            rows.append(
+                {
+                    "parameter": r.parameter,
+                    "load_pct": float(pt.load_pct),
+                    "reference": float(r.value),
+                    "predicted": pred,
+                    "error_pct": err,
+                    "limit_pct": lim_pct,
+                    "pass": bool(abs(err) <= lim_pct * (1 + 1e-12)),
+                    "status": r.status,
+                    "role": "calibration" if float(pt.load_pct) in cal else "validation",
+                }
+            )
+    table = pd.DataFrame(rows)
+    n_pass = int(table["pass"].sum()) if len(table) else 0
+    verdict = "pass" if n_pass == len(table) and n_pass else ("partial" if n_pass else "fail")
+    return table, verdict
