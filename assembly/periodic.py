@@ -495,7 +495,7 @@ class PeriodicSolver:
 
     def factorise(self, sol: PeriodicSolution) -> None:
         """Give ``sol`` the factorised Jacobian at its own solution (after a chord solve)."""
-        if not sol.lu_exact:
+        if not sol.lu_exact or sol._lu is None:
             self.pin_values = sol.pin_values
             _, J = self.RJ(sol.W, sol.p, sol.u)
             sol._lu = spla.splu(J.tocsc())
@@ -525,18 +525,25 @@ class PeriodicSolver:
         m = self.model
         self.factorise(sol)
         pidx = [m._pindex[n] for n in wrt]
-        if "Rp" not in self._sens_cache:
+        k = len(pidx)
+        key = ("Rp_dirs", k)
+        if key not in self._sens_cache:
+            # forward mode, one direction per parameter: dR/dp E (E selects the columns), far
+            # cheaper than the Jacobian with respect to every parameter of the model
             ins, r_loc = self._interval_sx
-            Jp = ca.jacobian(r_loc, ins[4])
-            self._sens_cache["Rp"] = ca.Function("radau_interval_dp", ins, [Jp]).map(
+            V = ca.SX.sym("V", ins[4].numel(), k)
+            jt = ca.jtimes(r_loc, ins[4], V)
+            self._sens_cache[key] = ca.Function("radau_interval_dp", [*ins, V], [jt]).map(
                 self.N, "thread", 2
             )
-        self.pin_values = sol.pin_values
-        Jp = np.asarray(self._sens_cache["Rp"](*self._interval_inputs(sol.W, sol.p, sol.u)))
-        # mapped output is (n_keep, N * n_p): block k holds interval k
         n_p = len(sol.p)
-        Jp = Jp.reshape(self.n_keep, self.N, n_p)[:, :, pidx]
-        Rp = Jp.transpose(1, 0, 2).reshape(self.N * self.n_keep, len(pidx))
+        E = np.zeros((n_p, k))
+        E[pidx, np.arange(k)] = 1.0
+        self.pin_values = sol.pin_values
+        ins = self._interval_inputs(sol.W, sol.p, sol.u)
+        Jp = np.asarray(self._sens_cache[key](*ins, np.tile(E, (1, self.N))))
+        # mapped output is (n_keep, N * k): block i holds interval i
+        Rp = Jp.reshape(self.n_keep, self.N, k).transpose(1, 0, 2).reshape(self.N * self.n_keep, k)
         return -sol._lu.solve(Rp)
 
 

@@ -1,72 +1,113 @@
-"""Reference-engine speed: cold and warm periodic steady states, and what one Newton step costs.
+"""Reference-engine speed: what issue 4 asks to be measured.
 
-Run: ``python benchmarks/bench_engine.py``. Prints seconds per operating point for a cold start
-(transient guess + Newton), warm starts along a load sweep (tangent predictor from the previous
-point), a parameter change of 1 % (the DOE / Monte Carlo case), and the cost of one residual +
-Jacobian evaluation and one sparse LU. The transient figure is simulated seconds per wall second.
+Run: ``python benchmarks/bench_engine.py [--quick]``. Prints
+
+- build time; one operating point cold (transient guess + Newton) and warm-started (chord
+  steps with the nearby factorisation); the cost of one residual, one residual + Jacobian and
+  one sparse LU;
+- the four-load sweep (100, 75, 50, 25 %) warm-started down the loads;
+- a 100-point sweep over load x ambient x exhaust-valve leakage (4 x 5 x 5; ``--quick``: 2 x 2 x
+  2), ordered for continuation, with the number of points solved by chord steps;
+- the transient's speed against real time (a 50 -> 55 % load step);
+- exact (AD + implicit function theorem) against central finite-difference sensitivities, and
+  their cost ratio.
+
+Target of the issue: a warm point in 50 ms or less; the transient faster than real time. The
+figures go into the issue notes.
 """
 
 from __future__ import annotations
 
+import argparse
+import itertools
 import time
 
 import numpy as np
-import scipy.sparse.linalg as spla
 from seatwin.models.engine_model import Engine
 
 
-def main():
+def timed(f, *a, **k):
     t0 = time.perf_counter()
-    e = Engine()
-    print(f"build (assemble + compile): {time.perf_counter() - t0:.2f} s")
-    t0 = time.perf_counter()
-    pt = e.steady(75.0, guess="transient")
+    out = f(*a, **k)
+    return out, time.perf_counter() - t0
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--quick", action="store_true", help="small sweep (8 points)")
+    args = ap.parse_args(argv)
+    e, t = timed(Engine)
+    print(f"build (assemble + compile): {t:.2f} s")
+    pt, t = timed(e.steady, 75.0, guess="transient", chord=False)
     print(
-        f"cold point 75 %: {time.perf_counter() - t0:.1f} s "
-        f"({pt.iterations} Newton iterations, {pt.pmax_iterations} friction fixed-point passes)"
+        f"cold point 75 %: {t:.1f} s ({pt.iterations} Newton iterations, "
+        f"{pt.pmax_iterations} friction passes)"
     )
     sol = pt.solution
     solver = sol._solver
+    solver.factorise(sol)
     n = 5
-    t0 = time.perf_counter()
-    for _ in range(n):
-        r, J = solver.RJ(sol.W, sol.p, sol.u)
-    t_rj = (time.perf_counter() - t0) / n
-    t0 = time.perf_counter()
-    for _ in range(n):
-        spla.splu(J.tocsc())
-    t_lu = (time.perf_counter() - t0) / n
+    _, t_r = timed(lambda: [solver.R(sol.W, sol.p, sol.u) for _ in range(n)])
+    (_, J), t_rj = timed(solver.RJ, sol.W, sol.p, sol.u)
+    import scipy.sparse.linalg as spla
+
+    lu, t_lu = timed(spla.splu, J.tocsc())
     print(
-        f"one Newton step: residual+Jacobian {t_rj * 1e3:.0f} ms, sparse LU {t_lu * 1e3:.0f} ms "
-        f"({J.shape[0]} unknowns, {J.nnz} nonzeros)"
+        f"residual {t_r / n * 1e3:.0f} ms; residual+Jacobian {t_rj * 1e3:.0f} ms; sparse LU "
+        f"{t_lu * 1e3:.0f} ms ({J.shape[0]} unknowns, {J.nnz} nonzeros, fill "
+        f"{lu.L.nnz + lu.U.nnz})"
     )
-    name = "turb.flow_scale"
-    p0 = float(sol.p[e.model._pindex[name]])
-    over = {"crank.p_max": float(sol.p[e.model._pindex["crank.p_max"]])}
-    times = []
-    for k in range(1, 4):
-        t0 = time.perf_counter()
-        e.steady(75.0, overrides={**over, name: p0 * (1 + 0.01 * k)}, guess=pt)
-        times.append(time.perf_counter() - t0)
-    print(f"warm point, 1 % parameter steps: {np.mean(times):.2f} s per point")
-    times = []
-    prev = pt
-    for load in (72.5, 70.0, 67.5):
-        t0 = time.perf_counter()
-        prev = e.steady(load, guess=prev)
-        times.append(time.perf_counter() - t0)
-    print(f"warm point, 2.5 % load steps: {np.mean(times):.2f} s per point")
-    T = e.spec.period
+    warm = []
+    for dT in (1.0, 2.0, 3.0):
+        p, t = timed(e.steady, 75.0, 298.0 + dT, guess=pt)
+        warm.append(t)
+    print(f"warm point (ambient +1..3 K): {np.mean(warm) * 1e3:.0f} ms per point (target 50 ms)")
+
     t0 = time.perf_counter()
-    e.model.simulate(
-        np.linspace(0, 5 * T, 41),
-        params=e.operating_parameters(75.0),
-        variables=["shaft.w"],
-        rtol=1e-4,
-        atol=1e-6,
+    sweep = e.sweep([100.0, 75.0, 50.0, 25.0])
+    print(
+        f"four-load sweep: {time.perf_counter() - t0:.1f} s "
+        f"({', '.join(f'{p.load_pct:g} %: {p.seconds:.1f} s' for p in sweep)})"
     )
+
+    loads = (100.0, 50.0) if args.quick else (100.0, 75.0, 50.0, 25.0)
+    temps = (293.0, 313.0) if args.quick else (288.15, 295.65, 303.15, 310.65, 318.15)
+    leaks = (0.0, 0.3e-3) if args.quick else (0.0, 0.1e-3, 0.2e-3, 0.3e-3, 0.5e-3)
+    grid = list(itertools.product(leaks, loads, temps))  # leak outermost: one symmetry switch
+    t0 = time.perf_counter()
+    chord = failed = 0
+    for leak, load, temp in grid:
+        try:
+            p = e.steady(load, temp, {"unit1.ev.leak_lift": leak} if leak else None)
+            chord += not p.solution.lu_exact
+        except Exception:  # noqa: BLE001 - counted and reported
+            failed += 1
     wall = time.perf_counter() - t0
-    print(f"transient: {5 * T / wall:.2f} simulated s per wall s (5 cycles, rtol 1e-4)")
+    print(
+        f"{len(grid)}-point sweep load x ambient x EV leak: {wall:.1f} s, "
+        f"{wall / len(grid):.2f} s per point ({chord} by chord steps, {failed} failed)"
+    )
+
+    df, wall = timed(e.transient, [(0.2, 55.0)], 0.6, start_load=50.0)
+    sim = float(df["time"].iloc[-1])
+    print(
+        f"transient 50 -> 55 % at 0.2 s, 0.6 s simulated (incl. the 50 % steady start): "
+        f"{wall:.1f} s wall, {sim / wall:.3f} x real time"
+    )
+
+    name = "turb.flow_scale"
+    d, t_ad = timed(e.sensitivity, pt, [name])
+    p0 = float(pt.solution.p[e.model._pindex[name]])
+    h = 1e-4 * p0
+    over = {"crank.p_max": float(pt.solution.p[e.model._pindex["crank.p_max"]])}
+    t0 = time.perf_counter()
+    up = e.steady(75.0, overrides={**over, name: p0 + h}, guess=pt, chord=False)
+    dn = e.steady(75.0, overrides={**over, name: p0 - h}, guess=pt, chord=False)
+    t_fd = time.perf_counter() - t0
+    for out in ("TC_RPM", "CA_P", "Exh_T", "FOC"):
+        fd = (up.outputs[out] - dn.outputs[out]) / (2 * h)
+        print(f"  d{out}/d{name}: AD {d[out][name]:.6g}, central FD {fd:.6g}")
+    print(f"sensitivity cost: AD {t_ad:.2f} s, FD (2 converged solves) {t_fd:.2f} s")
 
 
 if __name__ == "__main__":

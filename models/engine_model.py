@@ -187,6 +187,7 @@ class Engine:
             if f"unit{k}.cyl.theta" in self.model.x_names
         }
         self._solved: list[EnginePoint] = []
+        self.keep_factorisations = 8  # solved points that keep their factorised Jacobian
 
     # ------------------------------------------------------------------ parameters
     @property
@@ -243,16 +244,31 @@ class Engine:
 
     # ------------------------------------------------------------------ steady state
     def _nearest(self, load_pct, ambient_temperature, overrides):
+        """The solved point closest to the new one: load [per 25 %], ambient [per 30 K], each
+        differing override by its relative change |a - b| / (|a| + |b|), and a penalty of 1 when
+        the cylinder symmetry differs (the other solver structure cannot be warm-started)."""
         if not self._solved:
             return None
-        key = sorted((overrides or {}).items())
+        from seatwin.assembly.periodic import _active_copies
+
+        m = self.model
+        params = self.operating_parameters(load_pct, ambient_temperature, overrides)
+        active = _active_copies(m, self.symmetry, m.parameter_vector(params))
+        new = {k: float(v) for k, v in (overrides or {}).items()}
 
         def dist(pt):
             d = (
                 abs(pt.load_pct - load_pct) / 25
                 + abs(pt.ambient_temperature - ambient_temperature) / 30
             )
-            return d + (0.0 if sorted(pt.overrides.items()) == key else 0.5)
+            old = {k: float(v) for k, v in pt.overrides.items()}
+            for k in set(old) | set(new):
+                a = old.get(k, float(m.default_p[m._pindex[k]]) if k in m._pindex else 0.0)
+                b = new.get(k, float(m.default_p[m._pindex[k]]) if k in m._pindex else 0.0)
+                if a != b:
+                    d += abs(a - b) / (abs(a) + abs(b))
+            key = pt.solution.key
+            return d + (0.0 if len(key) > 4 and key[4] == active else 1.0)
 
         return min(self._solved, key=dist)
 
@@ -465,6 +481,10 @@ class Engine:
         self._solved.append(pt)
         if len(self._solved) > 64:
             self._solved.pop(0)
+        # memory: a factorised cycle Jacobian is 50-200 MB; only the most recent points keep
+        # theirs (warm starts from older points use their solution without chord steps)
+        for old in self._solved[: -self.keep_factorisations]:
+            old.solution._lu = None
         return pt
 
     def sweep(self, loads, ambient_temperature=None, overrides=None) -> list[EnginePoint]:
