@@ -56,7 +56,7 @@ def cmd_calibrate(args) -> int:
         calibrate_nsga3,
         save_parameter_file,
     )
-    from seatwin.models.engine_calibration import table4_problem, wide_problem
+    from seatwin.models.engine_calibration import CALIBRATION_LOADS, table4_problem, wide_problem
     from seatwin.models.engine_model import W8L50DF
 
     _check_engine(args.model)
@@ -64,9 +64,14 @@ def cmd_calibrate(args) -> int:
     out = Path(args.out)
     if out.resolve() == base.resolve():
         raise SystemExit(f"--out {out} is the base parameter file; give a new file name")
-    work = Path(args.work or f"out/calibration/{args.model}-{args.method}")
-    if args.method == "nsga3":
+    case = args.case or ("table4" if args.method == "nsga3" else "wide")
+    work = Path(args.work or f"out/calibration/{args.model}-{args.method}-{case}")
+    if case == "table4":
         problem = table4_problem(args.params)
+    else:
+        loads = tuple(args.loads) if args.loads else CALIBRATION_LOADS
+        problem = wide_problem(loads, args.params)
+    if args.method == "nsga3":
         result = calibrate_nsga3(
             problem,
             pop_size=args.pop_size,
@@ -76,10 +81,6 @@ def cmd_calibrate(args) -> int:
             progress=True,
         )
     else:
-        loads = tuple(args.loads) if args.loads else None
-        problem = (
-            wide_problem(loads, args.params) if loads else wide_problem(parameter_file=args.params)
-        )
         result = calibrate_least_squares(problem, out=work, workers=args.workers, progress=True)
     save_parameter_file(result, base, out, f"seatwin calibrate --method {args.method}")
     result.to_json(Path(str(out) + ".json"))
@@ -203,7 +204,13 @@ def add_engine_parsers(sub) -> None:
     )
     p.add_argument("model")
     p.add_argument("--method", choices=("nsga3", "least-squares"), default="least-squares")
-    p.add_argument("--loads", nargs="*", type=float, help="calibration loads [%%] (least squares)")
+    p.add_argument(
+        "--case",
+        choices=("table4", "wide"),
+        help="table4: the paper's 2 turbine factors at 75 %%; wide: the wider set at --loads "
+        "(default: table4 for nsga3, wide for least squares)",
+    )
+    p.add_argument("--loads", nargs="*", type=float, help="calibration loads [%%] (wide case)")
     p.add_argument("--params", help="base parameter file (default: the model's own)")
     p.add_argument("--out", required=True, help="new parameter file to write")
     p.add_argument("--work", help="folder of the evaluations (resumable)")
@@ -241,6 +248,7 @@ def demo_engine(out: Path, trust: bool = True, workers: int = 2) -> Path:
                 out=str(out / "parameters_calibrated.csv"),
                 work=str(out / "calibration"),
                 workers=0,
+                case=None,
                 pop_size=0,
                 generations=0,
             )
