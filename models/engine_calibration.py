@@ -43,11 +43,28 @@ def engine_spec(parameter_file: str | Path | None = None) -> ModelSpec:
     return ModelSpec("seatwin.models.engine_study:engine_evaluator", kwargs)
 
 
+def current_values(parameter_file=None) -> dict:
+    """{name: value} of a parameter file (default: the model's own), names as in the file
+    (``unit*.cyl.soc`` stays a pattern): the start of a calibration."""
+    from .parameters import read_parameter_file
+
+    rows = read_parameter_file(parameter_file or W8L50DF / "parameters.csv")
+    return {r.name: r.value for r in rows}
+
+
+def _tuned(name, lower, upper, unit, start) -> TunedParameter:
+    value = start.get(name)
+    inside = value is not None and lower < value < upper
+    return TunedParameter(name, lower, upper, initial=value if inside else None, unit=unit)
+
+
 def table4_problem(parameter_file=None) -> CalibrationProblem:
-    """Seed paper Table 4: ``turb.flow_scale`` [-] and ``turb.eff_scale`` [-] at 75 % load."""
+    """Seed paper Table 4: ``turb.flow_scale`` [-] and ``turb.eff_scale`` [-] at 75 % load,
+    starting from the parameter file's values."""
+    start = current_values(parameter_file)
     params = [
-        TunedParameter("turb.flow_scale", 0.33, 0.49, unit="1"),
-        TunedParameter("turb.eff_scale", 0.85, 1.10, unit="1"),
+        _tuned("turb.flow_scale", 0.33, 0.49, "1", start),
+        _tuned("turb.eff_scale", 0.85, 1.10, "1", start),
     ]
     targets = read_targets(
         W8L50DF / "shop_trial.csv",
@@ -72,8 +89,10 @@ WIDE_PARAMETERS = (
 
 def wide_problem(loads=CALIBRATION_LOADS, parameter_file=None, outputs=None) -> CalibrationProblem:
     """Weighted least squares over :data:`WIDE_PARAMETERS` against the shop-trial values of
-    ``outputs`` (default: Table 10's six and the air flow) at ``loads`` [%]."""
-    params = [TunedParameter(n, lo, hi, unit=u) for n, lo, hi, u in WIDE_PARAMETERS]
+    ``outputs`` (default: Table 10's six and the air flow) at ``loads`` [%], starting from the
+    parameter file's values."""
+    start = current_values(parameter_file)
+    params = [_tuned(n, lo, hi, u, start) for n, lo, hi, u in WIDE_PARAMETERS]
     outputs = tuple(outputs or (*TABLE10, "air_mass_flow"))
     targets = read_targets(
         W8L50DF / "shop_trial.csv",

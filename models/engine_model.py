@@ -107,14 +107,24 @@ def sensor_response(t, u, tau, sigma, hold, seed, name):
         # exact solution of tau x' = u - x with u = u_k + slope (t - t_k)
         x[k + 1] = u[k + 1] - slope * tau + a * (x[k] - u[k] + slope * tau)
     if sigma > 0:
-        idx = np.floor((t - t[0]) / hold).astype(int)
+        # sample k holds on [k hold, (k + 1) hold); 1e-9 of a hold absorbs rounding of t
+        idx = np.floor((t - t[0]) / hold + 1e-9).astype(int)
         w = noise_table(seed, name, int(idx.max()) + 1)
         x = x + sigma * w[idx]
     return x
 
 
 #: cycle-mean variables the outputs (and their sensitivities) are made from
-CYCLE_MEANS = ("shaft.w", "exh.T", "turb.T_out", "rec.p", "rec.T", "inj.fuel_flow.y", "crank.w")
+CYCLE_MEANS = (
+    "shaft.w",
+    "exh.T",
+    "turb.T_out",
+    "rec.p",
+    "rec.T",
+    "inj.fuel_flow.y",
+    "crank.w",
+    "comp.port_a.m_flow",
+)
 
 
 @dataclass
@@ -282,7 +292,7 @@ class Engine:
         m = self.model
         T = self.spec.period
         last = None
-        for rtol, per_cycle in ((1e-6, 8), (1e-4, 4), (1e-5, 6), (3e-4, 4)):
+        for rtol, per_cycle in ((1e-6, 8), (1e-4, 4), (1e-5, 6), (3e-4, 4), (1e-7, 8)):
             try:
                 _, op = m.simulate(
                     np.linspace(0.0, cycles * T, cycles * per_cycle + 1),
@@ -381,7 +391,22 @@ class Engine:
                 return self._continuation(params, start, chord=chord)
             except (ConvergenceError, SolverError) as err:
                 errors.append(f"parameter continuation: {err}")
-        op = self._transient_guess(params)
+        try:
+            op = self._transient_guess(params)
+        except ConvergenceError as err:
+            # the cold transient fails for these parameters: start from the parameter file's
+            # own values at 75 % load (the published point, whose cold start is tested), then
+            # continue in load and parameters
+            errors.append(str(err))
+            base = {"crank.load_torque": self.load_torque(75.0)}
+            if start is not None or params == base:
+                raise ConvergenceError(" | ".join(errors)) from err
+            try:
+                home = self._solve_robust(base, None, None, chord)
+                return self._continuation(params, home, chord=chord)
+            except (ConvergenceError, SolverError) as err2:
+                errors.append(f"continuation from the file's parameters: {err2}")
+                raise ConvergenceError(" | ".join(errors)) from err2
         for attempt in range(3):
             try:
                 return self._solve(params, op)
@@ -593,7 +618,7 @@ class Engine:
     def outputs(self, sol: PeriodicSolution) -> dict:
         """The :data:`OUTPUTS` of a solved cycle (units as listed there)."""
         n = self.spec.cylinders
-        means = sol.mean([*CYCLE_MEANS, "comp.port_a.m_flow", "inj.m_fuel"])
+        means = sol.mean([*CYCLE_MEANS, "inj.m_fuel"])
         pcyl = self._pmax_cyl(sol)
         p = sol.p
         tau = float(p[self.model._pindex["crank.load_torque"]])
@@ -677,9 +702,9 @@ class Engine:
         vals = sol.values(names)
         means = {nm: float(wts @ vals[nm].to_numpy()) for nm in mean_names}
         P = vals[p_names].to_numpy()
-        ic = int(np.argmax(P.max(axis=0)))
-        ip = int(np.argmax(P[:, ic]))
-        dPmax = dy[len(mean_names) + ic, ip] / 1e5
+        peak = P.argmax(axis=0)  # stage point of each cylinder's peak
+        dPcyl = [dy[len(mean_names) + c, peak[c]] / 1e5 for c in range(n)]
+        dPmax = dPcyl[int(np.argmax(P.max(axis=0)))]
         tau = float(sol.p[m._pindex["crank.load_torque"]])
         dtau = np.array([1.0 if w == "crank.load_torque" else 0.0 for w in wrt])
         mdot, wbar = means["inj.fuel_flow.y"], means["crank.w"]
@@ -693,5 +718,7 @@ class Engine:
             "CA_P": dmean["rec.p"] / 1e5,
             "CA_T": dmean["rec.T"],
             "FOC": dfoc,
+            "air_mass_flow": dmean["comp.port_a.m_flow"],
         }
+        rows.update({f"Pmax_cyl{c + 1}": dPcyl[c] for c in range(n)})
         return {k: dict(zip(wrt, map(float, v), strict=True)) for k, v in rows.items()}

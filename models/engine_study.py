@@ -32,7 +32,17 @@ from seatwin.assembly.errors import ConvergenceError, SolverError
 from .engine_model import OUTPUTS, W8L50DF, Engine
 
 #: outputs with a sensitivity (:meth:`Engine.sensitivity` rows)
-SENSITIVE = ("TC_RPM", "Exh_T", "Exh_T_after_turbine", "Pmax", "CA_P", "CA_T", "FOC")
+SENSITIVE = (
+    "TC_RPM",
+    "Exh_T",
+    "Exh_T_after_turbine",
+    "Pmax",
+    "CA_P",
+    "CA_T",
+    "FOC",
+    "air_mass_flow",
+    *(f"Pmax_cyl{k}" for k in range(1, 17)),
+)
 
 
 class EngineEvaluator:
@@ -94,7 +104,18 @@ class EngineEvaluator:
 def engine_evaluator(
     folder: str | None = None, parameter_file: str | None = None, n_intervals: int = 240
 ) -> EngineEvaluator:
-    """Study factory: the engine of ``folder`` (default W8L50DF) with ``parameter_file``."""
+    """Study factory: the engine of ``folder`` (default W8L50DF) with ``parameter_file``
+    (a path, or ``"calibrated"``: the project's calibrated file
+    ``w8l50df/parameters_calibrated.csv``)."""
+    if parameter_file == "calibrated":
+        from .engine_calibration import CALIBRATED
+
+        if not CALIBRATED.exists():
+            raise FileNotFoundError(
+                f"no calibrated parameter file {CALIBRATED}; run `seatwin calibrate w8l50df "
+                f"--out {CALIBRATED}` or give parameter_file"
+            )
+        parameter_file = str(CALIBRATED)
     engine = Engine(
         Path(folder) if folder else W8L50DF,
         parameter_file=parameter_file,

@@ -232,7 +232,7 @@ def test_sensor_response_is_an_exact_first_order_lag():
     exact = 1 - (tau / dt) * (1 - np.exp(-dt / tau)) * np.exp(-(t[1:] - dt) / tau)
     assert np.max(np.abs(x[1:] - exact)) < 1e-12
     # noise: held over 0.1 s and standard deviation sigma (5000 holds: sd within 5 %)
-    t = np.arange(0, 500.0, 0.05)
+    t = (np.arange(10000) + 0.25) * 0.05  # sample times never on a hold boundary
     y = sensor_response(t, np.zeros_like(t), 0.2, 2.0, 0.1, 7, "noise")
     assert np.all(y[::2] == y[1::2])  # two samples per hold
     assert np.std(y[::2]) == pytest.approx(2.0, rel=0.05)

@@ -88,7 +88,7 @@ def _register_builtin() -> None:
     )
     register_trust_model(
         "w8l50df",
-        ModelSpec("seatwin.models.engine_study:engine_evaluator", {}),
+        ModelSpec("seatwin.models.engine_study:engine_evaluator", {"parameter_file": "calibrated"}),
         MODELS_DIR / "w8l50df" / "trust.toml",
     )
 
