@@ -792,20 +792,9 @@ def _executor(workers: int | None, scheduler):
         return
     if not isinstance(workers, int) or workers < 0:
         raise CalibrationError(f"workers must be an integer >= 0, got {workers!r}")
-    import logging
+    from .study import local_cluster
 
-    from distributed import Client, LocalCluster
-
-    cluster = LocalCluster(
-        n_workers=workers,
-        threads_per_worker=1,
-        processes=True,
-        host="127.0.0.1",
-        dashboard_address=None,
-        scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
-        silence_logs=logging.ERROR,
-    )
-    client = Client(cluster)
+    cluster, client = local_cluster(workers)
     try:
         yield client
     finally:

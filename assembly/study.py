@@ -1106,9 +1106,28 @@ class _InProcess:
         pass
 
 
+def local_cluster(workers: int):
+    """A Dask ``LocalCluster`` of ``workers`` single-threaded worker processes on 127.0.0.1 and
+    its ``Client``: ``(cluster, client)``; close both when done. No dashboard: the scheduler's
+    small HTTP server (health, metrics) goes to a free loopback port instead of 8787, which
+    another cluster may hold."""
+    from distributed import Client, LocalCluster
+
+    cluster = LocalCluster(
+        n_workers=workers,
+        threads_per_worker=1,
+        processes=True,
+        host="127.0.0.1",
+        dashboard_address=None,
+        scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
+        silence_logs=logging.ERROR,
+    )
+    return cluster, Client(cluster)
+
+
 class _Dask:
     def __init__(self, workers: int | None, scheduler):
-        from distributed import Client, LocalCluster
+        from distributed import Client
 
         self.cluster = None
         self.own_client = True
@@ -1125,18 +1144,7 @@ class _Dask:
                     ) from exc
             self.name = "scheduler"
         else:
-            self.cluster = LocalCluster(
-                n_workers=workers,
-                threads_per_worker=1,
-                processes=True,
-                host="127.0.0.1",
-                dashboard_address=None,
-                # no dashboard; the scheduler's small HTTP server (health, metrics) on a free
-                # loopback port instead of 8787, which another cluster may hold
-                scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
-                silence_logs=logging.ERROR,
-            )
-            self.client = Client(self.cluster)
+            self.cluster, self.client = local_cluster(workers)
             self.name = "local-cluster"
         self.address = self.client.scheduler.address
         self.n_workers = len(self.client.scheduler_info(n_workers=-1).get("workers", {}))

@@ -455,29 +455,18 @@ class _Runner:
         if self.workers == 0 or (path.exists() and not fresh):
             return {"workers": 0}
         if self.client is None:
-            import logging
-
-            from distributed import Client, LocalCluster
+            from seatwin.assembly.study import local_cluster
 
             n = self.workers or os.cpu_count() or 1
             self.note(f"starting a local Dask cluster of {n} worker process(es)")
             try:
-                self.cluster = LocalCluster(
-                    n_workers=n,
-                    threads_per_worker=1,
-                    processes=True,
-                    host="127.0.0.1",
-                    dashboard_address=None,
-                    scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
-                    silence_logs=logging.ERROR,
-                )
+                self.cluster, self.client = local_cluster(n)
             except Exception as exc:
                 raise AssessError(
                     f"cannot start a local Dask cluster of {n} worker(s): {exc}. Worker "
                     "processes are spawned: in a script call assess() under "
                     "`if __name__ == '__main__':`, or use workers=0"
                 ) from exc
-            self.client = Client(self.cluster)
         return {"scheduler": self.client}
 
     def run(
