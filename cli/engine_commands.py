@@ -45,6 +45,8 @@ def calibration_loads_of(params_file: Path | None) -> tuple[float, ...]:
     loads = set()
     for row in data.get("targets", []):
         cond = row.get("conditions") or {}
+        if isinstance(cond, str):  # "load_pct=100" or "load_pct=100, amb.T=298"
+            cond = dict(part.strip().split("=", 1) for part in cond.split(",") if "=" in part)
         if "load_pct" in cond:
             loads.add(float(cond["load_pct"]))
     return tuple(sorted(loads))

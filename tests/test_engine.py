@@ -236,3 +236,12 @@ def test_sensor_response_is_an_exact_first_order_lag():
     y = sensor_response(t, np.zeros_like(t), 0.2, 2.0, 0.1, 7, "noise")
     assert np.all(y[::2] == y[1::2])  # two samples per hold
     assert np.std(y[::2]) == pytest.approx(2.0, rel=0.05)
+
+
+def test_doubling_the_crank_angle_resolution_changes_outputs_by_under_0p2_percent(point75):
+    # issue 4's criterion: 240 -> 480 collocation intervals (3 -> 1.5 deg CA) moves no output by
+    # more than 0.2 %. Measured: 1e-4 at most (Pmax, sampled on the stage grid; see
+    # benchmarks/bench_engine_resolution.py for the three-grid GCI)
+    fine = Engine(n_intervals=480).steady(75.0, chord=False)
+    for k in ("TC_RPM", "Exh_T", "Exh_T_after_turbine", "Pmax", "CA_P", "CA_T", "FOC"):
+        assert fine.outputs[k] == pytest.approx(point75.outputs[k], rel=2e-3), k
