@@ -266,11 +266,14 @@ def demo_engine(out: Path, trust: bool = True, workers: int = 2) -> Path:
     print("W8L50DF validation (Table 10; 'estimated' references are not measurements):")
     print(table.to_string(index=False, float_format=lambda v: f"{v:.4g}"))
     print(f"validation verdict: {verdict}")
-    calibrations = [
-        json.loads(f.read_text())
-        for f in (Path(str(params) + ".json"), CALIBRATED.with_name("table4_nsga3.csv.json"))
-        if f.exists()
-    ]
+    calibrations = []
+    for f, label in (
+        (Path(str(params) + ".json"), "wide least squares (engine parameters)"),
+        (CALIBRATED.with_name("table4_least_squares.csv.json"), "Table 4 case, least squares"),
+        (CALIBRATED.with_name("table4_nsga3.csv.json"), "Table 4 case, NSGA-III"),
+    ):
+        if f.exists():
+            calibrations.append({**json.loads(f.read_text()), "label": label})
     summary = None
     if trust:
         from seatwin.models.engine_calibration import engine_spec

@@ -347,7 +347,9 @@ class Engine:
             stages=self.stages,
             symmetry=self.symmetry,
             shift=self.shift,
-            max_iter=40,
+            # from a solved point Newton converges in a few steps or not at all (then
+            # continuation takes over); from a transient it may need many
+            max_iter=15 if isinstance(guess, PeriodicSolution) else 40,
             fixed_point=fixed_point,
             chord=chord,
             pin_phase=True,

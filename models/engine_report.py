@@ -411,7 +411,7 @@ def _plot_convergence(out, cals: list[dict]):
     for (cal, x, y, best), color in zip(
         curves, ("tab:blue", "tab:orange", "tab:green", "tab:purple", "tab:brown"), strict=False
     ):
-        method = _method_name(cal.get("method", ""))
+        method = cal.get("label") or _method_name(cal.get("method", ""))
         each = "generation's best" if cal.get("method") == "nsga3" else "each call"
         ax.plot(x, y, "o", ms=3.5, color=color, alpha=0.6, label=f"{method}: {each}")
         ax.step(x, best, where="post", lw=1.6, color=color, label=f"{method}: best so far")
@@ -664,7 +664,7 @@ def _calibration_html(cals: list[dict]) -> str:
         return "<p>No calibration result was given.</p>"
     parts = []
     for cal in cals:
-        method = _method_name(cal.get("method", ""))
+        method = cal.get("label") or _method_name(cal.get("method", ""))
         obj = cal.get("objective") or {}
         ok = cal.get("success", True)
         summary = [
