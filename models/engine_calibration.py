@@ -38,7 +38,13 @@ TABLE10 = ("TC_RPM", "Exh_T", "Pmax", "CA_P", "CA_T", "FOC")
 
 
 def engine_spec(parameter_file: str | Path | None = None) -> ModelSpec:
-    """Batch-runner model of the engine with ``parameter_file`` (default: the model's own)."""
+    """Batch-runner model of the engine with ``parameter_file`` (default: the model's own; the
+    project's calibrated file is named ``"calibrated"``, as in ``w8l50df/trust.toml``, so
+    that runs of the demo and of ``seatwin trust`` share their step files)."""
+    if parameter_file and Path(parameter_file).resolve() == CALIBRATED.resolve():
+        return ModelSpec(
+            "seatwin.models.engine_study:engine_evaluator", {"parameter_file": "calibrated"}
+        )
     kwargs = {"parameter_file": str(Path(parameter_file).resolve())} if parameter_file else {}
     return ModelSpec("seatwin.models.engine_study:engine_evaluator", kwargs)
 
