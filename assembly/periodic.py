@@ -70,6 +70,16 @@ class Symmetry:
     phase_parameters: tuple[str, ...] = ()
 
 
+def mapped_function(model, names, n: int) -> ca.Function:
+    """``model.function(names)`` mapped over ``n`` points, built once per model and kept in its
+    cache (outputs of every solved cycle evaluate it; building a map costs more than calling
+    it)."""
+    key = ("mapped_function", tuple(names), int(n))
+    if key not in model._cache:
+        model._cache[key] = model.function(list(names)).map(int(n))
+    return model._cache[key]
+
+
 @dataclass
 class PeriodicSolution:
     """A periodic steady state on the collocation grid (all stage points of one period)."""
@@ -96,8 +106,7 @@ class PeriodicSolution:
 
     def values(self, names: list[str]) -> pd.DataFrame:
         """The named variables at every stage time (DataFrame with a ``time`` column)."""
-        f = self.model.function(list(names))
-        fm = f.map(len(self.t))
+        fm = mapped_function(self.model, names, len(self.t))
         y = np.asarray(
             fm(
                 self.t,

@@ -23,7 +23,6 @@ Reported:
 from __future__ import annotations
 
 import argparse
-import logging
 import tempfile
 import time
 from pathlib import Path
@@ -34,6 +33,7 @@ from seatwin.assembly.study import (
     cross_design,
     get_evaluator,
     lhs_design,
+    local_cluster,
     point_seeds,
     run_study,
 )
@@ -61,8 +61,6 @@ def main() -> None:
     ap.add_argument("--workers", type=int, nargs="+", default=[1, 2])
     args = ap.parse_args()
 
-    from distributed import Client, LocalCluster
-
     spec = ModelSpec(FACTORY, {"cost": args.cost, "cost_mode": args.cost_mode})
     base = lhs_design(args.points // 2, {"x": (0.0, 2.0), "y": (-1.0, 1.0)}, seed=1)
     design = cross_design(base, {"load_pct": [50.0, 100.0]}).rename_axis("point")
@@ -84,18 +82,8 @@ def main() -> None:
         rows.append(("runner, in-process", 1, t, meta["model_s"]))
         chunk_size = meta["settings"]["chunk_size"]
         for w in args.workers:
-            with (
-                LocalCluster(
-                    n_workers=w,
-                    threads_per_worker=1,
-                    processes=True,
-                    host="127.0.0.1",
-                    dashboard_address=None,
-                    scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
-                    silence_logs=logging.ERROR,
-                ) as cluster,
-                Client(cluster) as client,
-            ):
+            cluster, client = local_cluster(w)
+            with cluster, client:
                 client.wait_for_workers(w)
                 client.run(_warm, spec)  # model built on every worker (as after its 1st chunk)
                 t_running, m = _time_run(out=out / f"s{w}.parquet", scheduler=client, **common)

@@ -270,12 +270,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--params", help="engines: parameter file")
     p.set_defaults(func=cmd_simulate)
 
-    try:
-        from seatwin.assembly.study_cli import register
-    except ImportError:  # pragma: no cover - study runner absent
-        register = None
-    if register is not None:
-        register(sub)
+    from seatwin.assembly.study_cli import register
+
+    register(sub)
     from seatwin.trust.cli import add_trust_parser
 
     from .engine_commands import add_engine_parsers

@@ -169,10 +169,9 @@ def cmd_simulate_engine(args) -> int:
     if not args.load_step:
         raise SystemExit("engines: give --load-step FROM:TO@TIME (e.g. 50:75@2)")
     start, steps = parse_load_steps(args.load_step)
-    sets = {}
-    for item in args.set or []:
-        name, _, value = item.partition("=")
-        sets[name] = float(value)
+    from .cli import _parse_sets
+
+    sets = _parse_sets(args.set)
     engine = Engine(parameter_file=args.params)
     try:
         engine.check_names(sets)

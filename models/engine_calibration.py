@@ -123,29 +123,27 @@ def validation_table(points, calibration_loads=CALIBRATION_LOADS) -> tuple[pd.Da
     (``calibration`` when the load's values were calibration targets, else ``validation``).
     Verdict: ``pass`` (every row), ``partial`` (some) or ``fail`` (none).
     """
+    from seatwin.trust.validation import percentage_validation
+
     ref = pd.read_csv(W8L50DF / "shop_trial.csv", comment="#")
-    limits = acceptance_limits()
+    loads = {float(pt.load_pct): pt for pt in points}
+    ref = ref[ref.load_pct.isin(list(loads)) & ref.parameter.isin(TABLE10)]
+    ref = ref.assign(output=ref.parameter, condition=ref.load_pct.astype(float))
+    pairs = zip(ref.output, ref.condition, strict=True)
+    predicted = {(o, c): float(loads[c].outputs[o]) for o, c in pairs}
+    judged = percentage_validation(ref, predicted, acceptance_limits())
     cal = {float(v) for v in calibration_loads}
-    rows = []
-    for pt in points:
-        for _, r in ref[(ref.load_pct == pt.load_pct) & ref.parameter.isin(TABLE10)].iterrows():
-            pred = float(pt.outputs[r.parameter])
-            err = (pred - r.value) / r.value * 100.0
-            limit = limits[r.parameter]
-            lim_pct = 100.0 * limit.effective_abs(r.value) / abs(r.value)
-            rows.append(
-                {
-                    "parameter": r.parameter,
-                    "load_pct": float(pt.load_pct),
-                    "reference": float(r.value),
-                    "predicted": pred,
-                    "error_pct": err,
-                    "limit_pct": lim_pct,
-                    "pass": bool(abs(err) <= lim_pct * (1 + 1e-12)),
-                    "status": r.status,
-                    "role": "calibration" if float(pt.load_pct) in cal else "validation",
-                }
-            )
+    rows = {
+        "parameter": judged.output,
+        "load_pct": judged.condition.astype(float),
+        "reference": judged.reference,
+        "predicted": judged.predicted,
+        "error_pct": judged.error_pct,
+        "limit_pct": judged.limit_eff_pct,
+        "pass": judged.passed.astype(bool),
+        "status": judged.status,
+        "role": ["calibration" if c in cal else "validation" for c in judged.condition],
+    }
     table = pd.DataFrame(rows)
     n_pass = int(table["pass"].sum()) if len(table) else 0
     verdict = "pass" if n_pass == len(table) and n_pass else ("partial" if n_pass else "fail")

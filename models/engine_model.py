@@ -31,7 +31,12 @@ from pathlib import Path
 
 import numpy as np
 from seatwin.assembly.errors import ConvergenceError, SolverError
-from seatwin.assembly.periodic import PeriodicSolution, Symmetry, periodic_steady_state
+from seatwin.assembly.periodic import (
+    PeriodicSolution,
+    Symmetry,
+    mapped_function,
+    periodic_steady_state,
+)
 
 from .inline_engine import CYCLE, EngineSpec, build_engine, read_engine_spec
 
@@ -310,22 +315,16 @@ class Engine:
             f"solve ({last}); check the parameters or give a guess"
         ) from last
 
-    def _pressure_function(self, npts):
-        key = ("engine_cylinder_pressures", npts)
-        if key not in self.model._cache:
-            names = [f"unit{k}.cyl.p" for k in range(1, self.spec.cylinders + 1)]
-            self.model._cache[key] = self.model.function(names).map(npts)
-        return self.model._cache[key]
-
     def _pmax_fixed_point(self, solver, pmax_tol):
         """``fixed_point(W, p)`` for chord solves: crank.p_max <- the highest cylinder pressure of
         W when it moved by ``pmax_tol`` [Pa] or more (the friction law's input)."""
         i = self.model._pindex["crank.p_max"]
+        names = [f"unit{k}.cyl.p" for k in range(1, self.spec.cylinders + 1)]
 
         def update(W, p):
             X, Z = solver.expand(W)
             n = X.shape[0]
-            P = self._pressure_function(n)(
+            P = mapped_function(self.model, names, n)(
                 solver.t, X.T, Z.T, np.zeros((self.model.u.numel(), n)), np.tile(p[:, None], n)
             )
             pmax = float(np.max(P))

@@ -30,7 +30,9 @@ import sys
 from collections.abc import Mapping
 from pathlib import Path
 
+import seatwin.models as _models
 from seatwin.assembly.study import ModelSpec, StudyError
+from seatwin.models.registry import MODELS, model_spec
 
 from .spec import SpecError
 
@@ -44,13 +46,7 @@ __all__ = [
 ]
 
 #: Folder of the built-in models and their study files.
-MODELS_DIR = Path(__file__).resolve().parents[1] / "models"
-try:  # the installed layout: seatwin.models next to seatwin.trust
-    import seatwin.models as _models
-
-    MODELS_DIR = Path(_models.__file__).resolve().parent
-except ImportError:  # pragma: no cover - models package absent
-    pass
+MODELS_DIR = Path(_models.__file__).resolve().parent
 
 #: model name -> (model to evaluate, default study file or folder); see register_trust_model.
 TRUST_MODELS: dict[str, tuple[ModelSpec, Path]] = {}
@@ -79,10 +75,6 @@ def register_trust_model(
 
 
 def _register_builtin() -> None:
-    try:
-        from seatwin.models.registry import model_spec
-    except ImportError:  # pragma: no cover - models package absent
-        return
     register_trust_model(
         "cooling_circuit", model_spec("cooling_circuit"), MODELS_DIR / "cooling_circuit_trust.toml"
     )
@@ -119,14 +111,8 @@ def resolve_trust_model(
         model, study = reg[name]
         spec = model if isinstance(model, ModelSpec) else ModelSpec(str(model), {})
         return spec, _study_file(Path(study))
-    other: dict = {}
-    try:
-        from seatwin.models.registry import MODELS, model_spec
-
-        other = MODELS
-    except ImportError:  # pragma: no cover - models package absent
-        model_spec = None
-    if name in other and model_spec is not None:
+    other = MODELS
+    if name in other:
         return model_spec(name), None
     if ":" in name:
         return ModelSpec(name, {}), None
