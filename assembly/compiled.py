@@ -47,6 +47,7 @@ from concurrent.futures import Future
 from pathlib import Path
 
 import casadi as ca
+import numpy as np
 
 _log = logging.getLogger("seatwin.compiled")
 
@@ -233,6 +234,7 @@ class Tiered:
         twin = Tiered.__new__(Tiered)
         twin.base, twin.make = self.base, make
         twin._future, twin._library = self._future, self._library
+        twin._buffer = None
         twin.compiled = self.compiled
         twin.current = make(self._library if self.compiled else self.base)
         return twin
@@ -245,6 +247,43 @@ class Tiered:
 
     def __call__(self, *args):
         return self.get()(*args)
+
+    def evaluate(self, *args: np.ndarray, copy: bool = True) -> list[np.ndarray]:
+        """Evaluate on numpy arrays through CasADi's function buffer, without its conversions.
+
+        A call with numpy arguments converts every element to and from CasADi's DM, about
+        0.4 us and 0.2 us per element (a cycle's 100,000 unknowns: 40 ms in, 20 ms out, more than
+        the compiled residual itself); the buffer passes pointers. Argument ``i`` is any float
+        array holding input i's values in **column-major** order (a C-ordered ``(N, n)`` array
+        for an ``n x N`` input), of exactly its number of elements; each result is a flat array
+        of output i's nonzeros in CasADi's (column-major) order, as ``DM.nonzeros()``.
+        ``copy=False`` returns the buffers themselves, overwritten by the next call.
+        """
+        f = self.get()
+        state = getattr(self, "_buffer", None)
+        if state is None or state[0] is not f:
+            buf, run = f.buffer()
+            outs = [np.empty(f.nnz_out(i)) for i in range(f.n_out())]
+            for i, o in enumerate(outs):
+                buf.set_res(i, memoryview(o))
+            state = self._buffer = (f, buf, run, outs, threading.Lock())
+        _, buf, run, outs, lock = state
+        if len(args) != f.n_in():
+            raise ValueError(f"{f.name()}: {f.n_in()} inputs expected, {len(args)} given")
+        flat = []
+        for i, a in enumerate(args):
+            a = np.ascontiguousarray(a, dtype=float).reshape(-1)
+            if a.size != f.nnz_in(i):
+                raise ValueError(
+                    f"{f.name()}: input {f.name_in(i)} needs {f.nnz_in(i)} values "
+                    f"({f.size1_in(i)} x {f.size2_in(i)}, column-major), got {a.size}"
+                )
+            flat.append(a)
+        with lock:
+            for i, a in enumerate(flat):
+                buf.set_arg(i, memoryview(a))
+            run()
+            return [o.copy() for o in outs] if copy else outs
 
     def wait(self, timeout: float | None = None) -> bool:
         """Block until the compiled version is in use (or compilation failed); True if compiled."""

@@ -69,6 +69,10 @@ class RadauMarcher:
                 Tiered(ca.Function("radau_step_jac", ins, [r, J])),
             )
         self.R, self.RJ = model._cache[key]
+        # positions of the Jacobian's nonzeros (column-major, as the function buffer gives them)
+        rows, cols = self.RJ.base.sparsity_out(1).get_triplet()
+        self._j_pos = (np.asarray(rows, dtype=np.int64), np.asarray(cols, dtype=np.int64))
+        self._j_shape = (self.RJ.base.size1_out(1), self.RJ.base.size2_out(1))
         xn, zn = model.nominal_values()
         self.nominal = np.concatenate([np.tile(xn, self.s), np.tile(zn, self.s)])
         st = model.structure
@@ -122,7 +126,7 @@ class RadauMarcher:
         x = np.asarray(x0, float).copy()
         z = np.asarray(z0, float).copy()
         T[0], XS[0], ZS[0] = t0, x, z
-        u = ca.DM(np.asarray(u, float).reshape(-1, 1))  # converted once (a call's overhead)
+        u = np.asarray(u, float).ravel()
         W = np.concatenate([np.tile(x, s), np.tile(z, s)])
         lu = scale = None
         p_prev = None
@@ -140,7 +144,7 @@ class RadauMarcher:
             if p_prev is None or not np.array_equal(p, p_prev):
                 if p_prev is not None:
                     lu = None  # parameters changed (a load step): fresh Jacobian
-                p_dm = ca.DM(p[:, None])
+                p_in = np.ascontiguousarray(p)
             p_prev = p
             if k:  # predictor: the previous step's collocation polynomials, extrapolated
                 Xs, Zs = self._split(W)
@@ -152,8 +156,10 @@ class RadauMarcher:
             for it in range(max_iter + 1):
                 Xs, Zs = self._split(W)
                 if lu is None:
-                    r, J = self.RJ(x, Xs, Zs, tk, p_dm, u)
-                    J = np.asarray(ca.DM(J).full())
+                    # function buffers: no element-wise conversion through CasADi's DM
+                    r, vals = self.RJ.evaluate(x, Xs, Zs, tk, p_in, u)
+                    J = np.zeros(self._j_shape)
+                    J[self._j_pos] = vals
                     lu = sla.lu_factor(J, check_finite=False)
                     mag = np.maximum(self.nominal, np.abs(W))
                     scale = np.abs(J) @ mag
@@ -161,8 +167,7 @@ class RadauMarcher:
                     fresh = True
                     n_jac += 1
                 else:
-                    r = self.R(x, Xs, Zs, tk, p_dm, u)
-                r = np.asarray(r).ravel()
+                    r = self.R.evaluate(x, Xs, Zs, tk, p_in, u)[0]
                 if not np.all(np.isfinite(r)):
                     rel = np.inf
                 else:

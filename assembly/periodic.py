@@ -80,7 +80,10 @@ def mapped_function(model, names, n: int) -> Tiered:
         model._cache[base_key] = Tiered(model.function(list(names)))
     key = ("mapped_function", tuple(names), int(n))
     if key not in model._cache:
-        model._cache[key] = model._cache[base_key].derived(lambda f: f.map(int(n), "thread", 2))
+        # inputs (t, x, z, u, p): u and p the same at every point (reduce_in, one column)
+        model._cache[key] = model._cache[base_key].derived(
+            lambda f: f.map(f"{f.name()}_map", "thread", int(n), [3, 4], [])
+        )
     return model._cache[key]
 
 
@@ -116,6 +119,7 @@ class PeriodicSolution:
     scale: np.ndarray = None  # row scale of the convergence test (reused by chord warm starts)
     lu_exact: bool = True  # False: _lu factorises a nearby point's Jacobian (chord solve)
     pin_values: np.ndarray = None  # start values of phase-pinned states (crank angles) [their unit]
+    _computed: dict = None  # variables evaluated by values(), by name (the solution is fixed)
 
     def values(self, names: list[str]) -> pd.DataFrame:
         """The named variables at every stage time (DataFrame with a ``time`` column).
@@ -126,14 +130,15 @@ class PeriodicSolution:
         names = list(names)
         n = len(self.t)
         where = _variable_columns(self.model)
-        other = [v for v in dict.fromkeys(names) if v not in where]
-        computed = {}
+        if self._computed is None:
+            self._computed = {}
+        computed = self._computed  # evaluated once per solution, by name
+        other = [v for v in dict.fromkeys(names) if v not in where and v not in computed]
         if other:
             fm = mapped_function(self.model, other, n)
-            y = np.asarray(
-                fm(self.t[None, :], self.X.T, self.Z.T, self.u[:, None], self.p[:, None])
-            )
-            computed = dict(zip(other, y.reshape(len(other), n), strict=True))
+            # C-ordered (n, nx) arrays are the column-major data of the (nx x n) inputs
+            (y,) = fm.evaluate(self.t, self.X, self.Z, self.u, self.p)
+            computed.update(zip(other, y.reshape(n, len(other)).T.copy(), strict=True))
         data = {"time": self.t}
         for v in names:
             if v in computed:
@@ -324,8 +329,10 @@ class PeriodicSolver:
         self.row_time = np.repeat(self.t, len(keep))
 
     def _over_intervals(self, f: ca.Function) -> ca.Function:
-        """``f`` of one interval mapped over the N intervals, on two threads."""
-        return f.map(self.N, "thread", 2)
+        """``f`` of one interval mapped over the N intervals, on two threads. Inputs from the
+        fifth on (parameters, inputs, directions) are the same in every interval: one column,
+        not repeated (``reduce_in``)."""
+        return f.map(f"{f.name()}_map", "thread", self.N, list(range(4, f.n_in())), [])
 
     def _interval_function(self, keep_local) -> ca.Function:
         return collocation_interval(self.model, self.h, self.s, keep_local)
@@ -343,10 +350,12 @@ class PeriodicSolver:
         X = pts[:, :, :nx].reshape(N, s * nx)
         Z = pts[:, :, nx:].reshape(N, -1)
         tk = np.arange(N) * self.h
-        # parameters and inputs are the same in every interval: one column, broadcast by map
-        P = np.asarray(p, float)[:, None]
-        U = np.asarray(u, float).reshape(-1, 1)
-        return [x0.T, X.T, Z.T, tk[None, :], P, U]
+        # parameters and inputs are the same in every interval: one column (reduce_in)
+        P = np.asarray(p, float)
+        U = np.asarray(u, float).ravel()
+        # C-ordered (N, n) arrays are the column-major data of the mapped (n x N) inputs, as
+        # Tiered.evaluate takes them (no conversion through CasADi's DM)
+        return [x0, X, Z, tk, P, U]
 
     def start_phase(self, W) -> np.ndarray:
         """Values of the pinned states at t = 0 that W implies when it closes periodically (the
@@ -359,14 +368,14 @@ class PeriodicSolver:
 
     def R(self, W, p, u):
         """Collocation residual at W (kept rows, interval-major)."""
-        r = self.R_int(*self._interval_inputs(W, p, u))
-        return np.asarray(r).T.ravel()
+        # the mapped (n_keep x N) output, column-major: interval after interval
+        return self.R_int.evaluate(*self._interval_inputs(W, p, u))[0]
 
     def RJ(self, W, p, u):
         """Residual and its sparse Jacobian dR/dW (scipy CSC)."""
-        r, J = self.RJ_int(*self._interval_inputs(W, p, u))
-        r = np.asarray(r).T.ravel()
-        vals = np.asarray(J.nonzeros()).reshape(self.N, -1)
+        r, vals = self.RJ_int.evaluate(*self._interval_inputs(W, p, u), copy=False)
+        r = r.copy()
+        vals = vals.reshape(self.N, -1)  # nonzeros, interval after interval
         Js = sp.coo_matrix(
             (vals.ravel()[self._g_ok], (self._g_rows, self._g_cols)),
             shape=(self.N * self.n_keep, self.n_w),
@@ -528,7 +537,7 @@ class PeriodicSolver:
         f = self._parameter_derivative(changed)
         self.pin_values = sol.pin_values
         ins = self._interval_inputs(sol.W, sol.p, sol.u)
-        d = np.asarray(f(*ins, dp[changed][:, None])).reshape(self.n_keep, self.N).T.ravel()
+        d = f.evaluate(*ins, dp[changed])[0]  # column-major (n_keep x N): interval-major
         return sol.W - sol._lu.solve(d)
 
     def _parameter_derivative(self, pidx, n_dir: int = 1) -> Tiered:
@@ -562,9 +571,10 @@ class PeriodicSolver:
         f = self._parameter_derivative(pidx, k)
         self.pin_values = sol.pin_values
         ins = self._interval_inputs(sol.W, sol.p, sol.u)
-        Jp = np.asarray(f(*ins, np.eye(k)))
-        # mapped output is (n_keep, N * k): block i holds interval i
-        Rp = Jp.reshape(self.n_keep, self.N, k).transpose(1, 0, 2).reshape(self.N * self.n_keep, k)
+        Jp = f.evaluate(*ins, np.eye(k))[0]
+        # mapped output (n_keep x N k), column-major: interval i's block of k columns is at
+        # [(i k + j) n_keep + row]
+        Rp = Jp.reshape(self.N, k, self.n_keep).transpose(0, 2, 1).reshape(self.N * self.n_keep, k)
         return -sol._lu.solve(Rp)
 
 

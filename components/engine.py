@@ -366,6 +366,13 @@ class Cylinder(Component):
     stoichiometric products (hence the composition source); rich mixtures (xb > 1) are outside the
     medium's range. The fuel's own sensible enthalpy and evaporation are neglected.
 
+    Combustion duration and load: the (diffusion) duration follows a power law in the fuel mass
+    per cycle, D = duration (m_f / duration_reference_fuel)^duration_fuel_exponent (single Wiebe:
+    D; double: the diffusion duration). Mixing-controlled combustion lasts about as long as the
+    injection, which at a given injection pressure grows with the injected mass; the exponent 0.6
+    is Woschni & Anisits' lambda^-0.6 law (MTZ 35, 1974) at constant trapped air. Exponent 0
+    (the default): a fixed duration.
+
     Heat transfer (Woschni 1967, Heywood eq. 12.19)::
 
         Q_wall = h A_wall (T - T_wall),  A_wall = pi B^2 / 2 + 4 V / B  (head + piston + liner)
@@ -396,7 +403,8 @@ class Cylinder(Component):
     Parameters (symbolic; defaults generic): ``bore``, ``stroke`` [m], ``conrod_ratio``,
     ``compression_ratio`` [-], ``firing_offset`` [rad], ``lower_heating_value`` [J/kg] and
     ``stoichiometric_air_fuel_ratio`` [-] (defaults from the medium's fuel), ``soc`` [rad],
-    ``wiebe_a`` [-]; single Wiebe ``duration`` [rad], ``wiebe_m`` [-]; double Wiebe
+    ``wiebe_a`` [-], ``duration_fuel_exponent`` [-], ``duration_reference_fuel`` [kg]; single
+    Wiebe ``duration`` [rad], ``wiebe_m`` [-]; double Wiebe
     ``premixed_fraction`` [-], ``premixed_duration`` [rad], ``premixed_m`` [-],
     ``diffusion_delay``, ``diffusion_duration`` [rad], ``diffusion_m`` [-]; Woschni ``woschni_C0``
     [W/(m2 K)], ``C1_closed``, ``C1_gas_exchange`` [-], ``C2`` [m/(s K)],
@@ -429,6 +437,8 @@ class Cylinder(Component):
         duration=60.0 * DEG,
         wiebe_m=1.0,
         wiebe_a=6.908,
+        duration_fuel_exponent=0.0,
+        duration_reference_fuel=0.01,
         premixed_fraction=0.1,
         premixed_duration=12.0 * DEG,
         premixed_m=2.5,
@@ -491,8 +501,33 @@ class Cylinder(Component):
         )
         soc_ = self.parameter("soc", soc, "rad", "start of combustion (from firing TDC)")
         a_w = self.parameter("wiebe_a", wiebe_a, "1", "Wiebe completeness a (6.908: 99.9 %)", pos)
+        # ---- ports
+        self.flange = self.add_port("flange", Flange, required=True)
+        self.intake = self.add_port("intake", FluidPort)
+        self.exhaust = self.add_port("exhaust", FluidPort)
+        self.fuel_mass = self.add_port("fuel_mass", RealInput)
+        self.crank_angle = self.add_port("crank_angle", RealOutput)
+        k_fuel = self.parameter(
+            "duration_fuel_exponent",
+            duration_fuel_exponent,
+            "1",
+            "exponent of the combustion duration's power law in the fuel mass per cycle",
+        )
+        m_fuel_ref = self.parameter(
+            "duration_reference_fuel",
+            duration_reference_fuel,
+            "kg",
+            "fuel mass per cycle at which the combustion duration has its nominal value",
+            (1e-12, None),
+        )
+        # fuel-mass scaling of the (diffusion) combustion duration, see the class docstring
+        m_fuel_in = self.fuel_mass.u
+        fuel_factor = (ca.fmax(m_fuel_in, 1e-3 * m_fuel_ref) / m_fuel_ref) ** k_fuel
         if wiebe == "single":
-            D = self.parameter("duration", duration, "rad", "combustion duration", (1e-3, math.pi))
+            D_nom = self.parameter(
+                "duration", duration, "rad", "combustion duration", (1e-3, math.pi)
+            )
+            D = D_nom * fuel_factor
             m_w = self.parameter("wiebe_m", wiebe_m, "1", "Wiebe shape factor m", pos)
             span = D
         elif wiebe == "double":
@@ -510,7 +545,7 @@ class Cylinder(Component):
                 "diffusion start after SOC",
                 (0, 0.5 * math.pi),
             )
-            Dd = self.parameter(
+            Dd = fuel_factor * self.parameter(
                 "diffusion_duration",
                 diffusion_duration,
                 "rad",
@@ -544,12 +579,6 @@ class Cylinder(Component):
         ge1 = self.parameter(
             "gas_exchange_end", gas_exchange_end, "rad", "end of gas exchange (IVC)"
         )
-        # ---- ports
-        self.flange = self.add_port("flange", Flange, required=True)
-        self.intake = self.add_port("intake", FluidPort)
-        self.exhaust = self.add_port("exhaust", FluidPort)
-        self.fuel_mass = self.add_port("fuel_mass", RealInput)
-        self.crank_angle = self.add_port("crank_angle", RealOutput)
         if wall_heat_port:
             self.wall = self.add_port("wall", HeatPort, required=True)
             Tw = self.wall.T

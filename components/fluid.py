@@ -814,7 +814,9 @@ class HeatExchanger(_TwoPort):
     Constructor only: ``medium`` and ``coolant_medium`` (gas or :class:`ConstantPropertyLiquid`),
     ``m_flow_small`` [kg/s] regularisation of |m| and of the direction weights,
     ``m_small_fraction`` [-] of the pressure losses (as :class:`QuadraticLoss`), ``T_start`` [K]
-    solver guess of the temperatures.
+    solver guess of the temperatures; ``coolant_fraction_input`` (fixed coolant only) adds the
+    RealInput ``coolant_fraction`` [-], the share of the coolant a thermostatic three-way valve
+    sends through the cooler (the rest bypasses it): C_2 = coolant_fraction C_coolant.
     """
 
     def __init__(
@@ -835,8 +837,14 @@ class HeatExchanger(_TwoPort):
         m_flow_small=M_FLOW_SMALL,
         m_small_fraction=0.01,
         T_start=T_REF,
+        coolant_fraction_input=False,
     ):
         super().__init__(name)
+        if coolant_fraction_input and coolant_medium is not None:
+            raise ModelDefinitionError(
+                f"HeatExchanger {name!r}: coolant_fraction_input needs the fixed coolant "
+                "(coolant_medium=None); with coolant ports, put a valve in the coolant circuit"
+            )
         self.medium = medium
         self.coolant_medium = coolant_medium
         UA_n = self.parameter("UA_nominal", UA_nominal, "W/K", "UA at m_flow_nominal", (0, None))
@@ -866,6 +874,13 @@ class HeatExchanger(_TwoPort):
         if coolant_medium is None:
             T2_in = self.parameter("T_coolant_in", T_coolant_in, "K", "coolant inlet T", (0, None))
             C2 = self.parameter("C_coolant", C_coolant, "W/K", "coolant capacity rate", (0, None))
+            if coolant_fraction_input:
+                # a thermostatic (three-way) valve sends this fraction of the coolant through
+                # the cooler and bypasses the rest: C_2 = fraction C_coolant
+                self.coolant_fraction = self.add_port(
+                    "coolant_fraction", RealInput, required=True
+                )
+                C2 = C2 * self.coolant_fraction.u
         else:
             m2, T2_in, C2 = self._coolant_ports(
                 coolant_medium,
@@ -1032,3 +1047,28 @@ class FluidPressureSensor(Component):
         self.equation(self.port.h_outflow, self.port.in_stream("h_outflow"), "h passes")
         self.equation(self.port.xb_outflow, self.port.in_stream("xb_outflow"), "xb passes")
         self.equation(self.p.y, self.port.p, "p = port.p")
+
+
+class FluidTemperatureSensor(Component):
+    """Ideal temperature sensor on a fluid port: h(T, xb) = inStream(h), port.m_flow = 0.
+
+    ``T`` [K] (RealOutput ``T``) is the temperature of the gas or liquid at the connection point
+    (for a :class:`Volume` port, its mixed temperature). ``medium``: the medium at the port;
+    ``T_start`` [K] the solver's guess.
+    """
+
+    def __init__(self, name, medium, T_start=T_REF):
+        super().__init__(name)
+        self.medium = medium
+        self.port = self.add_port("port", FluidPort, required=True)
+        self.T = self.add_port("T", RealOutput)
+        self.equation(self.port.m_flow, 0.0, "no flow through the sensor")
+        self.equation(self.port.h_outflow, self.port.in_stream("h_outflow"), "h passes")
+        self.equation(self.port.xb_outflow, self.port.in_stream("xb_outflow"), "xb passes")
+        T = self.algebraic("T_fluid", "K", "temperature at the port", T_start, nominal=T_start)
+        self.equation(
+            _sym_medium(medium).h(T, self.port.in_stream("xb_outflow")),
+            self.port.in_stream("h_outflow"),
+            "h(T, xb) = inStream(h)",
+        )
+        self.equation(self.T.y, T, "T = T_fluid")

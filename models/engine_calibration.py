@@ -83,13 +83,22 @@ def table4_problem(parameter_file=None) -> CalibrationProblem:
 #: the wider least-squares set: name, lower, upper, unit (bounds: physically plausible ranges)
 WIDE_PARAMETERS = (
     ("turb.flow_scale", 0.33, 0.49, "1"),
+    # the turbocharger's efficiency: the compressor's and turbine's scale factors are not
+    # separately identifiable from these targets (correlation -0.999 when both were tuned), so
+    # only the turbine's is, and it stands for the product
     ("turb.eff_scale", 0.85, 1.10, "1"),
-    ("comp.eff_scale", 0.90, 1.05, "1"),
+    # combustion and heat loss: with the Wiebe shape m and the compression ratio also free,
+    # Pmax and FOC at two loads cannot tell them apart (correlations of +-1.000 between all
+    # seven); m stays 1 and the compression ratio 12 (estimates, SOURCES.md 7)
     ("unit*.cyl.soc", -0.35, 0.05, "rad"),  # start of combustion, -20..+3 deg CA
-    ("unit*.cyl.duration", 0.6, 1.4, "rad"),  # Wiebe duration 34..80 deg CA
-    ("unit*.cyl.compression_ratio", 11.0, 15.0, "1"),
-    ("cac.T_coolant_in", 290.0, 325.0, "K"),  # LT water into the charge-air cooler
-    ("crank.fmep_A", 1.5e4, 7e4, "Pa"),  # Chen-Flynn constant friction term
+    ("unit*.cyl.duration", 0.6, 1.75, "rad"),  # Wiebe duration (99.9 %) 34..100 deg CA
+    ("unit*.cyl.duration_fuel_exponent", 0.0, 1.2, "1"),  # duration ~ fuel^k (0: fixed)
+    ("unit*.cyl.heat_transfer_multiplier", 0.6, 1.6, "1"),  # Woschni calibration factor
+    # intake cam closing 470-516 deg from firing TDC: effective IVC (with the 0.5 mm lash) from
+    # about 78 to 32 deg before BDC, strong to mild Miller (SOURCES.md 3 and 11)
+    ("unit*.iv.closing", 8.20, 9.00, "rad"),
+    ("cat_set.k", 305.0, 322.0, "K"),  # charge-air thermostat set point
+    ("crank.fmep_A", 1.5e4, 1.0e5, "Pa"),  # Chen-Flynn constant friction term
 )
 
 

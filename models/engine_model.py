@@ -721,11 +721,13 @@ class Engine:
             seg = np.searchsorted(firsts, np.maximum(k_of - 1, 0), side="right") - 1
             for j in np.unique(seg):
                 sel = seg == j
-                fm = mapped_function(m, names, int(sel.sum()))
-                Y = np.asarray(fm(T[sel][None, :], X[sel].T, Z[sel].T, op.u[:, None],
-                                  vectors[j][:, None]))  # fmt: skip
+                k = int(sel.sum())
+                fm = mapped_function(m, names, k)
+                # function buffer: C-ordered (k, n) arrays are the (n x k) inputs' data
+                (Y,) = fm.evaluate(T[sel], X[sel], Z[sel], op.u, vectors[j])
+                Y = Y.reshape(k, len(names))
                 for i, n in enumerate(names):
-                    cols[n][sel] = Y[i]
+                    cols[n][sel] = Y[:, i]
             df = pd.DataFrame({"time": T, **cols})
             df["load_pct"] = [loads[j] if j else point.load_pct for j in seg]
             return df

@@ -13,6 +13,7 @@ Layout (names are the dotted prefixes of the parameters)::
     exh -> turb -> stack_t;  exh -> wg (waste gate) -> stack_wg;   comp, turb on shaft
     unit<k>.cyl.flange -> crank;  inj (rack -> fuel per cycle) -> unit<k>.cyl
     gov: PI on crank speed -> inj.rack;  wgc: PI on receiver pressure -> wg.opening
+    catc: P (thermostatic band) on receiver temperature -> share of LT water through cac
 
 Each ``unit<k>`` is a subsystem (cylinder with its intake and exhaust valves), so the cylinders
 are copies of one another apart from their firing offset and their own lash and leakage
@@ -33,6 +34,7 @@ from seatwin.components.engine import Crankshaft, Cylinder, FuelInjection, Valve
 from seatwin.components.fluid import (
     Ambient,
     FluidPressureSensor,
+    FluidTemperatureSensor,
     HeatExchanger,
     QuadraticLoss,
     Restriction,
@@ -183,8 +185,9 @@ def build_engine(
     """Assemble the engine of ``spec`` (a model folder or its :class:`EngineSpec`).
 
     Parameter values come from ``parameter_file`` (default: the folder's ``parameters.csv``).
-    ``controllers=False`` leaves out the governor and the waste-gate controller (the rack and the
-    waste-gate opening are then parameters ``rack.k``, ``wg_opening.k``).
+    ``controllers=False`` leaves out the governor, the waste-gate controller and the charge-air
+    thermostat (the rack and the waste-gate opening are then parameters ``rack.k``,
+    ``wg_opening.k``; all the LT water flows through the cooler).
     """
     if not isinstance(spec, EngineSpec):
         spec = read_engine_spec(spec)
@@ -197,8 +200,10 @@ def build_engine(
         QuadraticLoss("filter", gas, dp_nominal=1e3, m_flow_nominal=15.0, rho_nominal=1.17)
     )
     comp = s.add(Compressor("comp", gas, cmap, T_start=spec.ambient_temperature))
-    cac = s.add(HeatExchanger("cac", gas, None, T_start=400.0))
-    rec = s.add(Volume("rec", gas, V=1.0, p_start=3e5, T_start=320.0, n_ports=n + 2))
+    cac = s.add(
+        HeatExchanger("cac", gas, None, T_start=400.0, coolant_fraction_input=controllers)
+    )
+    rec = s.add(Volume("rec", gas, V=1.0, p_start=3e5, T_start=320.0, n_ports=n + 3))
     exh = s.add(Volume("exh", gas, V=1.0, p_start=2.8e5, T_start=750.0, n_ports=n + 2))
     turb = s.add(Turbine("turb", gas, tmap, T_start=750.0))
     wg = s.add(Restriction("wg", gas, use_opening_in=True, T_start=750.0))
@@ -235,6 +240,8 @@ def build_engine(
         s.connect(inj.fuel_mass, unit["fuel"])
     pca = s.add(FluidPressureSensor("pca"))
     s.connect(rec[f"port_{n + 2}"], pca.port)
+    tca = s.add(FluidTemperatureSensor("tca", gas, T_start=320.0))
+    s.connect(rec[f"port_{n + 3}"], tca.port)
     if controllers:
         speed_set = s.add(Constant("speed_set", k=spec.omega, unit="rad/s"))
         gov = s.add(PID("gov", k=0.05, Ti=2.0, y_min=0.0, y_max=1.0, unit_u="rad/s", I_start=0.5))
@@ -246,6 +253,17 @@ def build_engine(
         s.connect(wg_set.y, wgc.u_s)
         s.connect(pca.p, wgc.u_m)
         s.connect(wgc.y, wg.opening)
+        # charge-air temperature: a proportional thermostatic LT valve; the share of LT water
+        # through the cooler rises from catc.y_min to 1 over the proportional band 1/|catc.k|
+        # above the set point (no integral action: the temperature keeps a load and ambient
+        # dependence inside the band, as with a wax-element or P-band valve)
+        cat_set = s.add(Constant("cat_set", k=313.0, unit="K"))
+        catc = s.add(
+            PID("catc", k=-1.0 / 8.0, controller_type="P", y_min=0.02, y_max=1.0, unit_u="K")
+        )
+        s.connect(cat_set.y, catc.u_s)
+        s.connect(tca.T, catc.u_m)
+        s.connect(catc.y, cac.coolant_fraction)
     else:
         rack = s.add(Constant("rack", k=0.5))
         s.connect(rack.y, inj.rack)

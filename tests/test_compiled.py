@@ -88,3 +88,23 @@ def test_derived_functions_share_one_compilation(tmp_path, monkeypatch):
     assert len(list(tmp_path.glob("probe_shared_*.so"))) == 1  # one library, one job
     late = base.derived(lambda g: g.map(2))  # after: compiled at once
     assert late.compiled
+
+
+def test_buffer_evaluation_matches_the_call_and_checks_sizes(monkeypatch):
+    monkeypatch.setenv("SEATWIN_COMPILE", "off")
+    f = _function("probe_buffer")
+    # mapped over 5 points with the parameter the same for all (reduce_in), as the periodic
+    # solver maps its interval functions
+    t = Tiered(f, lambda g: g.map("probe_map", "serial", 5, [1], []))
+    X = np.random.default_rng(1).normal(size=(3, 5))
+    expected = np.asarray(f.map(5)(X, 1.5))
+    # column-major data of the 3 x 5 input is the C order of its transpose
+    (got,) = t.evaluate(X.T.copy(), np.array([1.5]))
+    np.testing.assert_array_equal(got.reshape(5, 3).T, expected)  # same operations: bitwise
+    # the buffers are reused: a second call with other values gives their result
+    (again,) = t.evaluate(2.0 * X.T, np.array([1.5]))
+    np.testing.assert_array_equal(again.reshape(5, 3).T, np.asarray(f.map(5)(2.0 * X, 1.5)))
+    with pytest.raises(ValueError, match="needs 15 values"):
+        t.evaluate(X[:, :4].T, np.array([1.5]))
+    with pytest.raises(ValueError, match="2 inputs expected"):
+        t.evaluate(X.T)

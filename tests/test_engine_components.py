@@ -211,6 +211,37 @@ def test_combustion_first_law_and_species_balance_in_a_closed_cylinder():
     assert df["cyl.dp_comb"].max() > 0.05 * df["cyl.p"].max()  # combustion term of Woschni
 
 
+def test_combustion_duration_follows_the_fuel_mass_power_law():
+    # D = duration (m_f / m_ref)^k: with twice the reference fuel and k = 0.6 the cylinder burns
+    # exactly as one with the fixed duration 40 deg * 2^0.6 = 60.6 deg (same equations)
+    mf, m_ref, k, D = 3.0e-3, 1.5e-3, 0.6, 40 * DEG
+    common = dict(fuel=mf, p_start=3e5, T_start=330.0, soc=-5 * DEG, wiebe_m=0.9)
+    scaled = closed_cylinder(
+        GAS, duration=D, duration_fuel_exponent=k, duration_reference_fuel=m_ref, **common
+    )
+    fixed = closed_cylinder(GAS, duration=D * 2.0**k, **common)
+    names = ["cyl.p", "cyl.burn_fraction", "cyl.E_fuel"]
+    a = one_cycle(scaled, names, rtol=1e-9, atol=1e-10)
+    b = one_cycle(fixed, names, rtol=1e-9, atol=1e-10)
+    # identical equations integrated on the same grid: integration tolerance only
+    assert np.allclose(a["cyl.p"], b["cyl.p"], rtol=1e-6)
+    assert np.allclose(a["cyl.burn_fraction"], b["cyl.burn_fraction"], rtol=1e-6, atol=1e-9)
+    # all the fuel still burns: the law changes the rate, not the amount (integration tolerance)
+    assert a["cyl.E_fuel"].iloc[-1] == pytest.approx(mf * 42.7e6, rel=1e-6)
+    # at the reference fuel mass the law leaves the nominal duration (factor 1 exactly)
+    ref = closed_cylinder(
+        GAS,
+        duration=D,
+        duration_fuel_exponent=k,
+        duration_reference_fuel=mf,
+        **common,
+    )
+    nominal = closed_cylinder(GAS, duration=D, **common)
+    c = one_cycle(ref, names, rtol=1e-9, atol=1e-10)
+    d = one_cycle(nominal, names, rtol=1e-9, atol=1e-10)
+    assert np.allclose(c["cyl.p"], d["cyl.p"], rtol=1e-6)
+
+
 def test_piston_torque_drives_the_crankshaft_energy_conserved():
     s = System("shaft")
     crank = s.add(

@@ -15,6 +15,7 @@ from seatwin.assembly import System
 from seatwin.components.fluid import (
     Ambient,
     ConstantPropertyLiquid,
+    FluidTemperatureSensor,
     HeatExchanger,
     MassFlowSource,
     Pipe,
@@ -26,6 +27,7 @@ from seatwin.components.fluid import (
     critical_pressure_ratio,
     nozzle_mass_flow,
 )
+from seatwin.components.base import ModelDefinitionError
 from seatwin.components.media import AirBurntGas, constant_property_medium
 from seatwin.components.signals import Constant
 from seatwin.components.thermal import HeatCapacitor, ThermalConductor
@@ -260,6 +262,64 @@ def test_cooler_with_given_coolant_inlet():
     # is the same exchanger: only the (m_small/m)^2 regularisation of C_2 differs (~1e-11)
     assert b["cac.Q_flow"] == pytest.approx(a["cac.Q_flow"], rel=1e-9)
     assert b["cac.T_coolant_out"] == pytest.approx(305.0 + b["cac.Q_flow"] / 8370.0, rel=1e-12)
+
+
+def test_cooler_coolant_fraction_scales_the_capacity_rate():
+    # a thermostatic valve sending 30 % of the LT water through the cooler is the same exchanger
+    # with C_2 = 0.3 C_coolant (effectiveness-NTU, Incropera & DeWitt sec. 11.4)
+    def cooler(fraction_input, C):
+        s = System("cooler")
+        gas_in = s.add(MassFlowSource("gas_in", AIR, m_flow=1.2, T=450.0))
+        gas_out = s.add(Ambient("gas_out", AIR, p=2.5e5, T=300.0))
+        hx = s.add(
+            HeatExchanger(
+                "cac",
+                AIR,
+                None,
+                UA_nominal=3000.0,
+                m_flow_nominal=1.2,
+                T_coolant_in=305.0,
+                C_coolant=C,
+                coolant_fraction_input=fraction_input,
+            )
+        )
+        if fraction_input:
+            share = s.add(Constant("share", 0.3))
+            s.connect(share.y, hx.coolant_fraction)
+        s.connect(gas_in.port, hx.port_a)
+        s.connect(hx.port_b, gas_out.port)
+        return s.build().steady_state()
+
+    a = cooler(True, 8370.0)
+    b = cooler(False, 0.3 * 8370.0)
+    assert a["cac.Q_flow"] == pytest.approx(b["cac.Q_flow"], rel=1e-12)  # same equations
+    c_gas = 1.2 * float(AIR.cp(450.0))
+    c_w = 0.3 * 8370.0
+    c_min, c_max = min(c_gas, c_w), max(c_gas, c_w)
+    eps = counterflow_effectiveness(3000.0 / c_min, c_min / c_max)
+    assert a["cac.Q_flow"] == pytest.approx(eps * c_min * 145.0, rel=1e-9)  # regularisation 1e-11
+    with pytest.raises(ModelDefinitionError, match="coolant_fraction_input"):
+        HeatExchanger("cac", AIR, WATER, coolant_fraction_input=True)
+
+
+def test_temperature_sensor_reads_the_volume_temperature():
+    # a sensor on a mixing volume's spare port reads the volume's temperature (h(T) inverted)
+    # and takes no flow, so the volume's steady state is unchanged
+    s = System("sensed")
+    src = s.add(MassFlowSource("src", AIR, m_flow=1.0, T=420.0, xb=0.2))
+    v = s.add(Volume("v", AIR, V=0.1, p_start=1.5e5, T_start=400.0, xb_start=0.2, n_ports=3))
+    r = s.add(Restriction("r", AIR, Cd=0.8, A=5e-3, T_start=400.0))
+    out = s.add(Ambient("out", AIR, p=1e5))
+    ts = s.add(FluidTemperatureSensor("ts", AIR, T_start=350.0))
+    s.connect(src.port, v.port_1)
+    s.connect(v.port_2, r.port_a)
+    s.connect(r.port_b, out.port)
+    s.connect(v.port_3, ts.port)
+    op = s.build().steady_state()
+    # adiabatic volume fed at 420 K: it holds 420 K; Newton tolerance on h(T) = h_in
+    assert op["ts.T.y"] == pytest.approx(420.0, rel=1e-10)
+    assert op["ts.T.y"] == pytest.approx(op["v.T"], rel=1e-10)
+    assert op["ts.port.m_flow"] == 0.0
 
 
 # ------------------------------------------------------------------------------- volume
