@@ -259,23 +259,24 @@ class Tiered:
         of output i's nonzeros in CasADi's (column-major) order, as ``DM.nonzeros()``.
         ``copy=False`` returns the buffers themselves, overwritten by the next call.
         """
-        f = self.get()
+        f = self.get() if self._future is not None else self.current
         state = getattr(self, "_buffer", None)
         if state is None or state[0] is not f:
             buf, run = f.buffer()
             outs = [np.empty(f.nnz_out(i)) for i in range(f.n_out())]
             for i, o in enumerate(outs):
                 buf.set_res(i, memoryview(o))
-            state = self._buffer = (f, buf, run, outs, threading.Lock())
-        _, buf, run, outs, lock = state
-        if len(args) != f.n_in():
-            raise ValueError(f"{f.name()}: {f.n_in()} inputs expected, {len(args)} given")
+            sizes = [f.nnz_in(i) for i in range(f.n_in())]
+            state = self._buffer = (f, buf, run, outs, threading.Lock(), sizes)
+        _, buf, run, outs, lock, sizes = state
+        if len(args) != len(sizes):
+            raise ValueError(f"{f.name()}: {len(sizes)} inputs expected, {len(args)} given")
         flat = []
         for i, a in enumerate(args):
             a = np.ascontiguousarray(a, dtype=float).reshape(-1)
-            if a.size != f.nnz_in(i):
+            if a.size != sizes[i]:
                 raise ValueError(
-                    f"{f.name()}: input {f.name_in(i)} needs {f.nnz_in(i)} values "
+                    f"{f.name()}: input {f.name_in(i)} needs {sizes[i]} values "
                     f"({f.size1_in(i)} x {f.size2_in(i)}, column-major), got {a.size}"
                 )
             flat.append(a)

@@ -30,7 +30,7 @@ from collections.abc import Callable
 
 import casadi as ca
 import numpy as np
-import scipy.linalg as sla
+from scipy.linalg import lapack
 
 from .compiled import Tiered
 from .errors import ConvergenceError
@@ -153,21 +153,23 @@ class RadauMarcher:
                 W = np.concatenate([Xp.ravel(), Zp.ravel()])
             prev = np.inf
             fresh = False
+            evals = 0
             for it in range(max_iter + 1):
                 Xs, Zs = self._split(W)
                 if lu is None:
                     # function buffers: no element-wise conversion through CasADi's DM
                     r, vals = self.RJ.evaluate(x, Xs, Zs, tk, p_in, u)
-                    J = np.zeros(self._j_shape)
+                    J = np.zeros(self._j_shape, order="F")
                     J[self._j_pos] = vals
-                    lu = sla.lu_factor(J, check_finite=False)
                     mag = np.maximum(self.nominal, np.abs(W))
                     scale = np.abs(J) @ mag
                     scale[scale == 0] = 1.0
-                    fresh = True
+                    lu = lapack.dgetrf(J, overwrite_a=True)[:2]  # LAPACK directly: a
+                    fresh = True  # solve costs microseconds, scipy's wrapper 0.1 ms
                     n_jac += 1
                 else:
                     r = self.R.evaluate(x, Xs, Zs, tk, p_in, u)[0]
+                evals += 1
                 if not np.all(np.isfinite(r)):
                     rel = np.inf
                 else:
@@ -177,20 +179,29 @@ class RadauMarcher:
                 slow = rel > 0.3 * prev and it > 0
                 if (slow or it == max_iter or not np.isfinite(rel)) and not fresh:
                     lu = None  # the old Jacobian no longer contracts: refresh and go on
+                    prev = np.inf
                     continue
                 if it == max_iter or not np.isfinite(rel):
                     raise ConvergenceError(
                         self._failure(r, scale, tk, rel),
                         partial=(T[: k + 1], XS[: k + 1], ZS[: k + 1]),
                     )
+                W = W - lapack.dgetrs(lu[0], lu[1], r)[0]
+                # simplified Newton contracts linearly, by theta = rel / prev per iteration:
+                # the residual after this correction is about theta rel, so once that is well
+                # below the tolerance the step is accepted without evaluating it (the
+                # stopping rule of Hairer & Wanner's RADAU5, IV.8, on the scaled residual)
+                if np.isfinite(prev):
+                    theta = rel / prev
+                    if theta < 0.5 and theta * rel / (1.0 - theta) < tol:
+                        break
                 prev = rel
-                W = W - sla.lu_solve(lu, r, check_finite=False)
             else:  # the last iteration only refreshed the Jacobian: not converged
                 raise ConvergenceError(
                     self._failure(r, scale, tk, rel),
                     partial=(T[: k + 1], XS[: k + 1], ZS[: k + 1]),
                 )
-            self.iterations[k] = it
+            self.iterations[k] = evals
             Xs, Zs = self._split(W)
             if keep_stages:
                 St[k * s : (k + 1) * s] = tk + self.c * h

@@ -877,9 +877,7 @@ class HeatExchanger(_TwoPort):
             if coolant_fraction_input:
                 # a thermostatic (three-way) valve sends this fraction of the coolant through
                 # the cooler and bypasses the rest: C_2 = fraction C_coolant
-                self.coolant_fraction = self.add_port(
-                    "coolant_fraction", RealInput, required=True
-                )
+                self.coolant_fraction = self.add_port("coolant_fraction", RealInput, required=True)
                 C2 = C2 * self.coolant_fraction.u
         else:
             m2, T2_in, C2 = self._coolant_ports(

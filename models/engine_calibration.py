@@ -87,13 +87,13 @@ WIDE_PARAMETERS = (
     # separately identifiable from these targets (correlation -0.999 when both were tuned), so
     # only the turbine's is, and it stands for the product
     ("turb.eff_scale", 0.85, 1.10, "1"),
-    # combustion and heat loss: with the Wiebe shape m and the compression ratio also free,
-    # Pmax and FOC at two loads cannot tell them apart (correlations of +-1.000 between all
-    # seven); m stays 1 and the compression ratio 12 (estimates, SOURCES.md 7)
+    # combustion: with the Woschni multiplier and the compression ratio also free, Pmax and
+    # FOC at two loads cannot tell them apart (correlations of +-1.000 between all seven); the
+    # multiplier stays 1 and the compression ratio 12 (estimates, SOURCES.md 7)
     ("unit*.cyl.soc", -0.35, 0.05, "rad"),  # start of combustion, -20..+3 deg CA
     ("unit*.cyl.duration", 0.6, 1.75, "rad"),  # Wiebe duration (99.9 %) 34..100 deg CA
+    ("unit*.cyl.wiebe_m", 0.3, 2.5, "1"),  # Wiebe shape: early (small m) or late heat release
     ("unit*.cyl.duration_fuel_exponent", 0.0, 1.2, "1"),  # duration ~ fuel^k (0: fixed)
-    ("unit*.cyl.heat_transfer_multiplier", 0.6, 1.6, "1"),  # Woschni calibration factor
     # intake cam closing 470-516 deg from firing TDC: effective IVC (with the 0.5 mm lash) from
     # about 78 to 32 deg before BDC, strong to mild Miller (SOURCES.md 3 and 11)
     ("unit*.iv.closing", 8.20, 9.00, "rad"),

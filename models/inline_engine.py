@@ -200,9 +200,7 @@ def build_engine(
         QuadraticLoss("filter", gas, dp_nominal=1e3, m_flow_nominal=15.0, rho_nominal=1.17)
     )
     comp = s.add(Compressor("comp", gas, cmap, T_start=spec.ambient_temperature))
-    cac = s.add(
-        HeatExchanger("cac", gas, None, T_start=400.0, coolant_fraction_input=controllers)
-    )
+    cac = s.add(HeatExchanger("cac", gas, None, T_start=400.0, coolant_fraction_input=controllers))
     rec = s.add(Volume("rec", gas, V=1.0, p_start=3e5, T_start=320.0, n_ports=n + 3))
     exh = s.add(Volume("exh", gas, V=1.0, p_start=2.8e5, T_start=750.0, n_ports=n + 2))
     turb = s.add(Turbine("turb", gas, tmap, T_start=750.0))

@@ -285,11 +285,13 @@ def _marcher(engine):
 
 def test_radau_march_retraces_the_periodic_cycle(engine, point75):
     # the periodic solution solves the marcher's step equations (same grid, same Radau IIA
-    # stages), so one cycle marched from its start retraces it: every step end within 1e-5
-    # relative (steps converge to a scaled residual of 1e-6, the periodic solve to 1e-9)
+    # stages), so one cycle marched from its start retraces it: every step end within 1e-6
+    # relative. Steps converged to a scaled residual of 1e-8 here (the default 1e-6, with its
+    # predicted-residual stop, leaves about 1e-5 after a cycle: a test of the step tolerance,
+    # not of the exact orbit); the periodic solve is at 1e-9
     sol = point75.solution
     op = engine.start_point(point75)
-    T, X, _ = _marcher(engine).march(op.x, op.z, 0.0, engine.n_intervals, sol.p, op.u)
+    T, X, _ = _marcher(engine).march(op.x, op.z, 0.0, engine.n_intervals, sol.p, op.u, tol=1e-8)
     ends = sol.X[engine.stages - 1 :: engine.stages]  # last stage of each interval
     m = engine.model
     for name in (
@@ -304,7 +306,7 @@ def test_radau_march_retraces_the_periodic_cycle(engine, point75):
     ):
         i = m.x_names.index(name)
         err = np.max(np.abs(X[1:, i] - ends[:, i])) / np.max(np.abs(ends[:, i]))
-        assert err < 1e-5, name
+        assert err < 1e-6, name
     assert T[-1] == pytest.approx(sol.period, rel=1e-12)
 
 

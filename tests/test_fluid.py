@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 from seatwin.assembly import System
+from seatwin.components.base import ModelDefinitionError
 from seatwin.components.fluid import (
     Ambient,
     ConstantPropertyLiquid,
@@ -27,7 +28,6 @@ from seatwin.components.fluid import (
     critical_pressure_ratio,
     nozzle_mass_flow,
 )
-from seatwin.components.base import ModelDefinitionError
 from seatwin.components.media import AirBurntGas, constant_property_medium
 from seatwin.components.signals import Constant
 from seatwin.components.thermal import HeatCapacitor, ThermalConductor
