@@ -92,7 +92,10 @@ WIDE_PARAMETERS = (
     # multiplier stays 1 and the compression ratio 12 (estimates, SOURCES.md 7)
     ("unit*.cyl.soc", -0.35, 0.05, "rad"),  # start of combustion, -20..+3 deg CA
     ("unit*.cyl.duration", 0.6, 1.75, "rad"),  # Wiebe duration (99.9 %) 34..100 deg CA
-    ("unit*.cyl.wiebe_m", 0.3, 2.5, "1"),  # Wiebe shape: early (small m) or late heat release
+    # Wiebe shape m >= 0.8: below it the burn rate rises as (theta - soc)^m with an unbounded
+    # slope at the start, and the peak pressure stops converging with the grid (m = 0.3: GCI
+    # 1.5 % between 120, 240 and 480 intervals)
+    ("unit*.cyl.wiebe_m", 0.8, 2.5, "1"),
     ("unit*.cyl.duration_fuel_exponent", 0.0, 1.2, "1"),  # duration ~ fuel^k (0: fixed)
     # intake cam closing 470-516 deg from firing TDC: effective IVC (with the 0.5 mm lash) from
     # about 78 to 32 deg before BDC, strong to mild Miller (SOURCES.md 3 and 11)
