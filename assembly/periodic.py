@@ -80,10 +80,7 @@ def mapped_function(model, names, n: int) -> Tiered:
         model._cache[base_key] = Tiered(model.function(list(names)))
     key = ("mapped_function", tuple(names), int(n))
     if key not in model._cache:
-        # inputs (t, x, z, u, p): u and p the same at every point (reduce_in, one column)
-        model._cache[key] = model._cache[base_key].derived(
-            lambda f: f.map(f"{f.name()}_map", "thread", int(n), [3, 4], [])
-        )
+        model._cache[key] = model._cache[base_key].derived(lambda f: f.map(int(n), "thread", 2))
     return model._cache[key]
 
 
@@ -137,7 +134,9 @@ class PeriodicSolution:
         if other:
             fm = mapped_function(self.model, other, n)
             # C-ordered (n, nx) arrays are the column-major data of the (nx x n) inputs
-            (y,) = fm.evaluate(self.t, self.X, self.Z, self.u, self.p)
+            U = np.tile(self.u, (n, 1))  # the same at every point: n copies
+            P = np.tile(self.p, (n, 1))
+            (y,) = fm.evaluate(self.t, self.X, self.Z, U, P)
             computed.update(zip(other, y.reshape(n, len(other)).T.copy(), strict=True))
         data = {"time": self.t}
         for v in names:
@@ -329,10 +328,11 @@ class PeriodicSolver:
         self.row_time = np.repeat(self.t, len(keep))
 
     def _over_intervals(self, f: ca.Function) -> ca.Function:
-        """``f`` of one interval mapped over the N intervals, on two threads. Inputs from the
-        fifth on (parameters, inputs, directions) are the same in every interval: one column,
-        not repeated (``reduce_in``)."""
-        return f.map(f"{f.name()}_map", "thread", self.N, list(range(4, f.n_in())), [])
+        """``f`` of one interval mapped over the N intervals, on two threads. (Not with
+        ``reduce_in`` for the inputs that are the same in every interval: that form of ``map``
+        takes no thread count and ran the engine's residual in 38 ms against 19 ms; they are
+        tiled instead, see :meth:`_interval_inputs`.)"""
+        return f.map(self.N, "thread", 2)
 
     def _interval_function(self, keep_local) -> ca.Function:
         return collocation_interval(self.model, self.h, self.s, keep_local)
@@ -350,9 +350,10 @@ class PeriodicSolver:
         X = pts[:, :, :nx].reshape(N, s * nx)
         Z = pts[:, :, nx:].reshape(N, -1)
         tk = np.arange(N) * self.h
-        # parameters and inputs are the same in every interval: one column (reduce_in)
-        P = np.asarray(p, float)
-        U = np.asarray(u, float).ravel()
+        # parameters and inputs are the same in every interval: N copies (a C-ordered (N, n)
+        # array, about 0.1 ms for the engine's 364 parameters)
+        P = np.tile(np.asarray(p, float), (N, 1))
+        U = np.tile(np.asarray(u, float).ravel(), (N, 1))
         # C-ordered (N, n) arrays are the column-major data of the mapped (n x N) inputs, as
         # Tiered.evaluate takes them (no conversion through CasADi's DM)
         return [x0, X, Z, tk, P, U]
@@ -537,7 +538,7 @@ class PeriodicSolver:
         f = self._parameter_derivative(changed)
         self.pin_values = sol.pin_values
         ins = self._interval_inputs(sol.W, sol.p, sol.u)
-        d = f.evaluate(*ins, dp[changed])[0]  # column-major (n_keep x N): interval-major
+        d = f.evaluate(*ins, np.tile(dp[changed], self.N))[0]  # (n_keep x N): interval-major
         return sol.W - sol._lu.solve(d)
 
     def _parameter_derivative(self, pidx, n_dir: int = 1) -> Tiered:
@@ -571,7 +572,7 @@ class PeriodicSolver:
         f = self._parameter_derivative(pidx, k)
         self.pin_values = sol.pin_values
         ins = self._interval_inputs(sol.W, sol.p, sol.u)
-        Jp = f.evaluate(*ins, np.eye(k))[0]
+        Jp = f.evaluate(*ins, np.tile(np.eye(k).ravel(), self.N))[0]  # V per interval
         # mapped output (n_keep x N k), column-major: interval i's block of k columns is at
         # [(i k + j) n_keep + row]
         Rp = Jp.reshape(self.N, k, self.n_keep).transpose(0, 2, 1).reshape(self.N * self.n_keep, k)

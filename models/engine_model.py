@@ -724,7 +724,9 @@ class Engine:
                 k = int(sel.sum())
                 fm = mapped_function(m, names, k)
                 # function buffer: C-ordered (k, n) arrays are the (n x k) inputs' data
-                (Y,) = fm.evaluate(T[sel], X[sel], Z[sel], op.u, vectors[j])
+                U = np.tile(op.u, (k, 1))  # the same at every point: k copies
+                P = np.tile(vectors[j], (k, 1))
+                (Y,) = fm.evaluate(T[sel], X[sel], Z[sel], U, P)
                 Y = Y.reshape(k, len(names))
                 for i, n in enumerate(names):
                     cols[n][sel] = Y[:, i]
