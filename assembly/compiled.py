@@ -259,7 +259,7 @@ class Tiered:
         of output i's nonzeros in CasADi's (column-major) order, as ``DM.nonzeros()``.
         ``copy=False`` returns the buffers themselves, overwritten by the next call.
         """
-        f = self.get() if self._future is not None else self.current
+        f = self.get()
         state = getattr(self, "_buffer", None)
         if state is None or state[0] is not f:
             buf, run = f.buffer()

@@ -84,6 +84,19 @@ def mapped_function(model, names, n: int) -> Tiered:
     return model._cache[key]
 
 
+def evaluate_mapped(model, names, t, X, Z, u, p) -> np.ndarray:
+    """``names`` at the points ``t`` (n,) with states ``X`` (n, nx) and unknowns ``Z`` (n, nz),
+    the inputs ``u`` and parameters ``p`` the same at every point: an (n, len(names)) array, by
+    :func:`mapped_function` through its function buffer (C-ordered (n, k) arrays are the
+    column-major data of the mapped (k x n) inputs)."""
+    n = len(t)
+    fm = mapped_function(model, names, n)
+    U = np.tile(np.asarray(u, float).ravel(), (n, 1))  # the same at every point: n copies
+    P = np.tile(np.asarray(p, float), (n, 1))
+    (y,) = fm.evaluate(t, X, Z, U, P)
+    return y.reshape(n, len(names))
+
+
 def _variable_columns(model) -> dict[str, tuple[str, int]]:
     """Name -> ("x", column) for states and ("z", column) for unknowns (cached per model)."""
     if "variable_columns" not in model._cache:
@@ -125,19 +138,14 @@ class PeriodicSolution:
         derivatives) are evaluated by one mapped function with the parameters broadcast.
         """
         names = list(names)
-        n = len(self.t)
         where = _variable_columns(self.model)
         if self._computed is None:
             self._computed = {}
         computed = self._computed  # evaluated once per solution, by name
         other = [v for v in dict.fromkeys(names) if v not in where and v not in computed]
         if other:
-            fm = mapped_function(self.model, other, n)
-            # C-ordered (n, nx) arrays are the column-major data of the (nx x n) inputs
-            U = np.tile(self.u, (n, 1))  # the same at every point: n copies
-            P = np.tile(self.p, (n, 1))
-            (y,) = fm.evaluate(self.t, self.X, self.Z, U, P)
-            computed.update(zip(other, y.reshape(n, len(other)).T.copy(), strict=True))
+            y = evaluate_mapped(self.model, other, self.t, self.X, self.Z, self.u, self.p)
+            computed.update(zip(other, y.T.copy(), strict=True))
         data = {"time": self.t}
         for v in names:
             if v in computed:

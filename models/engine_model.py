@@ -35,7 +35,7 @@ from seatwin.assembly.errors import ConvergenceError, SolverError
 from seatwin.assembly.periodic import (
     PeriodicSolution,
     Symmetry,
-    mapped_function,
+    evaluate_mapped,
     periodic_steady_state,
 )
 
@@ -721,13 +721,7 @@ class Engine:
             seg = np.searchsorted(firsts, np.maximum(k_of - 1, 0), side="right") - 1
             for j in np.unique(seg):
                 sel = seg == j
-                k = int(sel.sum())
-                fm = mapped_function(m, names, k)
-                # function buffer: C-ordered (k, n) arrays are the (n x k) inputs' data
-                U = np.tile(op.u, (k, 1))  # the same at every point: k copies
-                P = np.tile(vectors[j], (k, 1))
-                (Y,) = fm.evaluate(T[sel], X[sel], Z[sel], U, P)
-                Y = Y.reshape(k, len(names))
+                Y = evaluate_mapped(m, names, T[sel], X[sel], Z[sel], op.u, vectors[j])
                 for i, n in enumerate(names):
                     cols[n][sel] = Y[:, i]
             df = pd.DataFrame({"time": T, **cols})
