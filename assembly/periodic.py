@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import logging
 import math
+import time
 from dataclasses import dataclass, field
 
 import casadi as ca
@@ -403,15 +404,18 @@ class PeriodicSolver:
         return full[:, : self.nx], full[:, self.nx :]
 
     # ------------------------------------------------------------------ Newton
-    def chord(self, W0, p, u, lu, scale, tol=1e-5, max_iter=12, rate=0.5, fixed_point=None):
+    def chord(self, W0, p, u, lu, scale, tol=1e-5, max_iter=30, rate=0.85, fixed_point=None):
         """Simplified (chord) Newton with the factorised Jacobian ``lu`` of a nearby solution.
 
-        W <- W - J0^-1 R(W, p): each step costs one residual and one back substitution (about a
-        seventh of a Newton step with a fresh Jacobian). ``fixed_point(W, p) -> p`` updates
+        W <- W - J0^-1 R(W, p): each step costs one residual and one back substitution (about
+        1/15 of a Newton step with a fresh Jacobian). ``fixed_point(W, p) -> p`` updates
         parameters that depend on the solution (a friction law's peak pressure) between steps.
-        Returns ``(W, p, iterations, scaled residual)`` when the scaled residual is below ``tol``
-        (and ``fixed_point`` has settled), or None as soon as a step contracts the residual by
-        less than ``rate`` (the caller then runs full Newton). The default ``tol`` 1e-5 is looser
+        Returns ``(W, p, iterations, scaled residual, converged)``: converged when the scaled
+        residual is below ``tol`` (and ``fixed_point`` has settled). As soon as a step contracts
+        the residual by less than ``rate``, or the observed contraction would need more than
+        ``max_iter`` steps in all to reach ``tol``, the iterate with the smallest residual so far
+        is returned unconverged (the caller runs full Newton from it); None when no residual
+        was finite. The default ``tol`` 1e-5 is looser
         than full Newton's: on the W8L50DF engine a scaled residual of 1e-6 leaves the outputs
         within 3e-5 of the fully converged ones (tests/test_engine.py), far below the collocation
         error; the achieved residual is kept in the solution.
@@ -420,24 +424,36 @@ class PeriodicSolver:
         p = np.asarray(p, float).copy()
         self.pin_values = self.start_phase(W)
         prev = np.inf
+        best = None
         for it in range(max_iter + 1):
             r = np.asarray(self.R(W, p, u)).ravel()
             if not np.all(np.isfinite(r)):
-                return None
+                return best
             rel = float(np.max(np.abs(r) / scale)) if r.size else 0.0
             _log.info("chord %d: scaled residual %.3e", it, rel)
+            if best is None or rel < best[3]:
+                best = (W, p, it, rel, False)
             settled = True
             if fixed_point is not None:
                 p_new = fixed_point(W, p)
                 settled = bool(np.all(p_new == p))
                 p = p_new
             if rel < tol and settled:
-                return W, p, it, rel
-            if rel > rate * prev and it > 1 or it == max_iter:
-                return None
+                return W, p, it, rel, True
+            if it == max_iter:
+                return best
+            if it > 1 and rel > tol:
+                ratio = rel / prev
+                # a chord step costs a residual and a back substitution, about 1/15 of a Newton
+                # step with a fresh factorisation (W8L50DF: 25 against 400 ms): slow contraction
+                # pays as long as the steps it predicts to reach tol fit in max_iter
+                if ratio > rate or (
+                    ratio > 0 and it + math.log(tol / rel) / math.log(ratio) > max_iter
+                ):
+                    return best
             prev = rel
             W = W - lu.solve(r)
-        return None
+        return best
 
     def row_scale(self, J, W):
         """Row scale of the convergence test: sum_j |J_ij| max(nominal_j, |W_j|)."""
@@ -535,6 +551,8 @@ class PeriodicSolver:
             _, J = self.RJ(sol.W, sol.p, sol.u)
             sol._lu = sparse_lu(J.tocsc())
             sol.lu_exact = True
+            if sol.scale is None:
+                sol.scale = self.row_scale(J, sol.W)
 
     def predict(self, sol: PeriodicSolution, p_new) -> np.ndarray:
         """Tangent predictor W + dW/dp (p_new - p): one directional derivative of the residual
@@ -608,8 +626,31 @@ def _to_scipy(M) -> sp.csc_matrix:
     return sp.csc_matrix((np.asarray(M.nonzeros()), (rows, cols)), shape=M.shape)
 
 
-def sparse_lu(J: sp.csc_matrix):
-    """Sparse LU of a cycle Jacobian (SuperLU, COLAMD ordering) preferring diagonal pivots.
+#: fill-reducing column orderings tried by :func:`sparse_lu` (SuperLU's ``permc_spec``)
+ORDERINGS = ("COLAMD", "MMD_AT_PLUS_A")
+#: the ordering that factorised fastest, per sparsity pattern (shape, nnz, hash of the
+#: indices); chosen once per process by timing each of :data:`ORDERINGS`
+_ORDERING_BY_PATTERN: dict[tuple, str] = {}
+
+
+def _pattern_key(J: sp.csc_matrix) -> tuple:
+    return (J.shape, J.nnz, hash(J.indptr.tobytes()), hash(J.indices.tobytes()))
+
+
+def _diagonal_lu(J: sp.csc_matrix, permc_spec: str, b: np.ndarray):
+    """SuperLU with diagonal pivots and ``permc_spec``, or None when inaccurate or singular."""
+    try:
+        lu = spla.splu(J, permc_spec=permc_spec, diag_pivot_thresh=0.0)
+        x = lu.solve(b)
+        if np.all(np.isfinite(x)) and np.linalg.norm(J @ x - b) < 1e-10 * np.linalg.norm(b):
+            return lu
+    except RuntimeError:  # exactly singular with these pivots
+        pass
+    return None
+
+
+def sparse_lu(J: sp.csc_matrix, permc_spec: str | None = None):
+    """Sparse LU of a cycle Jacobian (SuperLU) preferring diagonal pivots.
 
     The rows are matched to the unknowns (structural analysis), so the diagonal is a natural
     pivot: ``diag_pivot_thresh = 0`` keeps it whenever it is nonzero. On the W8L50DF cycle that
@@ -617,16 +658,35 @@ def sparse_lu(J: sp.csc_matrix):
     40 %. Checked on one solve (J x = J 1, measured residual 1e-15 relative): when the residual
     exceeds 1e-10 relative (a small pivot grew the factors), the matrix is refactorised with
     partial pivoting (SuperLU's default).
+
+    The column ordering (``permc_spec``, default: chosen per sparsity pattern) matters as much:
+    on the symmetric W8L50DF cycle COLAMD factorises in 0.33 s against 1.6 s for minimum degree
+    on A^T + A, on the cycle with one cylinder solved apart (a valve leak) it is the other way
+    round (0.57 s against 0.31 s, back substitution 15 against 8 ms; benchmarks/bench_engine.py).
+    The first factorisation of a pattern times each of :data:`ORDERINGS` and the fastest
+    accurate one is used for that pattern from then on.
     """
     b = J @ np.ones(J.shape[1])
-    try:
-        lu = spla.splu(J, diag_pivot_thresh=0.0)
-        x = lu.solve(b)
-        if np.all(np.isfinite(x)) and np.linalg.norm(J @ x - b) < 1e-10 * np.linalg.norm(b):
-            return lu
-    except RuntimeError:  # exactly singular with these pivots
-        pass
-    return spla.splu(J)
+    if permc_spec is not None:
+        lu = _diagonal_lu(J, permc_spec, b)
+        return lu if lu is not None else spla.splu(J)
+    key = _pattern_key(J)
+    if key in _ORDERING_BY_PATTERN:
+        lu = _diagonal_lu(J, _ORDERING_BY_PATTERN[key], b)
+        return lu if lu is not None else spla.splu(J)
+    best, best_time = None, np.inf
+    for spec in ORDERINGS:
+        t0 = time.perf_counter()
+        lu = _diagonal_lu(J, spec, b)
+        elapsed = time.perf_counter() - t0
+        if lu is not None and elapsed < best_time:
+            best, best_time = lu, elapsed
+            _ORDERING_BY_PATTERN[key] = spec
+    if best is None:
+        return spla.splu(J)
+    _log.info("sparse LU ordering for a %d x %d pattern: %s (%.3f s)", J.shape[0], J.shape[1],
+              _ORDERING_BY_PATTERN[key], best_time)  # fmt: skip
+    return best
 
 
 def collocation_interval(model, h: float, stages: int = 2, keep=None, name="radau_interval"):
@@ -853,8 +913,16 @@ def periodic_steady_state(
                 W0, p, u, guess._lu, guess.scale, chord_tol, fixed_point=fixed_point
             )
             if done is not None:
-                Wc, pc, it, norm = done
-                return solution(Wc, it, norm, guess._lu, pc, exact=False, scale=guess.scale)
+                Wc, pc, it, norm, converged = done
+                if converged:
+                    return solution(Wc, it, norm, guess._lu, pc, exact=False, scale=guess.scale)
+                # Newton goes on from the chord's best iterate (with its settled parameters)
+                W0, p = Wc, pc
+        if chord:
+            # a warm start needs no more than the chord's accuracy (see PeriodicSolver.chord:
+            # outputs within about 3e-5 of full convergence); Newton's factorisation at the
+            # returned iterate is exact there
+            tol = max(tol, chord_tol)
         tries = [W0]
     elif isinstance(guess, PeriodicSolution):
         tries = (

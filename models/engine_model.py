@@ -27,7 +27,7 @@ import logging
 import math
 import re
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -233,7 +233,12 @@ class Engine:
             if f"unit{k}.cyl.theta" in self.model.x_names
         }
         self._solved: list[EnginePoint] = []
-        self.keep_factorisations = 8  # solved points that keep their factorised Jacobian
+        # solved points that keep their factorised Jacobian (24-48 MB each: the LU factors of
+        # the symmetric and asymmetric W8L50DF cycles hold 2.0 M and 4.0 M nonzeros)
+        self.keep_factorisations = 16
+        # a solved point this close (:meth:`_distance_to`) lends its factorisation to a warm
+        # start from an older point that has lost its own (:meth:`_with_factorisation`)
+        self.borrow_distance = 0.4
 
     # ------------------------------------------------------------------ parameters
     @property
@@ -289,12 +294,11 @@ class Engine:
         return values
 
     # ------------------------------------------------------------------ steady state
-    def _nearest(self, load_pct, ambient_temperature, overrides):
-        """The solved point closest to the new one: load [per 25 %], ambient [per 30 K], each
-        differing override by its relative change |a - b| / (|a| + |b|), and a penalty of 1 when
-        the cylinder symmetry differs (the other solver structure cannot be warm-started)."""
-        if not self._solved:
-            return None
+    def _distance_to(self, load_pct, ambient_temperature, overrides):
+        """``dist(point)``: how far a solved point is from the new one: load [per 25 %], ambient
+        [per 30 K], each differing override by its relative change |a - b| / (|a| + |b|), and a
+        penalty of 1 when the cylinder symmetry differs (the other solver structure cannot be
+        warm-started)."""
         from seatwin.assembly.periodic import _active_copies
 
         m = self.model
@@ -316,7 +320,40 @@ class Engine:
             key = pt.solution.key
             return d + (0.0 if len(key) > 4 and key[4] == active else 1.0)
 
-        return min(self._solved, key=dist)
+        return dist
+
+    def _nearest(self, load_pct, ambient_temperature, overrides):
+        """The solved point closest to the new one (:meth:`_distance_to`)."""
+        if not self._solved:
+            return None
+        return min(self._solved, key=self._distance_to(load_pct, ambient_temperature, overrides))
+
+    def _with_factorisation(self, start: PeriodicSolution, dist) -> PeriodicSolution:
+        """``start`` with a factorised cycle Jacobian for the tangent predictor and chord steps.
+
+        Old solutions lose their factorisation (memory, ``keep_factorisations``). Without one, a
+        warm start is plain Newton from the old solution, which for a load change of 25 %
+        diverges into parameter continuation (measured 42 s against 1.7 s with the predictor).
+        A recent point of the same solver structure within ``borrow_distance`` of the new point
+        lends its factorisation (chord steps converge with a nearby Jacobian; nothing to
+        compute); otherwise ``start``'s own Jacobian is factorised again (one Jacobian and one
+        LU: 0.25 s for the symmetric cycle, 0.6 s for an asymmetric one).
+        """
+        if start._lu is not None or start._solver is None:
+            return start
+        lenders = [
+            pt.solution
+            for pt in self._solved
+            if pt.solution._lu is not None
+            and pt.solution.key == start.key
+            and pt.solution.scale is not None
+            and dist(pt) < self.borrow_distance
+        ]
+        if lenders:
+            lender = lenders[-1]  # the most recent
+            return replace(start, _lu=lender._lu, scale=lender.scale, lu_exact=False)
+        start._solver.factorise(start)
+        return start
 
     def _marched_guess(self, params, cycles) -> PeriodicSolution:
         """The last of ``cycles`` cycles marched from the consistent start values with the
@@ -523,6 +560,8 @@ class Engine:
         if guess == "nearest":
             guess = self._nearest(load_pct, amb_T, overrides)
         start = guess.solution if isinstance(guess, EnginePoint) else None
+        if start is not None:
+            start = self._with_factorisation(start, self._distance_to(load_pct, amb_T, overrides))
         pmax = (
             guess.outputs["Pmax"] * 1e5
             if isinstance(guess, EnginePoint)

@@ -208,9 +208,10 @@ def test_interrupted_assessment_resumes_without_recomputing(tmp_path):
     stop.write_text("54")
     with pytest.raises(KeyboardInterrupt):
         assess(TOY, model, out, workers=0, progress=False)
-    # validation: 4 points in one chunk; H2 (160 points) runs in chunks of 16 (the runner's
-    # default for 160 points), so 3 chunks finished and the 4th would pass 54
-    assert counted(log) == 4 + 3 * 16
+    # validation: 4 points, one chunk per load; H2 (160 points, 40 at each of 4 loads) runs
+    # in chunks of one load each (condition_chunk_size), so one chunk finished and the 2nd
+    # would pass 54
+    assert counted(log) == 4 + 40
     assert (out / "validation.parquet").exists() and (out / "doe_H2.parquet.parts").exists()
     stop.unlink()
     a = assess(TOY, model, out, workers=0, progress=False)
@@ -337,3 +338,18 @@ def test_cli_malformed_study_and_json(cooling, tmp_path, capsys):
     d = json.loads(capsys.readouterr().out)
     assert d["verdict"] == "trustworthy"
     assert {"validation", "verification", "robustness", "table", "verdict"} <= set(d)
+
+
+def test_condition_chunk_size_gives_one_chunk_per_load():
+    from seatwin.trust.assess import condition_chunk_size
+
+    # 3 loads x 5 samples in contiguous blocks (case_design's layout): chunks of 5
+    d = pd.DataFrame({"load": np.repeat([100.0, 75.0, 50.0], 5), "x": np.arange(15.0)})
+    assert condition_chunk_size(d, "load") == 5
+    # blocks of unequal length cannot align with fixed-size chunks: the runner's default
+    assert condition_chunk_size(d.iloc[:-1], "load") is None
+    # a load that comes back is not one block: default
+    assert condition_chunk_size(pd.DataFrame({"load": [1.0, 2.0, 1.0, 2.0]}), "load") is None
+    # no condition input, or one constant condition: default
+    assert condition_chunk_size(d, None) is None
+    assert condition_chunk_size(d.assign(load=1.0), "load") is None

@@ -447,6 +447,30 @@ def _as_model(spec: StudySpec, model: ModelSpec | str | None) -> ModelSpec:
     raise AssessError(f"model must be a ModelSpec or 'module:callable', got {type(model).__name__}")
 
 
+def condition_chunk_size(design: pd.DataFrame, condition: str | None) -> int | None:
+    """Chunk size that gives each chunk the rows of one condition (an operating load).
+
+    A case's design holds its sample once per level combination, in contiguous blocks
+    (:meth:`~seatwin.trust.spec.StudySpec.case_design`). Chunks are the unit a worker takes, and
+    every chunk starts from what that worker solved before: a chunk that straddles two loads, or
+    a worker that changes load from one chunk to the next, pays a warm start across the load
+    change (W8L50DF: 2-10 s with a valve leak, against 0.1-0.3 s for a neighbouring point). With
+    one chunk per condition each chunk changes condition once. Returns the length of the
+    condition's contiguous blocks when they are all equal (at most 512 rows), else None (the
+    runner's default).
+    """
+    if condition is None or condition not in design.columns or len(design) < 2:
+        return None
+    values = design[condition].to_numpy()
+    starts = np.flatnonzero(np.r_[True, values[1:] != values[:-1]])
+    lengths = np.diff(np.r_[starts, len(values)])
+    if len(lengths) < 2 or np.any(lengths != lengths[0]) or lengths[0] > 512:
+        return None
+    if len(set(values.tolist())) != len(lengths):  # a condition comes back: not one block each
+        return None
+    return int(lengths[0])
+
+
 class _Runner:
     """Runs the designs of the steps through run_study; one Dask cluster for all of them."""
 
@@ -549,6 +573,7 @@ class _Runner:
             "out": path,
             "seed": int(seed),
             "progress": self.progress,
+            "chunk_size": condition_chunk_size(design, self.spec.condition_input),
         }
         try:
             df, _ = run_study(model, d, **kwargs, **self._executor(path))
@@ -566,6 +591,27 @@ class _Runner:
         df = df.rename(columns={**back_in, **back_out})
         df.index = design.index
         return df
+
+    def run_concurrently(self, func, items: Sequence, files: Sequence[str] = ()) -> list:
+        """``[func(item) for item in items]``, the items at once when workers are parallel.
+
+        Each level of numerical verification is its own model (a finer grid, a tighter
+        tolerance): a study of a few points, which alone keeps one worker busy while the others
+        wait. The studies are submitted from threads to the same cluster, so the workers share
+        them (W8L50DF, three grids of one point each on 2 workers: 66 s in turn). ``files``:
+        the result files of the items; when all exist (a resumed assessment) nothing runs.
+        """
+        items = list(items)
+        todo = [f for f in files if not (self.out_dir / f).exists()]
+        if len(items) < 2 or self.scheduler is None and self.workers == 0 or files and not todo:
+            return [func(item) for item in items]
+        if self.scheduler is None and self.client is None:
+            # start the cluster before the threads need it (only one may start it)
+            self._executor(self.out_dir / "__never__", fresh=True)
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(max_workers=len(items)) as pool:
+            return list(pool.map(func, items))
 
     def close(self) -> None:
         if self.client is not None:
@@ -855,6 +901,7 @@ def _numerical_step(spec: StudySpec, runner: _Runner) -> dict | None:
         )
     frames, files = [], []
     failed = 0
+    runs = []
     for v in levels:
         if v is None:
             m, file, label = model, NUMERICAL_FILE, "numerical verification"
@@ -863,7 +910,14 @@ def _numerical_step(spec: StudySpec, runner: _Runner) -> dict | None:
                 model.factory, _kwargs_with(model.kwargs, ns.keyword, v), model.model_hash
             )
             file, label = numerical_file(ns.keyword, v), f"numerical verification {ns.keyword}={v}"
-        res = runner.run(file, design, list(req), label, model=m, rename_out=req)
+        runs.append((v, file, label, m))
+
+    def run_level(item):
+        v, file, label, m = item
+        return runner.run(file, design, list(req), label, model=m, rename_out=req)
+
+    results = runner.run_concurrently(run_level, runs, [r[1] for r in runs])
+    for (v, file, label, _), res in zip(runs, results, strict=True):
         ok = (res["status"] == "converged").to_numpy()
         failed += int((~ok).sum())
         if not ok.all():
