@@ -404,7 +404,7 @@ class PeriodicSolver:
         return full[:, : self.nx], full[:, self.nx :]
 
     # ------------------------------------------------------------------ Newton
-    def chord(self, W0, p, u, lu, scale, tol=1e-5, max_iter=30, rate=0.85, fixed_point=None):
+    def chord(self, W0, p, u, lu, scale, tol=1e-6, max_iter=30, rate=0.85, fixed_point=None):
         """Simplified (chord) Newton with the factorised Jacobian ``lu`` of a nearby solution.
 
         W <- W - J0^-1 R(W, p): each step costs one residual and one back substitution (about
@@ -415,10 +415,11 @@ class PeriodicSolver:
         the residual by less than ``rate``, or the observed contraction would need more than
         ``max_iter`` steps in all to reach ``tol``, the iterate with the smallest residual so far
         is returned unconverged (the caller runs full Newton from it); None when no residual
-        was finite. The default ``tol`` 1e-5 is looser
-        than full Newton's: on the W8L50DF engine a scaled residual of 1e-6 leaves the outputs
-        within 3e-5 of the fully converged ones (tests/test_engine.py), far below the collocation
-        error; the achieved residual is kept in the solution.
+        was finite. The default ``tol`` 1e-6 is looser than full Newton's: on the W8L50DF
+        engine a scaled residual of 1e-6 leaves the outputs within 3e-5 of the fully converged
+        ones, far below the collocation error, where 9e-6 left the turbocharger speed 1.1e-4
+        off (1.8 rev/min, 6 % of the change that 5 K of ambient temperature makes;
+        tests/test_engine.py); the achieved residual is kept in the solution.
         """
         W = np.asarray(W0, float).copy()
         p = np.asarray(p, float).copy()
@@ -438,16 +439,19 @@ class PeriodicSolver:
                 p_new = fixed_point(W, p)
                 settled = bool(np.all(p_new == p))
                 p = p_new
-            if rel < tol and settled:
+            # the error left after a step contracting by `ratio` is about rel / (1 - ratio)
+            # (geometric tail; RADAU5's stopping rule): a slowly contracting chord must get
+            # further below tol than a fast one
+            ratio = min(rel / prev, 0.9) if it > 0 else 0.0
+            if rel < tol * (1.0 - ratio) and settled:
                 return W, p, it, rel, True
             if it == max_iter:
                 return best
             if it > 1 and rel > tol:
-                ratio = rel / prev
                 # a chord step costs a residual and a back substitution, about 1/15 of a Newton
                 # step with a fresh factorisation (W8L50DF: 25 against 400 ms): slow contraction
                 # pays as long as the steps it predicts to reach tol fit in max_iter
-                if ratio > rate or (
+                if ratio >= rate or (
                     ratio > 0 and it + math.log(tol / rel) / math.log(ratio) > max_iter
                 ):
                     return best
@@ -779,7 +783,7 @@ def periodic_steady_state(
     predictor: bool = True,
     chord: bool = True,
     fixed_point=None,
-    chord_tol: float = 1e-5,
+    chord_tol: float = 1e-6,
     pin_phase: bool = False,
 ) -> PeriodicSolution:
     """Periodic steady state of ``model`` with ``period`` [s], solved directly (see module doc).

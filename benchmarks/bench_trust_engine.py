@@ -4,8 +4,9 @@ Run: ``python benchmarks/bench_trust_engine.py [--workers 2] [--out DIR] [--spee
 
 Runs :func:`seatwin.trust.assess.assess` on ``models/w8l50df/trust.toml`` (H1 validation at four
 loads with V&V 20 sensitivities, H2 ambient DOE, A1 valve-leak DOE, A2 Monte Carlo of 360 points)
-with the calibrated engine, and prints the wall time of each step (from the step files' run
-metadata) and the total; issue 7's target is 5 minutes on this machine. ``--speedup`` also
+with the calibrated engine, and prints each step's points, chunk size, wall time and time spent
+in the model (from the step files' run metadata; steps that run concurrently overlap) and the
+total; issue 7's target is 5 minutes on this machine. ``--speedup`` also
 times the H2 case alone in one process and on the workers (fresh folders), the ratio being the
 parallel speed-up. An interrupted run started again with the same ``--out`` resumes.
 """
@@ -18,6 +19,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from seatwin.assembly.study import load_study
 from seatwin.models.engine_model import W8L50DF
 from seatwin.trust.assess import assess
 from seatwin.trust.spec import load_spec, parse_spec
@@ -42,6 +44,13 @@ def main(argv=None):
     result = assess(spec, None, args.out, workers=args.workers, progress=True)
     wall = time.perf_counter() - t0
     d = result.to_json_dict()
+    print(f"{'step':42s} {'points':>6s} {'chunk':>5s} {'wall [s]':>8s} {'model [s]':>9s}")
+    for label, path in result.files.items():
+        _, meta = load_study(path)
+        print(
+            f"{label:42s} {meta['n_points']:6d} {meta['settings']['chunk_size']:5d} "
+            f"{meta['elapsed_s']:8.1f} {meta['model_s']:9.1f}"
+        )
     print(f"full engine assessment: {wall:.0f} s on {args.workers} workers (target 300 s)")
     print(f"verdict: {d['verdict']} - {d.get('reason', '')}")
     for row in d["table"]:

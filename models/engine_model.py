@@ -544,7 +544,7 @@ class Engine:
 
         ``guess``: ``"nearest"`` (the closest point solved so far, else a short transient),
         an :class:`EnginePoint`, or ``"transient"``. ``chord``: warm starts may stop at the chord
-        tolerance (scaled residual 1e-5, outputs within about 3e-5 of full convergence; see
+        tolerance (scaled residual 1e-6, outputs within about 3e-5 of full convergence; see
         :func:`~seatwin.assembly.periodic.periodic_steady_state`); False converges every point
         fully (finite-difference checks). Raises
         :class:`~seatwin.assembly.errors.ConvergenceError` saying why a point did not converge.

@@ -158,7 +158,7 @@ def test_cli_rejects_unknown_parameter_names(capsys):
 
 
 def test_chord_warm_start_agrees_with_full_newton(engine, point75):
-    # a warm point from the chord iteration (stale Jacobian, scaled residual <= 1e-5) against
+    # a warm point from the chord iteration (stale Jacobian, scaled residual <= 1e-6) against
     # the same point converged by full Newton: 1e-4 relative is 1/20 of the collocation error
     # (about 2e-3 between 240 and 480 intervals) and 1/100 of the shop-trial uncertainties
     ambient = 308.0
@@ -167,6 +167,29 @@ def test_chord_warm_start_agrees_with_full_newton(engine, point75):
     assert not fast.solution.lu_exact  # the chord path was taken
     for k in ("TC_RPM", "Exh_T", "Exh_T_after_turbine", "Pmax", "CA_P", "CA_T", "FOC"):
         assert fast.outputs[k] == pytest.approx(full.outputs[k], rel=1e-4), k
+
+
+def test_warm_start_from_a_point_that_lost_its_factorisation(engine, point75):
+    # old points drop their LU (memory); a warm start from one borrows a recent neighbour's
+    # (same solver structure, within borrow_distance) or refactorises it, so the tangent
+    # predictor and chord steps still apply. Checked: the result is a chord solution that
+    # agrees with full Newton to the chord test's 1e-4 (see the test above)
+    import dataclasses
+
+    old = dataclasses.replace(point75, solution=dataclasses.replace(point75.solution, _lu=None))
+    engine.borrow_distance = 0.0  # no lender: the old point is refactorised
+    try:
+        fast = engine.steady(75.0, 303.0, guess=old)
+    finally:
+        engine.borrow_distance = 0.4
+    assert not fast.solution.lu_exact and fast.iterations <= 6  # chord steps, no Newton
+    full = engine.steady(75.0, 303.0, guess=point75, chord=False)
+    for k in ("TC_RPM", "Exh_T", "Pmax", "CA_P", "CA_T", "FOC"):
+        assert fast.outputs[k] == pytest.approx(full.outputs[k], rel=1e-4), k
+    # a lender close by: its factorisation is used as it is (nothing refactorised)
+    bare = dataclasses.replace(point75.solution, _lu=None)
+    lent = engine._with_factorisation(bare, lambda pt: 0.0)
+    assert bare._lu is None and lent._lu is not None and not lent.lu_exact
 
 
 # ---------------------------------------------------------------- trade-offs (Tables 12-13)

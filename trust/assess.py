@@ -524,8 +524,9 @@ class _Runner:
             )
 
     def note(self, text: str) -> None:
-        if self.progress:
-            print(f"trust: {text}", file=sys.stderr, flush=True)
+        if self.progress:  # one write per line: concurrent steps do not interleave
+            sys.stderr.write(f"trust: {text}\n")
+            sys.stderr.flush()
 
     def _executor(self, path: Path, fresh: bool = False) -> dict:
         """run_study arguments: a finished step (``path`` exists) needs no cluster."""
