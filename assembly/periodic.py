@@ -404,11 +404,13 @@ class PeriodicSolver:
         return full[:, : self.nx], full[:, self.nx :]
 
     # ------------------------------------------------------------------ Newton
-    def chord(self, W0, p, u, lu, scale, tol=1e-6, max_iter=30, rate=0.85, fixed_point=None):
+    def chord(self, W0, p, u, lu, scale, tol=1e-6, max_iter=30, rate=0.5, fixed_point=None):
         """Simplified (chord) Newton with the factorised Jacobian ``lu`` of a nearby solution.
 
         W <- W - J0^-1 R(W, p): each step costs one residual and one back substitution (about
-        1/15 of a Newton step with a fresh Jacobian). ``fixed_point(W, p) -> p`` updates
+        1/15 of a Newton step with a fresh Jacobian). Measured on the W8L50DF valve-leak
+        designs (benchmarks/bench_trust_engine.py), ``rate`` 0.5 beats 0.3 and 0.85: slower
+        contraction is better handed to one new factorisation (periodic_steady_state). ``fixed_point(W, p) -> p`` updates
         parameters that depend on the solution (a friction law's peak pressure) between steps.
         Returns ``(W, p, iterations, scaled residual, converged)``: converged when the scaled
         residual is below ``tol`` (and ``fixed_point`` has settled). As soon as a step contracts
@@ -795,7 +797,8 @@ def periodic_steady_state(
 
     Warm starts with ``chord`` first try simplified Newton with the guess's factorised Jacobian
     to ``chord_tol`` (:meth:`PeriodicSolver.chord`; the solution's ``lu_exact`` is then False
-    and sensitivities refactorise once); ``fixed_point(W, p) -> p`` updates solution-dependent
+    and sensitivities refactorise once), then, if those contract too slowly, chord steps with
+    one new factorisation at their best iterate, and only then full Newton (to ``chord_tol``); ``fixed_point(W, p) -> p`` updates solution-dependent
     parameters during those steps (the returned solution's ``p`` holds the settled values).
 
     ``pin_phase``: the ``shift`` states (crank angles) start the period at the values of the
@@ -920,7 +923,30 @@ def periodic_steady_state(
                 Wc, pc, it, norm, converged = done
                 if converged:
                     return solution(Wc, it, norm, guess._lu, pc, exact=False, scale=guess.scale)
-                # Newton goes on from the chord's best iterate (with its settled parameters)
+                # the old factorisation contracts too slowly (a strongly nonlinear change, e.g.
+                # a valve leak's lift): one factorisation at the chord's best iterate, then
+                # chord steps with it (a Shamanskii step: W8L50DF 1e-3 -> 1e-6 in a few steps
+                # of 25 ms where Newton would factorise twice more, 0.3-0.6 s each)
+                solver.pin_values = solver.start_phase(Wc)
+                _, J = solver.RJ(Wc, pc, u)
+                try:
+                    lu_new = sparse_lu(J.tocsc())
+                except RuntimeError:
+                    lu_new = None
+                if lu_new is not None:
+                    done = solver.chord(
+                        Wc, pc, u, lu_new, guess.scale, chord_tol, fixed_point=fixed_point
+                    )
+                    if done is not None:
+                        Wd, pd_, it2, norm2, converged = done
+                        if converged:
+                            return solution(
+                                Wd, it + 1 + it2, norm2, lu_new, pd_, exact=False,
+                                scale=guess.scale,
+                            )  # fmt: skip
+                        if norm2 < norm:
+                            Wc, pc = Wd, pd_
+                # Newton goes on from the best iterate (with its settled parameters)
                 W0, p = Wc, pc
         if chord:
             # a warm start needs no more than the chord's accuracy (see PeriodicSolver.chord:
