@@ -907,9 +907,14 @@ def _numerical_step(spec: StudySpec, runner: _Runner) -> dict | None:
         if v is None:
             m, file, label = model, NUMERICAL_FILE, "numerical verification"
         else:
-            m = ModelSpec(
-                model.factory, _kwargs_with(model.kwargs, ns.keyword, v), model.model_hash
-            )
+            if production is not None and math.isclose(float(v), float(production), rel_tol=1e-12):
+                # the production level is the model of the other steps: the same evaluator
+                # (built once per worker, its solved points warm-start the validation)
+                m = model
+            else:
+                m = ModelSpec(
+                    model.factory, _kwargs_with(model.kwargs, ns.keyword, v), model.model_hash
+                )
             file, label = numerical_file(ns.keyword, v), f"numerical verification {ns.keyword}={v}"
         runs.append((v, file, label, m))
 
