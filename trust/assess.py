@@ -593,27 +593,6 @@ class _Runner:
         df.index = design.index
         return df
 
-    def run_concurrently(self, func, items: Sequence, files: Sequence[str] = ()) -> list:
-        """``[func(item) for item in items]``, the items at once when workers are parallel.
-
-        Each level of numerical verification is its own model (a finer grid, a tighter
-        tolerance): a study of a few points, which alone keeps one worker busy while the others
-        wait. The studies are submitted from threads to the same cluster, so the workers share
-        them (W8L50DF, three grids of one point each on 2 workers: 66 s in turn). ``files``:
-        the result files of the items; when all exist (a resumed assessment) nothing runs.
-        """
-        items = list(items)
-        todo = [f for f in files if not (self.out_dir / f).exists()]
-        if len(items) < 2 or self.scheduler is None and self.workers == 0 or files and not todo:
-            return [func(item) for item in items]
-        if self.scheduler is None and self.client is None:
-            # start the cluster before the threads need it (only one may start it)
-            self._executor(self.out_dir / "__never__", fresh=True)
-        from concurrent.futures import ThreadPoolExecutor
-
-        with ThreadPoolExecutor(max_workers=len(items)) as pool:
-            return list(pool.map(func, items))
-
     def close(self) -> None:
         if self.client is not None:
             self.client.close()
@@ -918,12 +897,10 @@ def _numerical_step(spec: StudySpec, runner: _Runner) -> dict | None:
             file, label = numerical_file(ns.keyword, v), f"numerical verification {ns.keyword}={v}"
         runs.append((v, file, label, m))
 
-    def run_level(item):
-        v, file, label, m = item
-        return runner.run(file, design, list(req), label, model=m, rename_out=req)
-
-    results = runner.run_concurrently(run_level, runs, [r[1] for r in runs])
-    for (v, file, label, _), res in zip(runs, results, strict=True):
+    # in turn, not from threads: run_study builds each level's model in this process first
+    # (to check the design), and CasADi functions built from concurrent threads crashed it
+    for v, file, label, m in runs:
+        res = runner.run(file, design, list(req), label, model=m, rename_out=req)
         ok = (res["status"] == "converged").to_numpy()
         failed += int((~ok).sum())
         if not ok.all():
