@@ -410,8 +410,9 @@ class PeriodicSolver:
         W <- W - J0^-1 R(W, p): each step costs one residual and one back substitution (about
         1/15 of a Newton step with a fresh Jacobian). Measured on the W8L50DF valve-leak
         designs (benchmarks/bench_trust_engine.py), ``rate`` 0.5 beats 0.3 and 0.85: slower
-        contraction is better handed to one new factorisation (periodic_steady_state). ``fixed_point(W, p) -> p`` updates
-        parameters that depend on the solution (a friction law's peak pressure) between steps.
+        contraction is better handed to one new factorisation (periodic_steady_state).
+        ``fixed_point(W, p) -> p`` updates parameters that depend on the solution (a friction
+        law's peak pressure) between steps.
         Returns ``(W, p, iterations, scaled residual, converged)``: converged when the scaled
         residual is below ``tol`` (and ``fixed_point`` has settled). As soon as a step contracts
         the residual by less than ``rate``, or the observed contraction would need more than
@@ -798,8 +799,9 @@ def periodic_steady_state(
     Warm starts with ``chord`` first try simplified Newton with the guess's factorised Jacobian
     to ``chord_tol`` (:meth:`PeriodicSolver.chord`; the solution's ``lu_exact`` is then False
     and sensitivities refactorise once), then, if those contract too slowly, chord steps with
-    one new factorisation at their best iterate, and only then full Newton (to ``chord_tol``); ``fixed_point(W, p) -> p`` updates solution-dependent
-    parameters during those steps (the returned solution's ``p`` holds the settled values).
+    one new factorisation at their best iterate, and only then full Newton (to ``chord_tol``);
+    ``fixed_point(W, p) -> p`` updates solution-dependent parameters during those steps (the
+    returned solution's ``p`` holds the settled values).
 
     ``pin_phase``: the ``shift`` states (crank angles) start the period at the values of the
     guess instead of closing periodically. An autonomous periodic orbit can be moved along
