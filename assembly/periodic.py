@@ -674,26 +674,23 @@ def sparse_lu(J: sp.csc_matrix, permc_spec: str | None = None):
     accurate one is used for that pattern from then on.
     """
     b = J @ np.ones(J.shape[1])
-    if permc_spec is not None:
-        lu = _diagonal_lu(J, permc_spec, b)
-        return lu if lu is not None else spla.splu(J)
     key = _pattern_key(J)
-    if key in _ORDERING_BY_PATTERN:
-        lu = _diagonal_lu(J, _ORDERING_BY_PATTERN[key], b)
-        return lu if lu is not None else spla.splu(J)
-    best, best_time = None, np.inf
-    for spec in ORDERINGS:
-        t0 = time.perf_counter()
+    spec = permc_spec or _ORDERING_BY_PATTERN.get(key)
+    if spec is not None:
         lu = _diagonal_lu(J, spec, b)
-        elapsed = time.perf_counter() - t0
-        if lu is not None and elapsed < best_time:
-            best, best_time = lu, elapsed
-            _ORDERING_BY_PATTERN[key] = spec
-    if best is None:
-        return spla.splu(J)
-    _log.info("sparse LU ordering for a %d x %d pattern: %s (%.3f s)", J.shape[0], J.shape[1],
-              _ORDERING_BY_PATTERN[key], best_time)  # fmt: skip
-    return best
+    else:  # first factorisation of this pattern: time each ordering, keep the fastest
+        lu, best_time = None, np.inf
+        for spec in ORDERINGS:
+            t0 = time.perf_counter()
+            trial = _diagonal_lu(J, spec, b)
+            elapsed = time.perf_counter() - t0
+            if trial is not None and elapsed < best_time:
+                lu, best_time = trial, elapsed
+                _ORDERING_BY_PATTERN[key] = spec
+        if lu is not None:
+            _log.info("sparse LU ordering for a %d x %d pattern: %s (%.3f s)", J.shape[0],
+                      J.shape[1], _ORDERING_BY_PATTERN[key], best_time)  # fmt: skip
+    return lu if lu is not None else spla.splu(J)
 
 
 def collocation_interval(model, h: float, stages: int = 2, keep=None, name="radau_interval"):

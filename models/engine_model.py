@@ -294,16 +294,22 @@ class Engine:
         return values
 
     # ------------------------------------------------------------------ steady state
+    def _structure(self, load_pct, ambient_temperature, overrides) -> tuple[str, ...]:
+        """The cylinders solved apart at these settings (those whose parameters differ from the
+        representative's): the part of a periodic solution's ``key`` that fixes its solver."""
+        from seatwin.assembly.periodic import _active_copies
+
+        m = self.model
+        params = self.operating_parameters(load_pct, ambient_temperature, overrides)
+        return _active_copies(m, self.symmetry, m.parameter_vector(params))
+
     def _distance_to(self, load_pct, ambient_temperature, overrides):
         """``dist(point)``: how far a solved point is from the new one: load [per 25 %], ambient
         [per 30 K], each differing override by its relative change |a - b| / (|a| + |b|), and a
         penalty of 1 when the cylinder symmetry differs (the other solver structure cannot be
         warm-started)."""
-        from seatwin.assembly.periodic import _active_copies
-
         m = self.model
-        params = self.operating_parameters(load_pct, ambient_temperature, overrides)
-        active = _active_copies(m, self.symmetry, m.parameter_vector(params))
+        active = self._structure(load_pct, ambient_temperature, overrides)
         new = {k: float(v) for k, v in (overrides or {}).items()}
 
         def dist(pt):
@@ -328,8 +334,10 @@ class Engine:
             return None
         return min(self._solved, key=self._distance_to(load_pct, ambient_temperature, overrides))
 
-    def _with_factorisation(self, start: PeriodicSolution, dist) -> PeriodicSolution:
-        """``start`` with a factorised cycle Jacobian for the tangent predictor and chord steps.
+    def _with_factorisation(self, start: PeriodicSolution, dist, structure) -> PeriodicSolution:
+        """``start`` with a factorised cycle Jacobian for the tangent predictor and chord steps,
+        when it has the new point's solver ``structure`` (:meth:`_structure`; otherwise it is
+        only a trajectory guess and a factorisation would not be used).
 
         Old solutions lose their factorisation (memory, ``keep_factorisations``). Without one, a
         warm start is plain Newton from the old solution, which for a load change of 25 %
@@ -340,6 +348,8 @@ class Engine:
         LU: 0.25 s for the symmetric cycle, 0.6 s for an asymmetric one).
         """
         if start._lu is not None or start._solver is None:
+            return start
+        if len(start.key) <= 4 or start.key[4] != structure:
             return start
         lenders = [
             pt.solution
@@ -561,7 +571,11 @@ class Engine:
             guess = self._nearest(load_pct, amb_T, overrides)
         start = guess.solution if isinstance(guess, EnginePoint) else None
         if start is not None:
-            start = self._with_factorisation(start, self._distance_to(load_pct, amb_T, overrides))
+            start = self._with_factorisation(
+                start,
+                self._distance_to(load_pct, amb_T, overrides),
+                self._structure(load_pct, amb_T, overrides),
+            )
         pmax = (
             guess.outputs["Pmax"] * 1e5
             if isinstance(guess, EnginePoint)

@@ -188,8 +188,14 @@ def test_warm_start_from_a_point_that_lost_its_factorisation(engine, point75):
         assert fast.outputs[k] == pytest.approx(full.outputs[k], rel=1e-4), k
     # a lender close by: its factorisation is used as it is (nothing refactorised)
     bare = dataclasses.replace(point75.solution, _lu=None)
-    lent = engine._with_factorisation(bare, lambda pt: 0.0)
+    healthy = engine._structure(75.0, 303.0, {})
+    lent = engine._with_factorisation(bare, lambda pt: 0.0, healthy)
     assert bare._lu is None and lent._lu is not None and not lent.lu_exact
+    # a guess of another solver structure (a leak solves cylinder 1 apart) is only a
+    # trajectory: nothing is factorised for it
+    leak = engine._structure(75.0, 303.0, {"unit1.ev.leak_lift": 2e-4})
+    assert leak != healthy
+    assert engine._with_factorisation(bare, lambda pt: 0.0, leak)._lu is None
 
 
 # ---------------------------------------------------------------- trade-offs (Tables 12-13)

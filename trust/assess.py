@@ -524,9 +524,8 @@ class _Runner:
             )
 
     def note(self, text: str) -> None:
-        if self.progress:  # one write per line: concurrent steps do not interleave
-            sys.stderr.write(f"trust: {text}\n")
-            sys.stderr.flush()
+        if self.progress:
+            print(f"trust: {text}", file=sys.stderr, flush=True)
 
     def _executor(self, path: Path, fresh: bool = False) -> dict:
         """run_study arguments: a finished step (``path`` exists) needs no cluster."""
@@ -881,7 +880,6 @@ def _numerical_step(spec: StudySpec, runner: _Runner) -> dict | None:
         )
     frames, files = [], []
     failed = 0
-    runs = []
     for v in levels:
         if v is None:
             m, file, label = model, NUMERICAL_FILE, "numerical verification"
@@ -895,11 +893,8 @@ def _numerical_step(spec: StudySpec, runner: _Runner) -> dict | None:
                     model.factory, _kwargs_with(model.kwargs, ns.keyword, v), model.model_hash
                 )
             file, label = numerical_file(ns.keyword, v), f"numerical verification {ns.keyword}={v}"
-        runs.append((v, file, label, m))
-
-    # in turn, not from threads: run_study builds each level's model in this process first
-    # (to check the design), and CasADi functions built from concurrent threads crashed it
-    for v, file, label, m in runs:
+        # levels in turn, not from threads: run_study builds each level's model in this
+        # process first (to check the design), and CasADi builds from concurrent threads crashed
         res = runner.run(file, design, list(req), label, model=m, rename_out=req)
         ok = (res["status"] == "converged").to_numpy()
         failed += int((~ok).sum())
