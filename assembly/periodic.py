@@ -767,6 +767,32 @@ def _active_copies(model, symmetry, p) -> tuple[str, ...]:
     return tuple(active)
 
 
+def resample_periodic(sol: PeriodicSolution, t_new: np.ndarray, shift=None):
+    """States and unknowns of the periodic solution ``sol`` at the times ``t_new`` [s] of
+    another grid of the same period: ``(X, Z)``, by linear interpolation of each variable over
+    the period continued periodically (a state with a per-period ``shift``, such as a crank
+    angle, continued by that shift). For warm starts across grid levels: the interpolation
+    error is of the order of the coarser grid's step squared, which Newton removes."""
+    T = float(sol.period)
+    t = np.asarray(sol.t, float)
+    order = np.argsort(t)
+    t = t[order]
+    t_ext = np.concatenate([t - T, t, t + T])
+    shifts = np.zeros(sol.X.shape[1])
+    for name, v in (shift or {}).items():
+        shifts[sol.model.x_names.index(name)] = v
+
+    def sample(A, s):
+        A = A[order]
+        out = np.empty((len(t_new), A.shape[1]))
+        for j in range(A.shape[1]):
+            y = np.concatenate([A[:, j] - s[j], A[:, j], A[:, j] + s[j]])
+            out[:, j] = np.interp(t_new, t_ext, y)
+        return out
+
+    return sample(sol.X, shifts), sample(sol.Z, np.zeros(sol.Z.shape[1]))
+
+
 def periodic_steady_state(
     model,
     period: float,
@@ -785,6 +811,7 @@ def periodic_steady_state(
     fixed_point=None,
     chord_tol: float = 1e-6,
     pin_phase: bool = False,
+    newton: bool = True,
 ) -> PeriodicSolution:
     """Periodic steady state of ``model`` with ``period`` [s], solved directly (see module doc).
 
@@ -798,7 +825,11 @@ def periodic_steady_state(
     and sensitivities refactorise once), then, if those contract too slowly, chord steps with
     one new factorisation at their best iterate, and only then full Newton (to ``chord_tol``);
     ``fixed_point(W, p) -> p`` updates solution-dependent parameters during those steps (the
-    returned solution's ``p`` holds the settled values).
+    returned solution's ``p`` holds the settled values). ``newton=False``: when those chord steps
+    were tried and did not converge, raise :class:`ConvergenceError` instead of going on with
+    full Newton (for a caller that would rather take a smaller step, as parameter continuation:
+    on the W8L50DF engine two 12.5 % load steps with chord steps took 1.2 s where one 25 % step
+    needed 11 Newton iterations, 7.5 s).
 
     ``pin_phase``: the ``shift`` states (crank angles) start the period at the values of the
     guess instead of closing periodically. An autonomous periodic orbit can be moved along
@@ -944,9 +975,16 @@ def periodic_steady_state(
                                 scale=guess.scale,
                             )  # fmt: skip
                         if norm2 < norm:
-                            Wc, pc = Wd, pd_
+                            Wc, pc, norm = Wd, pd_, norm2
                 # Newton goes on from the best iterate (with its settled parameters)
                 W0, p = Wc, pc
+            if not newton:
+                raise ConvergenceError(
+                    f"{what}: chord steps from the warm start did not converge (scaled "
+                    f"residual {norm if done is not None else float('nan'):.3g} > "
+                    f"{chord_tol:g}); take a smaller step or allow Newton",
+                    partial=W0,
+                )
         if chord:
             # a warm start needs no more than the chord's accuracy (see PeriodicSolver.chord:
             # outputs within about 3e-5 of full convergence); Newton's factorisation at the
@@ -954,11 +992,14 @@ def periodic_steady_state(
             tol = max(tol, chord_tol)
         tries = [W0]
     elif isinstance(guess, PeriodicSolution):
-        tries = (
-            [solver.guess_from_trajectory(guess.X, guess.Z)]
-            if guess.X.shape[0] == len(solver.t)
-            else [from_simulation]
-        )
+        if guess.X.shape[0] == len(solver.t):
+            tries = [solver.guess_from_trajectory(guess.X, guess.Z)]
+        elif np.isclose(guess.period, period) and len(guess.t) > 1:
+            # another grid (a refined or coarsened one): its trajectory at this grid's times
+            X, Z = resample_periodic(guess, solver.t, shift)
+            tries = [solver.guess_from_trajectory(X, Z), from_simulation]
+        else:
+            tries = [from_simulation]
     elif isinstance(guess, str) and guess == "simulate":
         tries = [from_simulation]
     else:

@@ -27,6 +27,7 @@ import logging
 import math
 import re
 import time
+import weakref
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -184,13 +185,52 @@ class EnginePoint:
         return out
 
 
+#: assembled engines of this process by the content of their files (:func:`_assembled`)
+_ASSEMBLED: dict[str, tuple] = {}
+#: live engines: one without solved points of its own warm-starts from the points of another
+#: engine sharing its model (another grid level: :meth:`Engine._nearest`)
+_ENGINES: weakref.WeakSet = weakref.WeakSet()
+
+
+def _assembled(spec: EngineSpec, folder, parameter_file) -> tuple:
+    """``(system, model)`` of the engine of ``folder`` with ``parameter_file``, assembled once
+    per process for the same file contents (every file of the folder and the parameter file):
+    engines that differ only in their solver settings (the grid levels of numerical
+    verification, 3-4 s of assembly each) share them, and with them the compiled functions.
+    Both are read-only; to edit the layout, build a System with
+    :func:`~seatwin.models.inline_engine.build_engine` and pass it as ``Engine(system=...)``.
+    """
+    import hashlib
+
+    h = hashlib.sha256()
+    files = sorted(p for p in Path(folder).iterdir() if p.is_file())
+    if parameter_file is not None:
+        files.append(Path(parameter_file))
+    for path in files:
+        h.update(str(path.resolve()).encode() + b"\0")
+        try:
+            h.update(path.read_bytes())
+        except OSError:
+            pass  # build_engine names the unreadable file
+        h.update(b"\0")
+    key = h.hexdigest()
+    if key not in _ASSEMBLED:
+        system = build_engine(spec, parameter_file)
+        if len(_ASSEMBLED) >= 4:  # a few models (each holds its compiled functions)
+            _ASSEMBLED.pop(next(iter(_ASSEMBLED)))
+        _ASSEMBLED[key] = (system, system.build())
+    return _ASSEMBLED[key]
+
+
 class Engine:
     """An assembled in-line engine (default: the W8L50DF reference engine) and its solves.
 
     ``folder``: model folder (``engine.toml``, ``parameters.csv``, maps); ``parameter_file``:
     another parameter file (e.g. a calibration); ``n_intervals``: collocation intervals per cycle
-    (a multiple of ``4 cylinders``... precisely: the firing interval must hold a whole number of
-    intervals); ``stages``: Radau IIA stages (2: order 3).
+    (a multiple of the cylinder count, so that each firing interval holds a whole number of
+    intervals); ``stages``: Radau IIA stages (2: order 3); ``system``: an edited System (from
+    :func:`~seatwin.models.inline_engine.build_engine`) instead of the folder's. Without one,
+    engines of the same files share one assembled model (read-only, :func:`_assembled`).
     """
 
     def __init__(
@@ -203,8 +243,10 @@ class Engine:
     ):
         self.spec: EngineSpec = read_engine_spec(folder)
         self.parameter_file = parameter_file
-        self.system = system if system is not None else build_engine(self.spec, parameter_file)
-        self.model = self.system.build()
+        if system is not None:
+            self.system, self.model = system, system.build()
+        else:
+            self.system, self.model = _assembled(self.spec, folder, parameter_file)
         n = self.spec.cylinders
         if (n_intervals % n) != 0:
             raise ValueError(
@@ -233,12 +275,18 @@ class Engine:
             if f"unit{k}.cyl.theta" in self.model.x_names
         }
         self._solved: list[EnginePoint] = []
+        _ENGINES.add(self)
         # solved points that keep their factorised Jacobian (24-48 MB each: the LU factors of
         # the symmetric and asymmetric W8L50DF cycles hold 2.0 M and 4.0 M nonzeros)
         self.keep_factorisations = 16
         # a solved point this close (:meth:`_distance_to`) lends its factorisation to a warm
         # start from an older point that has lost its own (:meth:`_with_factorisation`)
         self.borrow_distance = 0.4
+        # typical size of a change of a parameter [its SI unit], by name as given in overrides,
+        # for :meth:`_distance_to`; parameters without one count their relative change (which
+        # makes any change from 0, such as a first valve leak, as large as a 25 % load step).
+        # The batch evaluator sets it to the span of each design column.
+        self.change_scale: dict[str, float] = {}
 
     # ------------------------------------------------------------------ parameters
     @property
@@ -297,17 +345,20 @@ class Engine:
     def _structure(self, load_pct, ambient_temperature, overrides) -> tuple[str, ...]:
         """The cylinders solved apart at these settings (those whose parameters differ from the
         representative's): the part of a periodic solution's ``key`` that fixes its solver."""
+        return self._active(self.operating_parameters(load_pct, ambient_temperature, overrides))
+
+    def _active(self, params: dict) -> tuple[str, ...]:
+        """:meth:`_structure` of a parameter dictionary."""
         from seatwin.assembly.periodic import _active_copies
 
         m = self.model
-        params = self.operating_parameters(load_pct, ambient_temperature, overrides)
         return _active_copies(m, self.symmetry, m.parameter_vector(params))
 
     def _distance_to(self, load_pct, ambient_temperature, overrides):
         """``dist(point)``: how far a solved point is from the new one: load [per 25 %], ambient
-        [per 30 K], each differing override by its relative change |a - b| / (|a| + |b|), and a
-        penalty of 1 when the cylinder symmetry differs (the other solver structure cannot be
-        warm-started)."""
+        [per 30 K], each differing override by |a - b| / ``change_scale[name]`` or, without a
+        scale, by its relative change |a - b| / (|a| + |b|), and a penalty of 1 when the cylinder
+        symmetry differs (the other solver structure cannot be warm-started)."""
         m = self.model
         active = self._structure(load_pct, ambient_temperature, overrides)
         new = {k: float(v) for k, v in (overrides or {}).items()}
@@ -322,17 +373,39 @@ class Engine:
                 a = old.get(k, float(m.default_p[m._pindex[k]]) if k in m._pindex else 0.0)
                 b = new.get(k, float(m.default_p[m._pindex[k]]) if k in m._pindex else 0.0)
                 if a != b:
-                    d += abs(a - b) / (abs(a) + abs(b))
+                    scale = self.change_scale.get(k, 0.0)
+                    d += abs(a - b) / (scale if scale > 0 else abs(a) + abs(b))
             key = pt.solution.key
             return d + (0.0 if len(key) > 4 and key[4] == active else 1.0)
 
         return dist
 
     def _nearest(self, load_pct, ambient_temperature, overrides):
-        """The solved point closest to the new one (:meth:`_distance_to`)."""
-        if not self._solved:
-            return None
-        return min(self._solved, key=self._distance_to(load_pct, ambient_temperature, overrides))
+        """The solved point closest to the new one (:meth:`_distance_to`); before this engine
+        has solved any, the closest point of another engine of the same model (another grid
+        level: its trajectory is resampled onto this grid, a warm start where the alternative is
+        a cold transient)."""
+        dist = self._distance_to(load_pct, ambient_temperature, overrides)
+        if self._solved:
+            return min(self._solved, key=dist)
+        peers = [
+            pt
+            for e in list(_ENGINES)
+            if e is not self and e.model is self.model and e.spec.period == self.spec.period
+            for pt in e._solved
+        ]
+        return min(peers, key=dist) if peers else None
+
+    def _same_solver(self, start: PeriodicSolution, structure) -> bool:
+        """Whether ``start`` was solved on this engine's grid with the cylinder ``structure``
+        (:meth:`_structure`), so that its factorisation applies."""
+        key = start.key
+        return (
+            len(key) > 4
+            and key[2] == self.n_intervals
+            and key[3] == self.stages
+            and key[4] == structure
+        )
 
     def _with_factorisation(self, start: PeriodicSolution, dist, structure) -> PeriodicSolution:
         """``start`` with a factorised cycle Jacobian for the tangent predictor and chord steps,
@@ -349,7 +422,7 @@ class Engine:
         """
         if start._lu is not None or start._solver is None:
             return start
-        if len(start.key) <= 4 or start.key[4] != structure:
+        if not self._same_solver(start, structure):
             return start
         lenders = [
             pt.solution
@@ -439,7 +512,7 @@ class Engine:
 
         return update
 
-    def _solve(self, params, guess, fixed_point=None, chord=True):
+    def _solve(self, params, guess, fixed_point=None, chord=True, newton=True):
         return periodic_steady_state(
             self.model,
             self.spec.period,
@@ -455,7 +528,27 @@ class Engine:
             fixed_point=fixed_point,
             chord=chord,
             pin_phase=True,
+            newton=newton,
         )
+
+    def _chord_continuation(self, params, start, fixed_point=None, depth=1):
+        """Solve at ``params`` from the factorised solution ``start`` by chord steps only, in
+        halves when a step does not converge (recursively, ``depth`` levels: steps down to 1/4
+        of the change). Each half starts with a tangent predictor and a factorisation it
+        inherits, so a step costs a few residuals and at most one new LU (W8L50DF, a 25 % load
+        step with a leaking valve: two halves 1.2 s against 7.5 s of Newton from the start)."""
+        try:
+            return self._solve(params, start, fixed_point, True, newton=False)
+        except (ConvergenceError, SolverError):
+            if depth <= 0:
+                raise
+        m = self.model
+        dp = m.parameter_vector(params) - start.p
+        mid = dict(params)
+        for i in np.nonzero(dp)[0]:
+            mid[m.param_names[i]] = float(start.p[i] + 0.5 * dp[i])
+        half = self._chord_continuation(mid, start, fixed_point, depth - 1)
+        return self._chord_continuation(params, half, fixed_point, depth - 1)
 
     def _continuation(self, params, start, depth=3, chord=True):
         """Solve at ``params`` from the solution ``start`` by parameter continuation: the
@@ -486,6 +579,18 @@ class Engine:
         warm start (chord steps, then Newton), then parameter continuation from it. Otherwise,
         or when those fail: a transient guess, run on for more cycles on failure (twice)."""
         errors = []
+        if (
+            start is not None
+            and chord
+            and start._lu is not None
+            and start.scale is not None
+            and self._same_solver(start, self._active(params))
+        ):
+            # small chord steps before Newton: far cheaper for large changes (load steps)
+            try:
+                return self._chord_continuation(params, start, fixed_point)
+            except (ConvergenceError, SolverError) as err:
+                errors.append(f"chord continuation: {err}")
         if start is not None:
             try:
                 return self._solve(params, start, fixed_point, chord)
@@ -570,11 +675,10 @@ class Engine:
         if guess == "nearest":
             guess = self._nearest(load_pct, amb_T, overrides)
         start = guess.solution if isinstance(guess, EnginePoint) else None
+        structure = self._active(params)
         if start is not None:
             start = self._with_factorisation(
-                start,
-                self._distance_to(load_pct, amb_T, overrides),
-                self._structure(load_pct, amb_T, overrides),
+                start, self._distance_to(load_pct, amb_T, overrides), structure
             )
         pmax = (
             guess.outputs["Pmax"] * 1e5
@@ -591,7 +695,7 @@ class Engine:
             if not user_pmax:
                 params["crank.p_max"] = pmax
             fixed_point = None
-            if not user_pmax and start is not None:
+            if not user_pmax and start is not None and self._same_solver(start, structure):
                 fixed_point = self._pmax_fixed_point(start._solver, pmax_tol)
             try:
                 sol = self._solve_robust(params, start, fixed_point, chord)

@@ -89,6 +89,14 @@ class EngineEvaluator:
         wrt = [c for c in params if c != "crank.p_max"]
         if kind == "sensitivity":
             cols += [f"d({o})/d({p})" for o in outputs if o in SENSITIVE for p in wrt]
+        # the engine picks the solved point nearest to each row as its warm start: design
+        # spans measure the parameter changes (a first valve leak from 0 is a small step, not
+        # the relative change 1)
+        for c in params:
+            span = float(inputs[c].max() - inputs[c].min())
+            if np.isfinite(span) and span > 0:
+                old = self.engine.change_scale.get(c, 0.0)
+                self.engine.change_scale[c] = max(old, span)
         values = np.full((len(inputs), len(cols)), np.nan)
         status = ["converged"] * len(inputs)
         message = [""] * len(inputs)

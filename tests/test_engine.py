@@ -374,3 +374,48 @@ def test_exhaust_temperature_after_each_cylinder(engine, point75):
     leak = engine.steady(75.0, overrides={"unit1.ev.leak_lift": 0.3e-3}, guess=point75)
     t = leak.outputs["Exh_T_cyl"]
     assert t[0] > max(t[1:]) + 20.0  # measured: 800 K against 732-746 K
+
+
+def test_another_grid_shares_the_model_and_warm_starts_from_its_points(engine, point75):
+    # engines of the same files share one assembled model (the grid levels of numerical
+    # verification: no second 3-4 s assembly) and, before solving any point of their own,
+    # start from the nearest point of such an engine, resampled onto their grid
+    coarse = Engine(n_intervals=120)
+    assert coarse.model is engine.model
+    near = coarse._nearest(75.0, 298.0, {})
+    assert near is not None and near.solution.n_intervals != 120  # another engine's point
+    pt = coarse.steady(75.0)
+    assert pt.solution.n_intervals == 120
+    # a resampled converged cycle is within the 120-interval grid error of the solution:
+    # Newton needs 2 steps (measured); a cold start marches 10 cycles first and then needs 4-6
+    assert pt.iterations <= 3
+    # and the answer is the 120-interval one, within the grid error of the 240-interval point
+    # (calibrated engine, 120 against 240 intervals: at most 8e-4 relative, on FOC; 2.6e-3 on
+    # Pmax, which is sampled on the stage grid and left out here)
+    for k in ("TC_RPM", "Exh_T", "CA_P", "FOC"):
+        assert pt.outputs[k] == pytest.approx(point75.outputs[k], rel=2e-3), k
+
+
+def test_load_step_by_chord_continuation_agrees_with_full_newton(engine, point75):
+    # a 25 % load step from a factorised point: chord steps in halves with the tangent
+    # predictor (no new Jacobian unless a half stalls) instead of Newton from the start
+    # (measured with a leaking valve: 1.2 s against 7.5 s); the result is a chord solution
+    # and agrees with full Newton to the chord test's 1e-4 (test_chord_warm_start_...)
+    fast = engine.steady(50.0, guess=point75)
+    assert not fast.solution.lu_exact
+    full = engine.steady(50.0, guess=point75, chord=False)
+    for k in ("TC_RPM", "Exh_T", "Pmax", "CA_P", "CA_T", "FOC"):
+        assert fast.outputs[k] == pytest.approx(full.outputs[k], rel=1e-4), k
+
+
+def test_change_scale_measures_a_first_leak_as_a_small_step(engine, point75):
+    # without a scale, any change from 0 counts as the relative change 1 (a 25 % load step);
+    # with the design span as its scale, 0.02 mm of a 0-0.5 mm leak range counts 0.04
+    dist = engine._distance_to(75.0, 298.0, {"unit1.iv.leak_lift": 2e-5})
+    assert dist(point75) == pytest.approx(1.0 + 1.0)  # relative change 1 + structure penalty 1
+    engine.change_scale["unit1.iv.leak_lift"] = 5e-4
+    try:
+        dist = engine._distance_to(75.0, 298.0, {"unit1.iv.leak_lift": 2e-5})
+        assert dist(point75) == pytest.approx(0.04 + 1.0)
+    finally:
+        engine.change_scale.pop("unit1.iv.leak_lift")

@@ -147,3 +147,35 @@ def test_sparse_lu_falls_back_to_partial_pivoting_on_a_tiny_diagonal():
     # a well-conditioned matrix keeps the diagonal pivots (same answer, no fallback needed)
     A = sp.csc_matrix(np.array([[4.0, 1.0], [1.0, 3.0]]))
     np.testing.assert_allclose(sparse_lu(A).solve(np.array([1.0, 2.0])), [1 / 11, 7 / 11])
+
+
+def test_resample_onto_another_grid_continues_shifted_states():
+    from types import SimpleNamespace
+
+    from seatwin.assembly.periodic import resample_periodic
+
+    T, n = 0.5, 16
+    t = (np.arange(n) + 1) * T / n  # stage-end times in (0, T], as Radau's last node
+    w = 2 * math.pi / T
+    X = np.column_stack([np.sin(w * t), 3.0 * t])  # a periodic state and a growing angle
+    Z = np.cos(w * t)[:, None]
+    sol = SimpleNamespace(period=T, t=t, X=X, Z=Z, model=SimpleNamespace(x_names=["s", "theta"]))
+    t_new = np.linspace(0.0, T, 41)[:-1] + 0.003  # from before the first sample to past the last
+    Xn, Zn = resample_periodic(sol, t_new, {"theta": 3.0 * T})
+    # the angle grows by its shift per period: continued linearly it is exact everywhere
+    np.testing.assert_allclose(Xn[:, 1], 3.0 * t_new, atol=1e-12)
+    # linear interpolation of a sine: error <= h^2/8 max|f''| = (T/n)^2/8 w^2
+    bound = (T / n) ** 2 / 8 * w**2
+    assert np.max(np.abs(Xn[:, 0] - np.sin(w * t_new))) <= bound
+    assert np.max(np.abs(Zn[:, 0] - np.cos(w * t_new))) <= bound
+
+
+def test_warm_start_from_a_coarser_grid():
+    model = forced_rc().build()
+    coarse = periodic_steady_state(model, 1 / F, 20, stages=2)
+    fine = periodic_steady_state(model, 1 / F, 40, stages=2, guess=coarse)
+    direct = periodic_steady_state(model, 1 / F, 40, stages=2)
+    # the resampled guess converges to the same 40-interval solution (Newton tolerance 1e-9)
+    np.testing.assert_allclose(fine.X, direct.X, rtol=0, atol=1e-7)
+    # a linear model: one Newton step from any guess
+    assert fine.iterations <= 1

@@ -880,11 +880,19 @@ def _numerical_step(spec: StudySpec, runner: _Runner) -> dict | None:
         )
     frames, files = [], []
     failed = 0
-    for v in levels:
+
+    def is_production(v) -> bool:
+        return v is not None and production is not None and math.isclose(
+            float(v), float(production), rel_tol=1e-12
+        )
+
+    # the production level first: an engine of another level in the same worker warm-starts
+    # from its solution (W8L50DF: 5 s for 480 intervals against 12 s from a cold transient)
+    for v in sorted(levels, key=lambda v: not is_production(v)):
         if v is None:
             m, file, label = model, NUMERICAL_FILE, "numerical verification"
         else:
-            if production is not None and math.isclose(float(v), float(production), rel_tol=1e-12):
+            if is_production(v):
                 # the production level is the model of the other steps: the same evaluator
                 # (built once per worker, its solved points warm-start the validation)
                 m = model
