@@ -882,8 +882,10 @@ def _numerical_step(spec: StudySpec, runner: _Runner) -> dict | None:
     failed = 0
 
     def is_production(v) -> bool:
-        return v is not None and production is not None and math.isclose(
-            float(v), float(production), rel_tol=1e-12
+        return (
+            v is not None
+            and production is not None
+            and math.isclose(float(v), float(production), rel_tol=1e-12)
         )
 
     # the production level first: an engine of another level in the same worker warm-starts
