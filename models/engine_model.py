@@ -287,6 +287,9 @@ class Engine:
         # makes any change from 0, such as a first valve leak, as large as a 25 % load step).
         # The batch evaluator sets it to the span of each design column.
         self.change_scale: dict[str, float] = {}
+        # distance added for a solved point of another cylinder symmetry (:meth:`_distance_to`):
+        # as far as a 25 % load step
+        self.structure_penalty = 1.0
 
     # ------------------------------------------------------------------ parameters
     @property
@@ -357,8 +360,8 @@ class Engine:
     def _distance_to(self, load_pct, ambient_temperature, overrides):
         """``dist(point)``: how far a solved point is from the new one: load [per 25 %], ambient
         [per 30 K], each differing override by |a - b| / ``change_scale[name]`` or, without a
-        scale, by its relative change |a - b| / (|a| + |b|), and a penalty of 1 when the cylinder
-        symmetry differs (the other solver structure cannot be warm-started)."""
+        scale, by its relative change |a - b| / (|a| + |b|), and ``structure_penalty`` when the
+        cylinder symmetry differs (the other solver structure cannot be warm-started)."""
         m = self.model
         active = self._structure(load_pct, ambient_temperature, overrides)
         new = {k: float(v) for k, v in (overrides or {}).items()}
@@ -376,23 +379,27 @@ class Engine:
                     scale = self.change_scale.get(k, 0.0)
                     d += abs(a - b) / (scale if scale > 0 else abs(a) + abs(b))
             key = pt.solution.key
-            return d + (0.0 if len(key) > 4 and key[4] == active else 1.0)
+            return d + (0.0 if len(key) > 4 and key[4] == active else self.structure_penalty)
 
         return dist
 
     def _nearest(self, load_pct, ambient_temperature, overrides):
         """The solved point closest to the new one (:meth:`_distance_to`); before this engine
-        has solved any, the closest point of another engine of the same model (another grid
-        level: its trajectory is resampled onto this grid, a warm start where the alternative is
-        a cold transient)."""
+        has solved any, the closest point of another engine of the same model within
+        ``borrow_distance`` (another grid level: its trajectory is resampled onto this grid, a
+        warm start where the alternative is a cold transient)."""
         dist = self._distance_to(load_pct, ambient_temperature, overrides)
         if self._solved:
             return min(self._solved, key=dist)
+        # only close points (within borrow_distance): Newton from a resampled cycle has no
+        # tangent predictor, and from another load it cost more than a cold start (validation
+        # at four loads: 23 s against 14 s)
         peers = [
             pt
             for e in list(_ENGINES)
             if e is not self and e.model is self.model and e.spec.period == self.spec.period
             for pt in e._solved
+            if dist(pt) < self.borrow_distance
         ]
         return min(peers, key=dist) if peers else None
 

@@ -1,6 +1,6 @@
 """The trust assessment on the reference engine, end to end, on a reduced study.
 
-The engine's own study (models/w8l50df/trust.toml: four loads, 360 Monte Carlo points) takes
+The engine's own study (models/w8l50df/trust.toml: four loads, the paper's 524 Monte Carlo points) takes
 minutes and is run by ``seatwin trust w8l50df`` and benchmarks/bench_trust_engine.py. Here the
 same file is cut down to the 75 % load and a few samples per case (about 30 engine points, all
 warm-started after one cold start), so the whole chain runs in the default test run: study file
@@ -26,7 +26,7 @@ def _reduced_study() -> str:
     )
     # 5 LHS samples per varied input (Spearman needs a few distinct ranks), 6 Monte Carlo
     text = re.sub(r"samples = (10|8)\n", "samples = 5\n", text)
-    return text.replace("samples = 30\n", "samples = 6\n")
+    return re.sub(r"samples = (43|44)\n", "samples = 6\n", text)
 
 
 @pytest.fixture(scope="module")
