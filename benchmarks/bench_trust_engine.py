@@ -3,12 +3,12 @@
 Run: ``python benchmarks/bench_trust_engine.py [--workers 2] [--out DIR] [--speedup]``.
 
 Runs :func:`seatwin.trust.assess.assess` on ``models/w8l50df/trust.toml`` (H1 validation at four
-loads with V&V 20 sensitivities, H2 ambient DOE, A1 valve-leak DOE, H3 and A2 Monte Carlo of
-the paper's 524 points) with the calibrated engine, and prints each step's points, chunk size,
-wall time and time spent in the model (from the step files' run metadata) and the total; issue 7's target is 5 minutes
-on this machine. ``--speedup`` also times the H2 case alone in one process and on the workers
-(fresh folders), the ratio being the parallel speed-up. An interrupted run started again with
-the same ``--out`` resumes.
+loads with V&V 20 sensitivities, H2 ambient DOE, A1 valve-leak DOE, H3 and A2 Monte Carlo of the
+paper's 524 points) with the calibrated engine, and prints each step's points, chunk size, wall
+time and time spent in the model (from the step files' run metadata) and the total; issue 7's
+target is 5 minutes on this machine. ``--speedup`` also times the H2 case alone in one process
+and on the workers (fresh folders), the ratio being the parallel speed-up. An interrupted run
+started again with the same ``--out`` resumes.
 """
 
 from __future__ import annotations

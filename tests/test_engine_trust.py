@@ -1,11 +1,11 @@
 """The trust assessment on the reference engine, end to end, on a reduced study.
 
 The engine's own study (models/w8l50df/trust.toml: four loads, the paper's 524 Monte Carlo
-points) takes minutes and is run by ``seatwin trust w8l50df`` and benchmarks/bench_trust_engine.py. Here the
-same file is cut down to the 75 % load and a few samples per case (about 30 engine points, all
-warm-started after one cold start), so the whole chain runs in the default test run: study file
--> batch runner -> validation (Eq. 2 and V&V 20) -> Spearman trade-offs -> uncertainty ratios
--> trust table and report.
+points) takes minutes and is run by ``seatwin trust w8l50df`` and
+benchmarks/bench_trust_engine.py. Here the same file is cut down to the 75 % load and a few
+samples per case (about 30 engine points, all warm-started after one cold start), so the whole
+chain runs in the default test run: study file -> batch runner -> validation (Eq. 2 and V&V 20)
+-> Spearman trade-offs -> uncertainty ratios -> trust table and report.
 """
 
 from __future__ import annotations
