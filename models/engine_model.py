@@ -414,7 +414,9 @@ class Engine:
             and key[4] == structure
         )
 
-    def _with_factorisation(self, start: PeriodicSolution, dist, structure) -> PeriodicSolution:
+    def _with_factorisation(
+        self, start: PeriodicSolution, dist, structure, distance: float = 0.0
+    ) -> PeriodicSolution:
         """``start`` with a factorised cycle Jacobian for the tangent predictor and chord steps,
         when it has the new point's solver ``structure`` (:meth:`_structure`; otherwise it is
         only a trajectory guess and a factorisation would not be used).
@@ -426,10 +428,18 @@ class Engine:
         lends its factorisation (chord steps converge with a nearby Jacobian; nothing to
         compute); otherwise ``start``'s own Jacobian is factorised again (one Jacobian and one
         LU: 0.25 s for the symmetric cycle, 0.6 s for an asymmetric one).
+
+        A chord solution keeps the factorisation it was solved with, that of the point it
+        started from, so along a chain of chord solutions a 50 % point may carry the Jacobian of
+        100 %. For a step of ``distance`` (:meth:`_distance_to`) ``borrow_distance`` or more, such
+        a ``start`` is factorised at its own solution first (H2's 50 -> 25 % step: 26
+        factorisations with an inherited Jacobian, 3 with its own).
         """
-        if start._lu is not None or start._solver is None:
+        if start._solver is None or not self._same_solver(start, structure):
             return start
-        if not self._same_solver(start, structure):
+        if start._lu is not None:
+            if not start.lu_exact and distance >= self.borrow_distance:
+                start._solver.factorise(start)
             return start
         lenders = [
             pt.solution
@@ -684,9 +694,8 @@ class Engine:
         start = guess.solution if isinstance(guess, EnginePoint) else None
         structure = self._active(params)
         if start is not None:
-            start = self._with_factorisation(
-                start, self._distance_to(load_pct, amb_T, overrides), structure
-            )
+            dist = self._distance_to(load_pct, amb_T, overrides)
+            start = self._with_factorisation(start, dist, structure, dist(guess))
         pmax = (
             guess.outputs["Pmax"] * 1e5
             if isinstance(guess, EnginePoint)

@@ -419,3 +419,17 @@ def test_change_scale_measures_a_first_leak_as_a_small_step(engine, point75):
         assert dist(point75) == pytest.approx(0.04 + 1.0)
     finally:
         engine.change_scale.pop("unit1.iv.leak_lift")
+
+
+def test_a_large_step_refactorises_a_start_that_inherited_its_jacobian(engine, point75):
+    # a chord solution carries the Jacobian of the point it started from; before a step of
+    # borrow_distance or more it is factorised at its own solution (the predictor and chord
+    # steps then use the Jacobian of where they start), a small step keeps the inherited one
+    import dataclasses
+
+    inherited = dataclasses.replace(point75.solution, lu_exact=False)
+    healthy = engine._structure(75.0, 298.0, {})
+    engine._with_factorisation(inherited, lambda pt: 0.0, healthy, distance=0.1)
+    assert not inherited.lu_exact and inherited._lu is point75.solution._lu
+    engine._with_factorisation(inherited, lambda pt: 0.0, healthy, distance=1.0)
+    assert inherited.lu_exact and inherited._lu is not point75.solution._lu
