@@ -427,9 +427,12 @@ def test_a_large_step_refactorises_a_start_that_inherited_its_jacobian(engine, p
     # steps then use the Jacobian of where they start), a small step keeps the inherited one
     import dataclasses
 
-    inherited = dataclasses.replace(point75.solution, lu_exact=False)
+    # (the fixture's point may have given up its own LU after the tests above: memory)
+    base = dataclasses.replace(point75.solution, _lu=None)
+    base._solver.factorise(base)
+    inherited = dataclasses.replace(base, lu_exact=False)  # shares base's factorisation
     healthy = engine._structure(75.0, 298.0, {})
     engine._with_factorisation(inherited, lambda pt: 0.0, healthy, distance=0.1)
-    assert not inherited.lu_exact and inherited._lu is point75.solution._lu
+    assert not inherited.lu_exact and inherited._lu is base._lu
     engine._with_factorisation(inherited, lambda pt: 0.0, healthy, distance=1.0)
-    assert inherited.lu_exact and inherited._lu is not point75.solution._lu
+    assert inherited.lu_exact and inherited._lu is not base._lu

@@ -74,6 +74,7 @@ from seatwin.assembly.study import (
     ModelSpec,
     RunMismatchError,
     StudyError,
+    default_chunk_size,
     get_evaluator,
     run_study,
 )
@@ -557,8 +558,11 @@ class _Runner:
         seed: int = 0,
         model: ModelSpec | None = None,
         rename_out: Mapping[str, str] | None = None,
+        in_process: bool = False,
     ) -> pd.DataFrame:
-        """Evaluate ``design`` (study names) into ``out_dir/file``; results by study names."""
+        """Evaluate ``design`` (study names) into ``out_dir/file``; results by study names.
+        ``in_process``: in this process even when there are workers (for a step that is one
+        chunk, so workers could not share it, and whose models should meet in one process)."""
         model = model or self.model
         cols = [c for c in design.columns if c in self.in_map]
         d = design[cols].rename(columns=self.in_map).reset_index(drop=True)
@@ -575,8 +579,11 @@ class _Runner:
             "progress": self.progress,
             "chunk_size": condition_chunk_size(design, self.spec.condition_input),
         }
+        executor = self._executor(path)
+        if in_process and self.scheduler is None:
+            executor = {"workers": 0}
         try:
-            df, _ = run_study(model, d, **kwargs, **self._executor(path))
+            df, _ = run_study(model, d, **kwargs, **executor)
         except RunMismatchError as exc:
             if not self.overwrite:
                 raise AssessError(
@@ -584,7 +591,9 @@ class _Runner:
                     "made; pass overwrite=True / --overwrite to recompute this step)"
                 ) from exc
             self.note(f"{label}: results in {path} are stale; recomputing")
-            df, _ = run_study(model, d, **kwargs, overwrite=True, **self._executor(path, True))
+            if not (in_process and self.scheduler is None):
+                executor = self._executor(path, True)
+            df, _ = run_study(model, d, **kwargs, overwrite=True, **executor)
         self.files[label] = str(path)
         back_in = {v: k for k, v in self.in_map.items()}
         back_out = {v: k for k, v in out_map.items()}
@@ -905,7 +914,14 @@ def _numerical_step(spec: StudySpec, runner: _Runner) -> dict | None:
             file, label = numerical_file(ns.keyword, v), f"numerical verification {ns.keyword}={v}"
         # levels in turn, not from threads: run_study builds each level's model in this
         # process first (to check the design), and CasADi builds from concurrent threads crashed
-        res = runner.run(file, design, list(req), label, model=m, rename_out=req)
+        # a level that is one chunk runs in this process: workers could not share it, and here
+        # the engines of all levels meet, so the other grids warm-start from the production
+        # level's solution (W8L50DF: 480 intervals 5 s instead of 12 s cold on another worker)
+        size = condition_chunk_size(design, spec.condition_input) or default_chunk_size(len(design))
+        one_chunk = size >= len(design)
+        res = runner.run(
+            file, design, list(req), label, model=m, rename_out=req, in_process=one_chunk
+        )
         ok = (res["status"] == "converged").to_numpy()
         failed += int((~ok).sum())
         if not ok.all():
