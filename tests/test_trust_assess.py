@@ -353,3 +353,25 @@ def test_condition_chunk_size_gives_one_chunk_per_load():
     # no condition input, or one constant condition: default
     assert condition_chunk_size(d, None) is None
     assert condition_chunk_size(d.assign(load=1.0), "load") is None
+
+
+def test_a_one_chunk_step_runs_in_process_beside_workers(tmp_path):
+    # numerical verification runs each resolution level (one chunk) in the calling process,
+    # where the models of all levels meet (grid-to-grid warm starts); no cluster is started
+    # for it even with workers, and the results are those of the runner
+    from seatwin.assembly.study import ModelSpec
+    from seatwin.trust.assess import _Runner
+
+    log = tmp_path / "count.log"
+    model = ModelSpec("seatwin.trust.examples.counting:make_evaluator", {"log": str(log)})
+    spec = load_spec(TOY)
+    runner = _Runner(model, spec, tmp_path, 2, None, False, False)
+    try:
+        design = pd.DataFrame([{n: i.nominal for n, i in spec.inputs.items()}] * 3)
+        out = list(spec.outputs)[:2]
+        res = runner.run("one.parquet", design, out, "one chunk", in_process=True)
+        assert runner.client is None and runner.cluster is None
+        assert (res["status"] == "converged").all() and len(res) == 3
+        assert counted(log) == 3
+    finally:
+        runner.close()

@@ -579,9 +579,8 @@ class _Runner:
             "progress": self.progress,
             "chunk_size": condition_chunk_size(design, self.spec.condition_input),
         }
-        executor = self._executor(path)
-        if in_process and self.scheduler is None:
-            executor = {"workers": 0}
+        local = in_process and self.scheduler is None
+        executor = {"workers": 0} if local else self._executor(path)
         try:
             df, _ = run_study(model, d, **kwargs, **executor)
         except RunMismatchError as exc:
@@ -591,7 +590,7 @@ class _Runner:
                     "made; pass overwrite=True / --overwrite to recompute this step)"
                 ) from exc
             self.note(f"{label}: results in {path} are stale; recomputing")
-            if not (in_process and self.scheduler is None):
+            if not local:
                 executor = self._executor(path, True)
             df, _ = run_study(model, d, **kwargs, overwrite=True, **executor)
         self.files[label] = str(path)
@@ -916,7 +915,9 @@ def _numerical_step(spec: StudySpec, runner: _Runner) -> dict | None:
         # process first (to check the design), and CasADi builds from concurrent threads crashed
         # a level that is one chunk runs in this process: workers could not share it, and here
         # the engines of all levels meet, so the other grids warm-start from the production
-        # level's solution (W8L50DF: 480 intervals 5 s instead of 12 s cold on another worker)
+        # level's solution (W8L50DF, benchmarks/bench_trust_numerical.py: numerical
+        # verification, validation, its sensitivities and H2 in 79-80 s against 98-101 s with
+        # the levels on the workers)
         size = condition_chunk_size(design, spec.condition_input) or default_chunk_size(len(design))
         one_chunk = size >= len(design)
         res = runner.run(
