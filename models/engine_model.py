@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import difflib
 import fnmatch
+import hashlib
 import logging
 import math
 import re
@@ -200,8 +201,6 @@ def _assembled(spec: EngineSpec, folder, parameter_file) -> tuple:
     Both are read-only; to edit the layout, build a System with
     :func:`~seatwin.models.inline_engine.build_engine` and pass it as ``Engine(system=...)``.
     """
-    import hashlib
-
     h = hashlib.sha256()
     files = sorted(p for p in Path(folder).iterdir() if p.is_file())
     if parameter_file is not None:
@@ -548,6 +547,15 @@ class Engine:
             newton=newton,
         )
 
+    def _halfway(self, params: dict, start: PeriodicSolution) -> dict:
+        """``params`` with every parameter that differs from ``start``'s moved half way."""
+        m = self.model
+        dp = m.parameter_vector(params) - start.p
+        mid = dict(params)
+        for i in np.nonzero(dp)[0]:
+            mid[m.param_names[i]] = float(start.p[i] + 0.5 * dp[i])
+        return mid
+
     def _chord_continuation(self, params, start, fixed_point=None, depth=1):
         """Solve at ``params`` from the factorised solution ``start`` by chord steps only, in
         halves when a step does not converge (recursively, ``depth`` levels: steps down to 1/4
@@ -559,25 +567,14 @@ class Engine:
         except (ConvergenceError, SolverError):
             if depth <= 0:
                 raise
-        m = self.model
-        dp = m.parameter_vector(params) - start.p
-        mid = dict(params)
-        for i in np.nonzero(dp)[0]:
-            mid[m.param_names[i]] = float(start.p[i] + 0.5 * dp[i])
-        half = self._chord_continuation(mid, start, fixed_point, depth - 1)
+        half = self._chord_continuation(self._halfway(params, start), start, fixed_point, depth - 1)
         return self._chord_continuation(params, half, fixed_point, depth - 1)
 
     def _continuation(self, params, start, depth=3, chord=True):
         """Solve at ``params`` from the solution ``start`` by parameter continuation: the
         changed parameters move half way, that point is solved (recursively, ``depth`` levels:
         steps down to 1/8 of the change), then the target from it."""
-        m = self.model
-        p_target = m.parameter_vector(params)
-        dp = p_target - start.p
-        changed = [m.param_names[i] for i in np.nonzero(dp)[0]]
-        mid = dict(params)
-        for n in changed:
-            mid[n] = float(start.p[m._pindex[n]] + 0.5 * dp[m._pindex[n]])
+        mid = self._halfway(params, start)
         try:
             half = self._solve(mid, start, chord=chord)
         except (ConvergenceError, SolverError):

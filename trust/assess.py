@@ -896,30 +896,27 @@ def _numerical_step(spec: StudySpec, runner: _Runner) -> dict | None:
             and math.isclose(float(v), float(production), rel_tol=1e-12)
         )
 
-    # the production level first: an engine of another level in the same worker warm-starts
-    # from its solution (W8L50DF: 5 s for 480 intervals against 12 s from a cold transient)
+    # levels in turn, not from threads (run_study builds each level's model in this process
+    # first, to check the design, and CasADi builds from concurrent threads crashed). A level
+    # that is one chunk runs in this process: workers could not share it, and here the engines
+    # of all levels meet, so with the production level first the other grids warm-start from
+    # its solution (W8L50DF: 480 intervals in 5 s against 12 s cold; with validation, its
+    # sensitivities and H2, benchmarks/bench_trust_numerical.py: 75-80 s against 89-101 s with
+    # the levels on the workers)
+    size = condition_chunk_size(design, spec.condition_input) or default_chunk_size(len(design))
+    one_chunk = size >= len(design)
     for v in sorted(levels, key=lambda v: not is_production(v)):
         if v is None:
             m, file, label = model, NUMERICAL_FILE, "numerical verification"
         else:
             if is_production(v):
                 # the production level is the model of the other steps: the same evaluator
-                # (built once per worker, its solved points warm-start the validation)
                 m = model
             else:
                 m = ModelSpec(
                     model.factory, _kwargs_with(model.kwargs, ns.keyword, v), model.model_hash
                 )
             file, label = numerical_file(ns.keyword, v), f"numerical verification {ns.keyword}={v}"
-        # levels in turn, not from threads: run_study builds each level's model in this
-        # process first (to check the design), and CasADi builds from concurrent threads crashed
-        # a level that is one chunk runs in this process: workers could not share it, and here
-        # the engines of all levels meet, so the other grids warm-start from the production
-        # level's solution (W8L50DF, benchmarks/bench_trust_numerical.py: numerical
-        # verification, validation, its sensitivities and H2 in 79-80 s against 98-101 s with
-        # the levels on the workers)
-        size = condition_chunk_size(design, spec.condition_input) or default_chunk_size(len(design))
-        one_chunk = size >= len(design)
         res = runner.run(
             file, design, list(req), label, model=m, rename_out=req, in_process=one_chunk
         )
