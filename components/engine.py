@@ -90,6 +90,7 @@ __all__ = [
     "event_angle",
     "gas_exchange_window",
     "lash_event_shift",
+    "cam_events",
     "slider_crank_volume",
     "smooth_max_zero",
     "smooth_max_zero_slope",
@@ -248,37 +249,68 @@ def wiebe_function(psi, duration, m, a=6.908, width=0.25 * DEG):
     return x, rate * smooth_max_zero_slope(psi, width)
 
 
-def cam_lift(theta, opening, closing, max_lift):
-    """Harmonic cam lift [m]: L_max sin^2(pi clip(psi / D, 0, 1)), psi = event_angle(theta, ...).
+def cam_lift(theta, opening, closing, max_lift, ramp_fraction=0.5):
+    """Dwell cam lift [m]: harmonic ramps of fraction r of the event and a flat top between.
 
-    D = closing - opening; the lift is zero outside [opening, closing] and C1 at both ends (zero
-    value and slope). Angles [rad] from the cylinder's firing TDC, ``max_lift`` [m].
+        u = clip(psi / D, 0, 1),  v = min(u, 1 - u),  L = L_max sin^2(pi/2 min(v / r, 1))
+
+    with psi = event_angle(theta, opening, D), D = closing - opening and r = ``ramp_fraction``
+    in (0, 0.5]. r = 0.5 is the harmonic cam L_max sin^2(pi u) (no dwell); a smaller r rises
+    over r D, dwells at L_max for (1 - 2 r) D and falls over r D (fullness, the mean lift over
+    L_max, 1 - r). The lift is zero outside [opening, closing] and C1 everywhere (zero slope at
+    both ends and where the ramps meet the dwell). Angles [rad] from the cylinder's firing TDC,
+    ``max_lift`` [m]. Cam form: a cosine-acceleration ramp (Heywood 1988 sec. 6.3; Norton, Cam
+    Design and Manufacturing Handbook, 2009, ch. 3), the simplest C1 dwell profile.
     """
     D = closing - opening
     psi = event_angle(theta, opening, D)
     uc = ca.fmin(ca.fmax(psi / D, 0.0), 1.0)
-    return max_lift * ca.sin(math.pi * uc) ** 2
+    v = ca.fmin(uc, 1.0 - uc)
+    return max_lift * ca.sin(0.5 * math.pi * ca.fmin(v / ramp_fraction, 1.0)) ** 2
 
 
-def valve_lift(theta, opening, closing, max_lift, lash, leak_lift, smoothing=1.0e-5):
+def valve_lift(
+    theta, opening, closing, max_lift, lash, leak_lift, smoothing=1.0e-5, ramp_fraction=0.5
+):
     """Effective valve lift [m]: smooth_max_zero(cam_lift - lash, smoothing) + leak_lift.
 
     Lash [m] lowers the lift everywhere and shortens the event: the valve leaves its seat when
-    the cam lift reaches the lash, (D / pi) arcsin(sqrt(lash / L_max)) after the cam opening, and
-    returns to it as long before the cam closing. The leak lift [m] is a residual seat opening
-    added everywhere (with the valve closed the lift is exactly leak_lift when lash >= smoothing).
+    the cam lift reaches the lash, :func:`lash_event_shift` after the cam opening, and returns
+    to it as long before the cam closing. The leak lift [m] is a residual seat opening added
+    everywhere (with the valve closed the lift is exactly leak_lift when lash >= smoothing).
+    ``ramp_fraction``: see :func:`cam_lift`.
     """
-    cam = cam_lift(theta, opening, closing, max_lift)
+    cam = cam_lift(theta, opening, closing, max_lift, ramp_fraction)
     return smooth_max_zero(cam - lash, smoothing) + leak_lift
 
 
-def lash_event_shift(duration, max_lift, lash):
+def lash_event_shift(duration, max_lift, lash, ramp_fraction=0.5):
     """Delay of the effective opening (and advance of the closing) due to lash [rad].
 
-    (D / pi) arcsin(sqrt(lash / L_max)) for the harmonic cam, from L_max sin^2(pi psi / D) = lash;
-    numeric (floats), for documentation and tests.
+    (2 r D / pi) arcsin(sqrt(lash / L_max)) for the cam of :func:`cam_lift`, from
+    L_max sin^2(pi psi / (2 r D)) = lash ((D / pi) arcsin(...) for the harmonic r = 0.5);
+    numeric (floats), for documentation, parameter files and tests.
     """
-    return duration / math.pi * math.asin(math.sqrt(min(lash / max_lift, 1.0)))
+    return (
+        2.0 * ramp_fraction * duration / math.pi * math.asin(math.sqrt(min(lash / max_lift, 1.0)))
+    )
+
+
+def cam_events(effective_opening, effective_closing, max_lift, lash, ramp_fraction=0.5):
+    """Cam opening and closing [rad] that give the effective valve events with this lash.
+
+    Inverse of :func:`lash_event_shift`: D_eff = D (1 - 2 k) with k = (2 r / pi)
+    arcsin(sqrt(lash / L_max)), so D = D_eff / (1 - 2 k) and the cam events lie k D outside
+    the effective ones. Angles [rad] from firing TDC; floats.
+    """
+    if not 0.0 <= lash < max_lift or not 0.0 < ramp_fraction <= 0.5:
+        raise ValueError(
+            f"cam_events: lash {lash} m leaves no lift or the ramp fraction {ramp_fraction} is "
+            f"outside (0, 0.5] (max_lift {max_lift} m)"
+        )
+    k = 2.0 * ramp_fraction / math.pi * math.asin(math.sqrt(lash / max_lift))
+    D = (effective_closing - effective_opening) / (1.0 - 2.0 * k)
+    return effective_opening - k * D, effective_closing + k * D
 
 
 def gas_exchange_window(theta, start, end, width):
@@ -699,15 +731,16 @@ class Valve(Component):
     Lift and area::
 
         psi     = event_angle(theta, opening, D),   D = closing - opening
-        L_cam   = L_max sin^2(pi clip(psi / D, 0, 1))              (harmonic cam, C1 at its ends)
+        u       = clip(psi / D, 0, 1),  v = min(u, 1 - u)
+        L_cam   = L_max sin^2(pi/2 min(v / r, 1))                  (dwell cam, C1; r = 0.5: harmonic)
         L       = smooth_max_zero(L_cam - lash, delta) + leak_lift  (effective lift)
         A       = n_valves pi d L                                   (curtain area)
         A_eff   = Cd(L / d) A                                       (Cd over L/d, smooth table)
 
     **Lash** (valve clearance) is taken up by the cam before the valve moves: it lowers the lift
     by ``lash`` everywhere, so the peak lift is L_max - lash and the valve opens later and closes
-    earlier than the cam events, each by  dpsi = (D / pi) arcsin(sqrt(lash / L_max))  (from
-    L_cam = lash); lash >= L_max keeps the valve shut (L = leak_lift). **Leakage** ("valve
+    earlier than the cam events, each by  dpsi = (2 r D / pi) arcsin(sqrt(lash / L_max))  (from
+    L_cam = lash; :func:`lash_event_shift`, inverse :func:`cam_events`); lash >= L_max keeps the valve shut (L = leak_lift). **Leakage** ("valve
     remained lift", seed paper Table 9) is a residual seat opening: with the valve closed
     L = leak_lift exactly (for lash >= delta) and the leak area is n_valves pi d leak_lift. Both
     are symbolic parameters, so one built engine serves every anomaly level. ``opening`` and
@@ -738,6 +771,7 @@ class Valve(Component):
         dp_linear=DP_LINEAR_DEFAULT,
         cd_table=DEFAULT_CD_TABLE,
         lift_smoothing=1.0e-5,
+        ramp_fraction=0.5,
     ):
         super().__init__(name)
         med = AirBurntGas() if medium is None else medium
@@ -753,6 +787,13 @@ class Valve(Component):
             "leak_lift", leak_lift, "m", "residual seat opening (leakage)", (0, None)
         )
         n = self.parameter("n_valves", n_valves, "1", "number of valves in parallel", (0.0, None))
+        ramp = self.parameter(
+            "ramp_fraction",
+            ramp_fraction,
+            "1",
+            "share of the cam event in each lift ramp (0.5: harmonic cam, no dwell)",
+            (1e-3, 0.5),
+        )
         dl = self.parameter("dp_linear", dp_linear, "Pa", "laminarised flow region", (1e-6, None))
         self.port_a = self.add_port("port_a", FluidPort)
         self.port_b = self.add_port("port_b", FluidPort)
@@ -762,7 +803,9 @@ class Valve(Component):
         Ae = self.output("effective_area", "m2", "Cd times curtain area", nominal=1e-2)
         mf = self.output("m_flow", "kg/s", "mass flow from port_a to port_b")
         # ---- lift
-        lift = valve_lift(self.crank_angle.u, th_o, th_c, Lmax, lash_, leak, lift_smoothing)
+        lift = valve_lift(
+            self.crank_angle.u, th_o, th_c, Lmax, lash_, leak, lift_smoothing, ramp
+        )
         self.equation(L, lift, "effective lift (cam - lash, + leak)")
         self.equation(A, n * math.pi * d * L, "curtain area n pi d L")
         cd = smooth_table(L / d, cd_table[0], cd_table[1])

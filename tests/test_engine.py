@@ -2,10 +2,9 @@
 
 One 75 % load point is solved once per module (about 40 s from a cold start) and reused. The
 shop-trial targets are in models/w8l50df/shop_trial.csv; the 75 % TC speed and turbine
-temperatures are published (seed paper Table 4), the other values are estimates. The engine is
-not calibrated yet (issue 6): the checks below hold for the uncalibrated parameter file, and
-the one that does not (peak pressure, 23 % below its estimated 140 bar) is reported in the
-issue notes rather than tested with a loosened tolerance.
+temperatures are published (seed paper Table 4), the other values are estimates. The checks
+below use the uncalibrated (estimated) parameter file; the calibrated one is tested in
+test_engine_calibration.py.
 """
 
 from __future__ import annotations
@@ -75,6 +74,27 @@ def test_within_ten_percent_of_the_published_75_percent_point(point75):
     assert o["CA_T"] == pytest.approx(318, rel=0.10)
     assert o["CA_P"] == pytest.approx(3.45, rel=0.10)
     assert o["air_mass_flow"] == pytest.approx(12.19, rel=0.10)
+
+
+def test_uncalibrated_engine_within_ten_percent_at_every_load(engine, point75):
+    # issue 4: before any calibration the six outputs of the paper's Table 10 are within 10 %
+    # of the shop-trial values (models/w8l50df/shop_trial.csv; mostly estimates) at every load.
+    # Measured with the estimated parameters: worst Pmax -9.1 % at 100 %, Exh_T -8.8 % at 75 %,
+    # FOC -8.8 % at 50 %.
+    import pandas as pd
+
+    ref = pd.read_csv(W8L50DF / "shop_trial.csv")
+    table10 = ("TC_RPM", "Exh_T", "Pmax", "CA_P", "CA_T", "FOC")
+    points = {75.0: point75}
+    for load in (100.0, 50.0, 25.0):
+        points[load] = engine.steady(load)
+    errors = {}
+    for row in ref[ref.parameter.isin(table10)].itertuples():
+        predicted = points[float(row.load_pct)].outputs[row.parameter]
+        errors[(row.parameter, row.load_pct)] = 100.0 * (predicted - row.value) / row.value
+    assert len(errors) == 24  # six outputs at four loads
+    worst = max(errors, key=lambda k: abs(errors[k]))
+    assert abs(errors[worst]) < 10.0, f"{worst}: {errors[worst]:+.2f} %"
 
 
 def test_cycle_mass_balance(point75):
@@ -314,13 +334,14 @@ def _marcher(engine):
 
 def test_radau_march_retraces_the_periodic_cycle(engine, point75):
     # the periodic solution solves the marcher's step equations (same grid, same Radau IIA
-    # stages), so one cycle marched from its start retraces it: every step end within 1e-6
-    # relative. Steps converged to a scaled residual of 1e-8 here (the default 1e-6, with its
-    # predicted-residual stop, leaves about 1e-5 after a cycle: a test of the step tolerance,
+    # stages), so one cycle marched from its start retraces it: every step end within 1e-7
+    # relative. Steps converged to a scaled residual of 1e-10 here (measured: 1e-9 after a
+    # cycle; at 1e-8 the cylinder state drifts by 2e-6 where the intake closes, and the default
+    # 1e-6 with its predicted-residual stop leaves about 1e-5: a test of the step tolerance,
     # not of the exact orbit); the periodic solve is at 1e-9
     sol = point75.solution
     op = engine.start_point(point75)
-    T, X, _ = _marcher(engine).march(op.x, op.z, 0.0, engine.n_intervals, sol.p, op.u, tol=1e-8)
+    T, X, _ = _marcher(engine).march(op.x, op.z, 0.0, engine.n_intervals, sol.p, op.u, tol=1e-10)
     ends = sol.X[engine.stages - 1 :: engine.stages]  # last stage of each interval
     m = engine.model
     for name in (
@@ -335,7 +356,7 @@ def test_radau_march_retraces_the_periodic_cycle(engine, point75):
     ):
         i = m.x_names.index(name)
         err = np.max(np.abs(X[1:, i] - ends[:, i])) / np.max(np.abs(ends[:, i]))
-        assert err < 1e-6, name
+        assert err < 1e-7, name
     assert T[-1] == pytest.approx(sol.period, rel=1e-12)
 
 

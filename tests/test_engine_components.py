@@ -25,6 +25,8 @@ from seatwin.components.engine import (
     Valve,
     chen_flynn_fmep,
     event_angle,
+    cam_events,
+    cam_lift,
     lash_event_shift,
     slider_crank_volume,
     smooth_table,
@@ -312,6 +314,45 @@ def test_valve_lash_shifts_events_and_lowers_the_peak():
     assert max(float(Lbig(x)) for x in np.linspace(-4 * math.pi, 4 * math.pi, 4001)) == 0.0
     # periodic: the same lift one cycle later
     assert float(L(mid + CYCLE_ANGLE)) == pytest.approx(float(L(mid)), rel=1e-12)
+
+
+def test_dwell_cam_ramps_dwell_fullness_and_lash_events():
+    o, c, Lm, lash, r = 300 * DEG, 510 * DEG, 0.045, 0.5e-3, 0.3
+    D = c - o
+    th = ca.SX.sym("th")
+    cam = ca.Function("cam", [th], [cam_lift(th, o, c, Lm, r)])
+    dcam = ca.Function("dcam", [th], [ca.jacobian(cam_lift(th, o, c, Lm, r), th)])
+    # dwell: full lift over the middle (1 - 2 r) D = 84 deg, zero slope there
+    for u in (0.31, 0.5, 0.69):
+        assert float(cam(o + u * D)) == pytest.approx(Lm, rel=1e-14)
+        assert float(dcam(o + u * D)) == pytest.approx(0.0, abs=1e-12)
+    # on a ramp: L_max sin^2(pi/2 u / r); u = r / 2 is half lift (sin^2(pi/4) = 1/2)
+    assert float(cam(o + 0.5 * r * D)) == pytest.approx(0.5 * Lm, rel=1e-12)
+    assert float(cam(c - 0.5 * r * D)) == pytest.approx(0.5 * Lm, rel=1e-12)
+    # C1 where the ramps meet the dwell and at the seat: the slope tends to zero from both sides
+    for x in (o + r * D, c - r * D):
+        assert abs(float(dcam(x - 1e-6))) < 1e-6 * Lm / DEG and float(dcam(x + 1e-6)) <= 1e-9
+    # fullness (mean lift over the event / L_max) is 1 - r: 0.7 (trapezoid rule, 20001 points)
+    xs = np.linspace(o, c, 20001)
+    mean = np.trapezoid([float(cam(x)) for x in xs], xs) / D
+    assert mean / Lm == pytest.approx(1.0 - r, rel=1e-6)
+    # r = 0.5 is the harmonic cam L_max sin^2(pi psi / D)
+    harm = ca.Function("h", [th], [cam_lift(th, o, c, Lm, 0.5)])
+    for u in (0.1, 0.37, 0.5, 0.8):
+        assert float(harm(o + u * D)) == pytest.approx(Lm * math.sin(math.pi * u) ** 2, rel=1e-13)
+    # lash: the valve leaves its seat (2 r D / pi) asin(sqrt(lash / L_max)) after the cam opening;
+    # cam_events inverts it (the seat events 50 deg BTDC and 35 deg BBDC of the W8L50DF intake)
+    shift = lash_event_shift(D, Lm, lash, r)
+    assert shift == pytest.approx(2 * r * D / math.pi * math.asin(math.sqrt(lash / Lm)), rel=1e-15)
+    L = ca.Function("L", [th], [valve_lift(th, o, c, Lm, lash, 0.0, 1e-5, r)])
+    eps = 0.2 * DEG
+    assert float(L(o + shift - eps)) == 0.0 and float(L(o + shift + eps)) > 0.0
+    assert float(L(c - shift + eps)) == 0.0 and float(L(c - shift - eps)) > 0.0
+    o2, c2 = cam_events(310 * DEG, 505 * DEG, Lm, lash, r)
+    s2 = lash_event_shift(c2 - o2, Lm, lash, r)
+    assert (o2 + s2, c2 - s2) == pytest.approx((310 * DEG, 505 * DEG), abs=1e-12)
+    with pytest.raises(ValueError, match="no lift"):
+        cam_events(310 * DEG, 505 * DEG, Lm, 1.2 * Lm, r)
 
 
 def test_valve_leak_is_a_residual_lift_when_closed():
