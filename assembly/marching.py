@@ -19,7 +19,9 @@ iteration slows down) and takes x_(k+1) = X_s (c_s = 1). Two consequences:
   sharp crank-angle events (valve openings, combustion) with step-size cuts.
 
 No error control: the step is the periodic grid's, chosen by a resolution study (the engine:
-3 deg CA, outputs within 1e-4 of 1.5 deg). Parameters may change between steps (load steps).
+3 deg CA, outputs within 1e-4 of 1.5 deg); a step whose Newton iteration fails is retaken as two
+half steps (up to h/8) without changing the grid. Parameters may change between steps (load
+steps).
 """
 
 from __future__ import annotations
@@ -102,6 +104,7 @@ class RadauMarcher:
         on_chunk: Callable[[np.ndarray, np.ndarray, np.ndarray], str | None] | None = None,
         chunk: int = 100,
         keep_stages: bool = False,
+        max_halvings: int = 3,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """March ``n_steps`` steps from the state ``x0`` (unknowns guess ``z0``) at ``t0`` [s].
 
@@ -118,6 +121,12 @@ class RadauMarcher:
         1e-5). ``keep_stages``: also keep every stage point; they are then in
         :attr:`stages` as ``(t, X, Z)`` (for cycle means by the collocation quadrature, as the
         periodic solution's).
+
+        A step whose Newton iteration fails even with a fresh Jacobian is retaken as two steps
+        of h/2 (recursively, at most ``max_halvings`` times: h/8), and its stage values at the
+        full step's stage times are read off the half steps' collocation polynomials, so the
+        grid, the predictor and ``keep_stages`` carry on unchanged; only when the halvings fail
+        too does the step raise. ``self.halvings`` counts the retaken steps.
         """
         s, nx, nz, h = self.s, self.nx, self.nz, self.h
         T = np.empty(n_steps + 1)
@@ -132,6 +141,7 @@ class RadauMarcher:
         p_prev = None
         n_jac = 0
         self.iterations = np.zeros(n_steps, dtype=int)
+        self.halvings = 0
         if keep_stages:
             St = np.empty(n_steps * s)
             SX = np.empty((n_steps * s, nx))
@@ -152,7 +162,7 @@ class RadauMarcher:
                 Zp = self._Ez @ Zs.reshape(s, nz)
                 W = np.concatenate([Xp.ravel(), Zp.ravel()])
             prev = np.inf
-            fresh = False
+            fresh = failed = False
             evals = 0
             for it in range(max_iter + 1):
                 Xs, Zs = self._split(W)
@@ -182,10 +192,8 @@ class RadauMarcher:
                     prev = np.inf
                     continue
                 if it == max_iter or not np.isfinite(rel):
-                    raise ConvergenceError(
-                        self._failure(r, scale, tk, rel),
-                        partial=(T[: k + 1], XS[: k + 1], ZS[: k + 1]),
-                    )
+                    failed = True
+                    break
                 W = W - lapack.dgetrs(lu[0], lu[1], r)[0]
                 # simplified Newton contracts linearly, by theta = rel / prev per iteration:
                 # the residual after this correction is about theta rel, so once that is well
@@ -197,10 +205,16 @@ class RadauMarcher:
                         break
                 prev = rel
             else:  # the last iteration only refreshed the Jacobian: not converged
-                raise ConvergenceError(
-                    self._failure(r, scale, tk, rel),
-                    partial=(T[: k + 1], XS[: k + 1], ZS[: k + 1]),
-                )
+                failed = True
+            if failed:
+                W = self._halved(x, z, tk, p_in, u, tol, max_iter, max_halvings)
+                if W is None:
+                    raise ConvergenceError(
+                        self._failure(r, scale, tk, rel),
+                        partial=(T[: k + 1], XS[: k + 1], ZS[: k + 1]),
+                    )
+                self.halvings += 1
+                lu = None  # the full step's Jacobian did not contract here
             self.iterations[k] = evals
             Xs, Zs = self._split(W)
             if keep_stages:
@@ -225,6 +239,37 @@ class RadauMarcher:
             n_jac,
         )
         return T, XS, ZS
+
+    def _halved(self, x, z, tk, p, u, tol, max_iter, depth):
+        """Stage values W of the step from (x, z) at ``tk`` taken as two Radau steps of h/2, or
+        None when they fail too (after ``depth`` nested halvings).
+
+        The half steps' collocation polynomials (states through (0, x), (c_i, X_i); unknowns
+        through (c_i, Z_i)) give the values at this step's stage times t_k + c_j h (the last,
+        c_s = 1, is the second half step's end exactly)."""
+        if depth <= 0:
+            return None
+        half = RadauMarcher(self.model, 0.5 * self.h, self.s)
+        try:
+            _, _, _ = half.march(
+                x, z, tk, 2, p, u, tol=tol, max_iter=max_iter, keep_stages=True,
+                max_halvings=depth - 1,
+            )  # fmt: skip
+        except ConvergenceError:
+            return None
+        _, SX, SZ = half.stages
+        s, nx, nz = self.s, self.nx, self.nz
+        Xs, Zs = np.empty((s, nx)), np.empty((s, nz))
+        starts = [np.asarray(x, float), SX[s - 1]]  # state at the start of each half step
+        tx = np.concatenate([[0.0], self.c])
+        for j, cj in enumerate(self.c):
+            k = 0 if cj <= 0.5 else 1  # the half step holding t_k + c_j h
+            local = np.array([2.0 * cj - k])  # its local time in [0, 1]
+            Lx = _lagrange(tx, local)[0]
+            Xs[j] = Lx[0] * starts[k] + Lx[1:] @ SX[k * s : (k + 1) * s]
+            Lz = _lagrange(self.c, local)[0] if s > 1 else np.ones(1)
+            Zs[j] = Lz @ SZ[k * s : (k + 1) * s]
+        return np.concatenate([Xs.ravel(), Zs.ravel()])
 
     def _failure(self, r, scale, tk, rel) -> str:
         nv = self.nx + self.nz  # residual rows: stage after stage, nx collocation then nz

@@ -97,9 +97,12 @@ WIDE_PARAMETERS = (
     # 1.5 % between 120, 240 and 480 intervals)
     ("unit*.cyl.wiebe_m", 0.8, 2.5, "1"),
     ("unit*.cyl.duration_fuel_exponent", 0.0, 1.2, "1"),  # duration ~ fuel^k (0: fixed)
-    # intake cam closing 470-516 deg from firing TDC: effective IVC (with the 0.5 mm lash) from
-    # about 78 to 32 deg before BDC, strong to mild Miller (SOURCES.md 3 and 11)
+    # intake cam closing 470-516 deg from firing TDC: seat closing (0.5 mm lash, 30 % ramps)
+    # from about 74 to 28 deg before BDC, strong to mild Miller (SOURCES.md 3 and 7)
     ("unit*.iv.closing", 8.20, 9.00, "rad"),
+    # exhaust cam closing 404-430 deg: seat closing (0.8 mm lash) 36-62 deg after the gas-exchange
+    # TDC, the valve overlap and with it the scavenging air (SOURCES.md 7: EVC about 50 deg ATDC)
+    ("unit*.ev.closing", 7.05, 7.50, "rad"),
     ("cat_set.k", 305.0, 322.0, "K"),  # charge-air thermostat set point
     ("crank.fmep_A", 1.5e4, 1.0e5, "Pa"),  # Chen-Flynn constant friction term
 )

@@ -63,3 +63,31 @@ def test_keep_stages_returns_every_stage_point():
     # stage times k h + c_j h with c = (1/3, 1)
     np.testing.assert_allclose(t, [(k + c) * 0.5 for k in range(4) for c in (1 / 3, 1.0)])
     assert X.shape == (8, model.n_states) and Z.shape == (8, model.n_unknowns)
+
+
+def test_a_failed_step_is_retaken_in_halves_on_the_same_grid():
+    model = _node()
+    op = model.initialize()
+    i = model.x_names.index("node.T")
+    m = RadauMarcher(model, 0.5, 2)
+    # the half-step route on its own: stage values at t = c_j h from two steps of h/2; the
+    # last (c = 1) is the second half step's end, the first (c = 1/3) the first half step's
+    # collocation polynomial at its local time 2/3
+    W = m._halved(op.x, op.z, 0.0, op.p, op.u, 1e-12, 12, 1)
+    half = RadauMarcher(model, 0.25, 2)
+    _, Xh, _ = half.march(op.x, op.z, 0.0, 2, op.p, op.u, tol=1e-12)
+    Xs = W[: 2 * model.n_states].reshape(2, model.n_states)
+    assert Xs[1, i] == pytest.approx(Xh[-1, i], rel=1e-14)  # the same arithmetic
+    # both stage values within the 2-stage method's error (order 3 in h / tau = 1/25, times
+    # the 10 K excursion: about 1e-4 K) of the exact relaxation
+    assert Xs[0, i] == pytest.approx(exact(0.5 / 3), abs=1e-4)
+    assert Xs[1, i] == pytest.approx(exact(0.5), abs=1e-4)
+    # a march whose full steps all fail (no Newton iteration allowed beyond the first Jacobian)
+    # raises naming the step once the halvings fail as well
+    from seatwin.assembly.errors import ConvergenceError
+
+    with pytest.raises(ConvergenceError, match="Radau step at t = 0"):
+        m.march(op.x, op.z, 0.0, 2, op.p, op.u, tol=1e-12, max_iter=0)
+    # and a normal march takes no halvings
+    m.march(op.x, op.z, 0.0, 4, op.p, op.u)
+    assert m.halvings == 0
