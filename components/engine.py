@@ -732,7 +732,7 @@ class Valve(Component):
 
         psi     = event_angle(theta, opening, D),   D = closing - opening
         u       = clip(psi / D, 0, 1),  v = min(u, 1 - u)
-        L_cam   = L_max sin^2(pi/2 min(v / r, 1))                  (dwell cam, C1; r = 0.5: harmonic)
+        L_cam   = L_max sin^2(pi/2 min(v / r, 1))          (dwell cam, C1; r = 0.5: harmonic)
         L       = smooth_max_zero(L_cam - lash, delta) + leak_lift  (effective lift)
         A       = n_valves pi d L                                   (curtain area)
         A_eff   = Cd(L / d) A                                       (Cd over L/d, smooth table)
@@ -740,7 +740,8 @@ class Valve(Component):
     **Lash** (valve clearance) is taken up by the cam before the valve moves: it lowers the lift
     by ``lash`` everywhere, so the peak lift is L_max - lash and the valve opens later and closes
     earlier than the cam events, each by  dpsi = (2 r D / pi) arcsin(sqrt(lash / L_max))  (from
-    L_cam = lash; :func:`lash_event_shift`, inverse :func:`cam_events`); lash >= L_max keeps the valve shut (L = leak_lift). **Leakage** ("valve
+    L_cam = lash; :func:`lash_event_shift`, inverse :func:`cam_events`); lash >= L_max keeps
+    the valve shut (L = leak_lift). **Leakage** ("valve
     remained lift", seed paper Table 9) is a residual seat opening: with the valve closed
     L = leak_lift exactly (for lash >= delta) and the leak area is n_valves pi d leak_lift. Both
     are symbolic parameters, so one built engine serves every anomaly level. ``opening`` and
@@ -803,9 +804,7 @@ class Valve(Component):
         Ae = self.output("effective_area", "m2", "Cd times curtain area", nominal=1e-2)
         mf = self.output("m_flow", "kg/s", "mass flow from port_a to port_b")
         # ---- lift
-        lift = valve_lift(
-            self.crank_angle.u, th_o, th_c, Lmax, lash_, leak, lift_smoothing, ramp
-        )
+        lift = valve_lift(self.crank_angle.u, th_o, th_c, Lmax, lash_, leak, lift_smoothing, ramp)
         self.equation(L, lift, "effective lift (cam - lash, + leak)")
         self.equation(A, n * math.pi * d * L, "curtain area n pi d L")
         cd = smooth_table(L / d, cd_table[0], cd_table[1])
