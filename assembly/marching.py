@@ -87,6 +87,7 @@ class RadauMarcher:
         tx = np.concatenate([[0.0], self.c])
         self._Ex = _lagrange(tx, 1.0 + self.c)
         self._Ez = _lagrange(self.c, 1.0 + self.c) if self.s > 1 else np.ones((1, 1))
+        self._half = None  # the h/2 marcher that retakes failed steps (see march)
 
     def _split(self, w):
         return w[: self.s * self.nx], w[self.s * self.nx :]
@@ -249,26 +250,29 @@ class RadauMarcher:
         c_s = 1, is the second half step's end exactly)."""
         if depth <= 0:
             return None
-        half = RadauMarcher(self.model, 0.5 * self.h, self.s)
+        if self._half is None:  # built once, on the first failure
+            self._half = RadauMarcher(self.model, 0.5 * self.h, self.s)
+            # interpolation rows: stage j of this step lies in half step k_j at local time
+            # 2 c_j - k_j; states through (0, x), (c_i, X_i), unknowns through (c_i, Z_i)
+            tx = np.concatenate([[0.0], self.c])
+            ks = [0 if cj <= 0.5 else 1 for cj in self.c]
+            local = np.array([2.0 * cj - k for cj, k in zip(self.c, ks, strict=True)])
+            Lz = _lagrange(self.c, local) if self.s > 1 else np.ones((1, 1))
+            self._half_rows = (ks, _lagrange(tx, local), Lz)
+        half = self._half
         try:
-            _, _, _ = half.march(
-                x, z, tk, 2, p, u, tol=tol, max_iter=max_iter, keep_stages=True,
-                max_halvings=depth - 1,
-            )  # fmt: skip
+            half.march(x, z, tk, 2, p, u, tol=tol, max_iter=max_iter, keep_stages=True,
+                       max_halvings=depth - 1)  # fmt: skip
         except ConvergenceError:
             return None
         _, SX, SZ = half.stages
-        s, nx, nz = self.s, self.nx, self.nz
-        Xs, Zs = np.empty((s, nx)), np.empty((s, nz))
+        s = self.s
+        ks, Lx, Lz = self._half_rows
         starts = [np.asarray(x, float), SX[s - 1]]  # state at the start of each half step
-        tx = np.concatenate([[0.0], self.c])
-        for j, cj in enumerate(self.c):
-            k = 0 if cj <= 0.5 else 1  # the half step holding t_k + c_j h
-            local = np.array([2.0 * cj - k])  # its local time in [0, 1]
-            Lx = _lagrange(tx, local)[0]
-            Xs[j] = Lx[0] * starts[k] + Lx[1:] @ SX[k * s : (k + 1) * s]
-            Lz = _lagrange(self.c, local)[0] if s > 1 else np.ones(1)
-            Zs[j] = Lz @ SZ[k * s : (k + 1) * s]
+        Xs = np.array(
+            [Lx[j, 0] * starts[k] + Lx[j, 1:] @ SX[k * s : (k + 1) * s] for j, k in enumerate(ks)]
+        )
+        Zs = np.array([Lz[j] @ SZ[k * s : (k + 1) * s] for j, k in enumerate(ks)])
         return np.concatenate([Xs.ravel(), Zs.ravel()])
 
     def _failure(self, r, scale, tk, rel) -> str:
