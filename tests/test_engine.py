@@ -3,8 +3,8 @@
 One 75 % load point is solved once per module (about 40 s from a cold start) and reused. The
 shop-trial targets are in models/w8l50df/shop_trial.csv; the 75 % TC speed and turbine
 temperatures are published (seed paper Table 4), the other values are estimates. The checks
-below use the uncalibrated (estimated) parameter file; the calibrated one is tested in
-test_engine_calibration.py.
+below use the uncalibrated (estimated) parameter file; the calibrated file is what the trust
+study of test_engine_trust.py runs on.
 """
 
 from __future__ import annotations
