@@ -66,11 +66,22 @@ class Symmetry:
     time shift [s] (the copy's value at t equals the representative's at t - shift; must be a
     multiple of the interval length); ``phase_parameters``: parameter suffixes allowed to differ
     (e.g. the firing angle offset).
+
+    ``shared_period``: the representative and its n - 1 copies are spaced evenly (shifts
+    k T / n) and the rest of the system is coupled to each of them alike (the cylinders of an
+    engine firing at equal intervals into common manifolds and one crankshaft), and nothing
+    outside the group depends on time itself (no source of period T). Shifting time by
+    T / n then only relabels the copies, so in a symmetric solution every variable outside the
+    group repeats every T / n: the solver takes those as unknowns over the first n-th of the
+    period only and keeps their equations there (the W8L50DF cycle: 4,380 unknowns instead of
+    18,240). Exact for the discrete equations: the full-period solution with all copies equal
+    is the same solution.
     """
 
     representative: str
     copies: dict[str, float] = field(default_factory=dict)
     phase_parameters: tuple[str, ...] = ()
+    shared_period: bool = False
 
 
 def mapped_function(model, names, n: int) -> Tiered:
@@ -104,8 +115,7 @@ def evaluate_mapped(model, names, t, X, Z, u, p) -> np.ndarray:
     n, k = len(t), len(names)
     B = _block_size(n)
     fm = mapped_function(model, names, B)
-    U = np.tile(np.asarray(u, float).ravel(), (B, 1))  # the same at every point: B copies
-    P = np.tile(np.asarray(p, float), (B, 1))
+    P, U = _tiled(model._cache.setdefault(("tiles", B), {}), p, u, B)  # B copies of each
     t = np.asarray(t, float)
     X = np.ascontiguousarray(X, dtype=float)
     Z = np.ascontiguousarray(Z, dtype=float)
@@ -121,6 +131,27 @@ def evaluate_mapped(model, names, t, X, Z, u, p) -> np.ndarray:
         (y,) = fm.evaluate(tb, Xb, Zb, U, P, copy=False)
         out[lo:hi] = y.reshape(B, k)[: hi - lo]
     return out
+
+
+def _tiled(store: dict, p, u, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """``n`` copies of the parameters ``p`` and inputs ``u`` (C-ordered (n, len) arrays, the
+    column-major data of mapped inputs), kept in ``store`` and returned again while the values
+    are the same (tiling 240 x 384 parameters costs about 0.1 ms; comparing them 2 us). The
+    returned arrays are shared: read them, never write to them."""
+    p = np.asarray(p, float).ravel()
+    u = np.asarray(u, float).ravel()
+    old = store.get("values")
+    if old is None or not (np.array_equal(old[0], p) and np.array_equal(old[1], u)):
+        store["values"] = (p.copy(), u.copy())
+        store["tiles"] = (np.tile(p, (n, 1)), np.tile(u, (n, 1)))
+    return store["tiles"]
+
+
+def _cyclic_shift(a: np.ndarray, m: int) -> np.ndarray:
+    """``y[i] = a[i - m]`` cyclically (``np.roll(a, m)`` of a 1-D array, without its general
+    axis handling: 3 us against 25 us)."""
+    m %= len(a) if len(a) else 1
+    return np.concatenate((a[-m:], a[:-m])) if m else a.copy()
 
 
 def _variable_columns(model) -> dict[str, tuple[str, int]]:
@@ -163,7 +194,12 @@ class PeriodicSolution:
 
         States and unknowns are columns of the solution; other variables (eliminated ones,
         derivatives) are evaluated by one mapped function with the parameters broadcast, once
-        per solution.
+        per solution. A variable of a symmetric copy (a cylinder whose parameters equal the
+        representative's, :class:`Symmetry`) is the representative's shifted by the copy's whole
+        number of intervals, y_copy(t) = y_rep(t - shift): only the representative's is evaluated
+        (checked once per solver and variable against the direct evaluation, to 1e-9 of its
+        largest value; W8L50DF at 75 %: differences of 1e-15 to 1e-12 relative, exhaust mass
+        flows 3 ms of a 3.4 ms output evaluation for all cylinders).
         """
         names = list(names)
         where = _variable_columns(self.model)
@@ -172,16 +208,38 @@ class PeriodicSolution:
         computed = self._computed  # evaluated once per solution, by name
         other = [v for v in dict.fromkeys(names) if v not in where and v not in computed]
         if other:
-            y = evaluate_mapped(self.model, other, self.t, self.X, self.Z, self.u, self.p)
-            computed.update(zip(other, y.T.copy(), strict=True))
-        out = []
-        for v in names:
-            if v in computed:
-                out.append(computed[v])
-            else:
-                kind, i = where[v]
-                out.append(self.X[:, i] if kind == "x" else self.Z[:, i])
-        return out
+            solver = self._solver
+            shifted = {}  # a symmetric copy's variable -> (its representative's, stage points)
+            if solver is not None:
+                for v in other:
+                    src = solver.copy_source(v)
+                    if src is not None and solver.repeats.get(v) is not False:
+                        shifted[v] = src
+            # the first time a copy's variable is asked for, it is evaluated directly as well and
+            # compared (a variable that is not periodic, such as an unwrapped angle, does not
+            # repeat its representative across the period's end)
+            check = [v for v in shifted if v not in solver.repeats]
+            reps = [r for r, _ in shifted.values() if r not in where and r not in computed]
+            need = list(dict.fromkeys([v for v in other if v not in shifted] + check + reps))
+            if need:
+                y = evaluate_mapped(self.model, need, self.t, self.X, self.Z, self.u, self.p)
+                computed.update(zip(need, y.T.copy(), strict=True))
+            for v, (r, m) in shifted.items():
+                y = _cyclic_shift(computed[r] if r in computed else self._stored(where[r]), m)
+                if v in check:
+                    direct = computed[v]
+                    size = float(np.max(np.abs(direct), initial=0.0))
+                    gap = float(np.max(np.abs(y - direct), initial=0.0))
+                    solver.repeats[v] = gap <= 1e-9 * size
+                    if not solver.repeats[v]:
+                        continue
+                computed[v] = y
+        return [computed[v] if v in computed else self._stored(where[v]) for v in names]
+
+    def _stored(self, where: tuple[str, int]) -> np.ndarray:
+        """Column of a state ("x", i) or unknown ("z", i) of the solution."""
+        kind, i = where
+        return self.X[:, i] if kind == "x" else self.Z[:, i]
 
     def values(self, names: list[str]) -> pd.DataFrame:
         """The named variables at every stage time (DataFrame with a ``time`` column)."""
@@ -238,6 +296,13 @@ class PeriodicSolver:
         self.shift_names = dict(shift or {})
         # ---- symmetry: map copy variables to representative variables and interval shifts
         self.copy_of: dict[int, tuple[int, int]] = {}  # point-variable index -> (rep index, di)
+        # active copies: prefix -> (representative's prefix, shift in intervals)
+        self.copy_prefixes: dict[str, tuple[str, int]] = {}
+        # variable of a copy -> whether it repeats its representative's shifted (checked on first
+        # use by PeriodicSolution.columns)
+        self.repeats: dict[str, bool] = {}
+        self._tiles: dict = {}  # the last parameters and inputs tiled over the intervals
+        self._copy_source: dict[str, tuple[str, int] | None] = {}
         names = model.x_names + model.z_names
         where = {n: i for i, n in enumerate(names)}
         for sym in symmetry or []:
@@ -251,6 +316,7 @@ class PeriodicSolver:
                         f"interval {self.h:g} s; choose n_intervals so that it is"
                     )
                 di = int(round(di)) % self.N
+                self.copy_prefixes[prefix] = (sym.representative, di)
                 for i, n in enumerate(names):
                     base = _strip(n, prefix)
                     if base is None:
@@ -268,45 +334,58 @@ class PeriodicSolver:
         self.dead_values = np.array([x_start[i] for i in self.dead])
         dead_set = set(self.dead)
         self.free = [i for i in range(nv) if i not in self.copy_of and i not in dead_set]
-        fpos = {i: k for k, i in enumerate(self.free)}
-        nf = len(self.free)
+        free_set = set(self.free)
         N, s = self.N, self.s
+        # ---- evenly spaced copies: the rest of the system is solved over one n-th of the period
+        self.subperiods, rep_vars = self._subperiods(symmetry, names)
+        M = N // self.subperiods  # intervals over which the shared variables are unknowns
+        self.M = M
+        shared = [i for i in self.free if i not in rep_vars]
+        shift_of = {model.x_names.index(n): v for n, v in self.shift_names.items()}
+        # unknowns of each point (interval k, stage j): every free variable in the first M
+        # intervals, the representative's alone after them (the shared ones repeat)
+        own = {k: self.free if k < M else [i for i in self.free if i in rep_vars] for k in (0, M)}
+        pos = {}
+        owner = []  # (point, variable) of each entry of W
+        for k in range(N):
+            for j in range(s):
+                for i in own[0 if k < M else M]:
+                    pos[k, j, i] = len(owner)
+                    owner.append(((k * s + j), i))
+        self.n_w = len(owner)
+        self._owner_point = np.array([o[0] for o in owner], dtype=np.int64)
+        self._owner_var = np.array([o[1] for o in owner], dtype=np.int64)
         # gather index: full value of variable i at (interval k, stage j) from W
         idx = np.empty((N, s, nv), dtype=np.int64)
         dpos = {i: k for k, i in enumerate(self.dead)}
-        shift_of = {model.x_names.index(n): v for n, v in self.shift_names.items()}
         # additive offsets: a copy taking the representative's value from the previous period
-        # subtracts the representative's per-period shift (angles)
+        # subtracts the representative's per-period shift (angles); a shared state repeating
+        # its first sub-period adds the shift of the sub-periods before
         offset = np.zeros((N, s, nv))
+        shared_set = set(shared)
         for k in range(N):
             for j in range(s):
                 for i in range(nv):
                     if i in dpos:
-                        idx[k, j, i] = N * s * nf + dpos[i]
+                        idx[k, j, i] = self.n_w + dpos[i]
                         continue
                     if i in self.copy_of:
                         r, di = self.copy_of[i]
                         if r in dpos:
-                            idx[k, j, i] = N * s * nf + dpos[r]
+                            idx[k, j, i] = self.n_w + dpos[r]
                             continue
-                        kk = (k - di) % N
-                        idx[k, j, i] = (kk * s + j) * nf + fpos[r]
+                        idx[k, j, i] = pos[(k - di) % N, j, r]
                         if k - di < 0 and r in shift_of:
                             offset[k, j, i] = -shift_of[r]
+                    elif i in shared_set:
+                        idx[k, j, i] = pos[k % M, j, i]
+                        if i in shift_of:
+                            offset[k, j, i] = (k // M) * shift_of[i] / self.subperiods
                     else:
-                        idx[k, j, i] = (k * s + j) * nf + fpos[i]
-        self.n_w = N * s * nf
-        self.nf = nf
-        # ---- residual rows kept: rows matched to free variables
+                        idx[k, j, i] = pos[k, j, i]
+        # ---- residual rows kept: rows matched to the unknowns of the interval
         st = model.structure
         row_var = list(range(nx)) + [nx + st.alg_var[r] for r in range(nz)]
-        keep = [
-            r for r in range(nv) if row_var[r] not in self.copy_of and row_var[r] not in dead_set
-        ]
-        assert len(keep) == nf, (len(keep), nf)
-        # ---- residual and Jacobian, evaluated numerically interval by interval: one SX function
-        # of an interval (only the kept rows, so the equations of symmetric copies drop out),
-        # mapped over the N intervals, its sparse Jacobian scattered into the global matrix.
         self.idx = idx
         self.offset = offset.reshape(N * s, nv)
         self.last = np.array([((k - 1) % N) * s + (s - 1) for k in range(N)])
@@ -320,27 +399,13 @@ class PeriodicSolver:
         # of the guess) instead of closing periodically; see periodic_steady_state
         self.pin = (
             np.array(
-                [model.x_names.index(n) for n in self.shift_names if where[n] in fpos], dtype=int
+                [model.x_names.index(n) for n in self.shift_names if where[n] in free_set],
+                dtype=int,
             )
             if pin_phase
             else np.zeros(0, dtype=int)
         )
         self.pin_values = np.zeros(len(self.pin))
-        keep_local = np.array([j * nv + r for j in range(s) for r in keep], dtype=np.int64)
-        self.n_keep = len(keep_local)
-        interval = self._interval_function(keep_local)
-        loc_in = ca.vertcat(*interval.sx_in()[:3])
-        r_loc = interval.call(interval.sx_in())[0]
-        J_loc = ca.jacobian(r_loc, loc_in)
-        self._J_loc_sp = J_loc.sparsity()
-        ins = interval.sx_in()
-        # evaluated in CasADi's virtual machine until the compiled versions are ready (built in
-        # the background, cached on disk: assembly.compiled)
-        self.R_int = Tiered(interval, self._over_intervals)
-        self.RJ_int = Tiered(
-            ca.Function("radau_interval_jac", ins, [r_loc, J_loc]), self._over_intervals
-        )
-        self._interval_sx = (ins, r_loc)
         # local column c of interval k -> position in W (or -1 for dead variables)
         n_w = self.n_w
         col_of = np.empty((N, nx + s * nv), dtype=np.int64)
@@ -353,33 +418,84 @@ class PeriodicSolver:
                 x0_cols[self.pin] = n_w  # pinned start values: constants, no Jacobian column
             col_of[k] = np.concatenate([x0_cols, X_cols, Z_cols])
         col_of[col_of >= n_w] = -1
-        rows_l, cols_l = self._J_loc_sp.get_triplet()
-        rows_l, cols_l = np.asarray(rows_l), np.asarray(cols_l)
-        # nonzeros of the mapped output: the local (column-major) order, block after block
-        g_rows = (np.arange(N)[:, None] * self.n_keep + rows_l[None, :]).ravel()
-        g_cols = col_of[:, cols_l].ravel()
-        ok = g_cols >= 0
-        self._g_rows, self._g_cols, self._g_ok = g_rows[ok], g_cols[ok], ok
+        # ---- residual and Jacobian, evaluated numerically interval by interval: one SX function
+        # of an interval per group of intervals with the same rows (only the rows of the
+        # interval's unknowns, so the equations of symmetric copies and repeated sub-periods
+        # drop out), mapped over the group's intervals, its sparse Jacobian scattered into the
+        # global matrix. Rows: group after group, interval after interval.
+        self.groups: list[_IntervalGroup] = []
+        labels = [f"collocation of {n}" for n in model.x_names] + [
+            model.structure.alg_labels[r] for r in range(nz)
+        ]
+        self.t = np.array([(k + c[j]) * self.h for k in range(N) for j in range(s)])
+        row_label, row_time = [], []
+        first_row = 0
+        for lo, hi in ((0, M), (M, N)):
+            if hi <= lo:
+                continue
+            mine = set(own[lo])
+            keep = [r for r in range(nv) if row_var[r] in mine]
+            keep_local = np.array([j * nv + r for j in range(s) for r in keep], dtype=np.int64)
+            g = _IntervalGroup(self, lo, hi, keep_local, col_of, first_row)
+            self.groups.append(g)
+            first_row += (hi - lo) * g.n_keep
+            for k in range(lo, hi):
+                for j in range(s):
+                    row_label += [labels[r] for r in keep]
+                    row_time += [self.t[k * s + j]] * len(keep)
+        assert first_row == self.n_w, (first_row, self.n_w)
+        self.row_label = row_label
+        self.row_time = np.array(row_time)
+        self._g_rows = np.concatenate([g.g_rows for g in self.groups])
+        self._g_cols = np.concatenate([g.g_cols for g in self.groups])
         self._sens_cache = {}
         # stage times and quadrature weights
-        self.t = np.array([(k + c[j]) * self.h for k in range(N) for j in range(s)])
         b = A[-1]
         self.weights = np.tile(b * self.h, N)
         xn, zn = model.nominal_values()
         nom = np.concatenate([xn, zn])
-        self.nominal = np.tile(nom[self.free], N * s)
-        self.labels = [f"collocation of {n}" for n in model.x_names] + [
-            model.structure.alg_labels[r] for r in range(nz)
-        ]
-        self.row_label = [self.labels[r] for r in keep]
-        self.row_time = np.repeat(self.t, len(keep))
+        self.nominal = nom[self._owner_var]
 
-    def _over_intervals(self, f: ca.Function) -> ca.Function:
-        """``f`` of one interval mapped over the N intervals, on two threads. (Not with
+    def _subperiods(self, symmetry, names) -> tuple[int, set[int]]:
+        """``(n, representative's variables)`` for a symmetry group with ``shared_period``
+        whose copies are all active and spaced evenly (shifts k T / n, k = 1 .. n - 1): the
+        variables outside the group then repeat every T / n and are solved over the first n-th
+        only. ``(1, all free variables)`` otherwise."""
+        for sym in symmetry or []:
+            if not sym.shared_period or any(c not in self.copy_prefixes for c in sym.copies):
+                continue
+            n = len(sym.copies) + 1
+            shifts = sorted(self.copy_prefixes[c][1] for c in sym.copies)
+            if self.N % n or shifts != [k * (self.N // n) for k in range(1, n)]:
+                raise ValueError(
+                    f"symmetry of {sym.representative!r} with shared_period: the {n - 1} copies "
+                    f"must be shifted by k T/{n} (k = 1..{n - 1}) on a grid of a multiple of {n} "
+                    f"intervals; shifts found {shifts} intervals of {self.N}"
+                )
+            rep = {i for i in self.free if _strip(names[i], sym.representative) is not None}
+            return n, rep
+        return 1, set(self.free)
+
+    def copy_source(self, name: str) -> tuple[str, int] | None:
+        """``(representative's variable, shift in stage points)`` when ``name`` belongs to an
+        active symmetric copy (its value at stage point i is the representative's at
+        i - shift, cyclically), else None."""
+        if name not in self._copy_source:
+            src = None
+            for prefix, (rep, di) in self.copy_prefixes.items():
+                if _strip(name, prefix) is not None:
+                    src = (_with_prefix(name, prefix, rep), di * self.s)
+                    break
+            self._copy_source[name] = src
+        return self._copy_source[name]
+
+    @staticmethod
+    def _over(f: ca.Function, n: int) -> ca.Function:
+        """``f`` of one interval mapped over ``n`` intervals, on two threads. (Not with
         ``reduce_in`` for the inputs that are the same in every interval: that form of ``map``
         takes no thread count and ran the engine's residual in 38 ms against 19 ms; they are
         tiled instead, see :meth:`_interval_inputs`.)"""
-        return f.map(self.N, "thread", 2)
+        return f.map(int(n), "thread", 2)
 
     def _interval_function(self, keep_local) -> ca.Function:
         return collocation_interval(self.model, self.h, self.s, keep_local)
@@ -397,10 +513,9 @@ class PeriodicSolver:
         X = pts[:, :, :nx].reshape(N, s * nx)
         Z = pts[:, :, nx:].reshape(N, -1)
         tk = np.arange(N) * self.h
-        # parameters and inputs are the same in every interval: N copies (a C-ordered (N, n)
-        # array, about 0.1 ms for the engine's 364 parameters)
-        P = np.tile(np.asarray(p, float), (N, 1))
-        U = np.tile(np.asarray(u, float).ravel(), (N, 1))
+        # parameters and inputs are the same in every interval: N copies (C-ordered (N, n)
+        # arrays), kept while p and u stay the same (a warm point's residuals share them)
+        P, U = _tiled(self._tiles, p, u, N)
         # C-ordered (N, n) arrays are the column-major data of the mapped (n x N) inputs, as
         # Tiered.evaluate takes them (no conversion through CasADi's DM)
         return [x0, X, Z, tk, P, U]
@@ -415,26 +530,30 @@ class PeriodicSolver:
         return full[self.last[0], self.pin] - self.shift_vec[self.pin]
 
     def R(self, W, p, u):
-        """Collocation residual at W (kept rows, interval-major)."""
-        # the mapped (n_keep x N) output, column-major: interval after interval
-        return self.R_int.evaluate(*self._interval_inputs(W, p, u))[0]
+        """Collocation residual at W (kept rows: group after group, interval after interval)."""
+        ins = self._interval_inputs(W, p, u)
+        # each group's mapped (n_keep x count) output, column-major: interval after interval
+        rs = [g.R_int.evaluate(*g.inputs(ins))[0] for g in self.groups]
+        return rs[0] if len(rs) == 1 else np.concatenate(rs)
 
     def RJ(self, W, p, u):
         """Residual and its sparse Jacobian dR/dW (scipy CSC)."""
-        r, vals = self.RJ_int.evaluate(*self._interval_inputs(W, p, u), copy=False)
-        r = r.copy()
-        vals = vals.reshape(self.N, -1)  # nonzeros, interval after interval
+        ins = self._interval_inputs(W, p, u)
+        rs, vals = [], []
+        for g in self.groups:
+            r, v = g.RJ_int.evaluate(*g.inputs(ins), copy=False)
+            rs.append(r.copy())
+            vals.append(v[g.ok])  # nonzeros, interval after interval
         Js = sp.coo_matrix(
-            (vals.ravel()[self._g_ok], (self._g_rows, self._g_cols)),
-            shape=(self.N * self.n_keep, self.n_w),
+            (np.concatenate(vals), (self._g_rows, self._g_cols)), shape=(self.n_w, self.n_w)
         ).tocsc()
-        return r, Js
+        return (rs[0] if len(rs) == 1 else np.concatenate(rs)), Js
 
     # ------------------------------------------------------------------ guesses
     def guess_from_trajectory(self, X: np.ndarray, Z: np.ndarray) -> np.ndarray:
         """W from full values at the stage times (arrays (N*s, nx) and (N*s, nz))."""
         full = np.concatenate([X, Z], axis=1)  # (N*s, nv)
-        return full[:, self.free].ravel()
+        return full[self._owner_point, self._owner_var]
 
     def expand(self, W: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         Wext = np.concatenate([W, self.dead_values]) if self.dead else W
@@ -582,8 +701,7 @@ class PeriodicSolver:
         r = np.asarray(self.R(W, p, u)).ravel()
         order = np.argsort(-np.abs(np.nan_to_num(r, nan=np.inf)))[:5]
         worst = [
-            f"{self.row_label[i % len(self.row_label)]} at t = {self.row_time[i]:.4g} s "
-            f"(residual {r[i]:.3g})"
+            f"{self.row_label[i]} at t = {self.row_time[i]:.4g} s (residual {r[i]:.3g})"
             for i in order
         ]
         raise ConvergenceError(
@@ -611,15 +729,22 @@ class PeriodicSolver:
         if not np.any(dp):
             return sol.W.copy()
         changed = np.nonzero(dp)[0]
-        f = self._parameter_derivative(changed)
+        fs = self._parameter_derivative(changed)
         self.pin_values = sol.pin_values
         ins = self._interval_inputs(sol.W, sol.p, sol.u)
-        d = f.evaluate(*ins, np.tile(dp[changed], self.N))[0]  # (n_keep x N): interval-major
+        # each group's (n_keep x count): interval-major, groups one after the other
+        d = np.concatenate(
+            [
+                f.evaluate(*g.inputs(ins), np.tile(dp[changed], g.count))[0]
+                for g, f in zip(self.groups, fs, strict=True)
+            ]
+        )
         return sol.W - sol._lu.solve(d)
 
-    def _parameter_derivative(self, pidx, n_dir: int = 1) -> Tiered:
+    def _parameter_derivative(self, pidx, n_dir: int = 1) -> list[Tiered]:
         """Mapped dR/dp[pidx] V for the parameters ``pidx`` (forward mode; V has len(pidx) rows
-        and ``n_dir`` columns, the same in every interval), cached per parameter set.
+        and ``n_dir`` columns, the same in every interval), one per group of intervals, cached
+        per parameter set.
 
         Differentiating with respect to the listed parameters only keeps the operations that
         depend on them: for an ambient temperature or a load that is a small part of the
@@ -629,13 +754,14 @@ class PeriodicSolver:
         if key not in self._sens_cache:
             if len(self._sens_cache) >= 32:  # parameter sets of a study are few; bound memory
                 self._sens_cache.pop(next(iter(self._sens_cache)))
-            ins, r_loc = self._interval_sx
-            sub = ca.vertcat(*[ins[4][int(i)] for i in pidx])
             V = ca.SX.sym("V", len(pidx), int(n_dir))
-            jt = ca.jtimes(r_loc, sub, V)
-            self._sens_cache[key] = Tiered(
-                ca.Function("radau_interval_dp", [*ins, V], [jt]), self._over_intervals
-            )
+            fs = []
+            for g in self.groups:
+                ins, r_loc = g.sx
+                sub = ca.vertcat(*[ins[4][int(i)] for i in pidx])
+                jt = ca.jtimes(r_loc, sub, V)
+                fs.append(Tiered(ca.Function("radau_interval_dp", [*ins, V], [jt]), g.over))
+            self._sens_cache[key] = fs
         return self._sens_cache[key]
 
     @with_solver_blas
@@ -646,14 +772,54 @@ class PeriodicSolver:
         pidx = [m._pindex[n] for n in wrt]
         k = len(pidx)
         # forward mode in the listed parameters, one unit direction each (a broadcast identity)
-        f = self._parameter_derivative(pidx, k)
+        fs = self._parameter_derivative(pidx, k)
         self.pin_values = sol.pin_values
         ins = self._interval_inputs(sol.W, sol.p, sol.u)
-        Jp = f.evaluate(*ins, np.tile(np.eye(k).ravel(), self.N))[0]  # V per interval
-        # mapped output (n_keep x N k), column-major: interval i's block of k columns is at
-        # [(i k + j) n_keep + row]
-        Rp = Jp.reshape(self.N, k, self.n_keep).transpose(0, 2, 1).reshape(self.N * self.n_keep, k)
-        return -sol._lu.solve(Rp)
+        blocks = []
+        for g, f in zip(self.groups, fs, strict=True):
+            Jp = f.evaluate(*g.inputs(ins), np.tile(np.eye(k).ravel(), g.count))[0]
+            # mapped output (n_keep x count k), column-major: interval i's block of k columns
+            # is at [(i k + j) n_keep + row]
+            blocks.append(
+                Jp.reshape(g.count, k, g.n_keep).transpose(0, 2, 1).reshape(g.count * g.n_keep, k)
+            )
+        return -sol._lu.solve(np.vstack(blocks))
+
+
+class _IntervalGroup:
+    """Intervals ``lo .. hi - 1`` of a :class:`PeriodicSolver` that keep the same residual rows
+    (``keep_local``, of one interval's s (nx + nz) rows): their interval function mapped over
+    them, with its Jacobian, and where the Jacobian's nonzeros go in the cycle's matrix (rows
+    from ``first_row``; ``col_of``: W position of each interval's local columns, -1 for none)."""
+
+    def __init__(self, solver, lo, hi, keep_local, col_of, first_row):
+        self.lo, self.hi, self.count = int(lo), int(hi), int(hi) - int(lo)
+        self.whole = self.lo == 0 and self.hi == solver.N
+        self.n_keep = len(keep_local)
+        interval = solver._interval_function(keep_local)
+        ins = interval.sx_in()
+        r_loc = interval.call(ins)[0]
+        J_loc = ca.jacobian(r_loc, ca.vertcat(*ins[:3]))
+        self.sx = (ins, r_loc)
+        # evaluated in CasADi's virtual machine until the compiled versions are ready (built in
+        # the background, cached on disk: assembly.compiled)
+        self.R_int = Tiered(interval, self.over)
+        self.RJ_int = Tiered(ca.Function("radau_interval_jac", ins, [r_loc, J_loc]), self.over)
+        rows_l, cols_l = (np.asarray(a) for a in J_loc.sparsity().get_triplet())
+        # nonzeros of the mapped output: the local (column-major) order, block after block
+        g_rows = (
+            first_row + np.arange(self.count)[:, None] * self.n_keep + rows_l[None, :]
+        ).ravel()
+        g_cols = col_of[lo:hi][:, cols_l].ravel()
+        self.ok = g_cols >= 0
+        self.g_rows, self.g_cols = g_rows[self.ok], g_cols[self.ok]
+
+    def over(self, f: ca.Function) -> ca.Function:
+        return PeriodicSolver._over(f, self.count)
+
+    def inputs(self, ins: list[np.ndarray]) -> list[np.ndarray]:
+        """This group's rows of the interval inputs (C-ordered (N, n) arrays, or (N,))."""
+        return ins if self.whole else [a[self.lo : self.hi] for a in ins]
 
 
 def _strip(name: str, prefix: str) -> str | None:

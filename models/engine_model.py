@@ -128,6 +128,30 @@ def peak_of_samples(t, y, period):
     return w[0] * y0 + w[1] * y1 + w[2] * y2, idx, w
 
 
+def peak_values(t, Y, period) -> np.ndarray:
+    """:func:`peak_of_samples` of every column of ``Y`` (n samples x k signals) at once: the
+    values only (k,), by the same closed form, vectorised (one cycle's eight cylinder pressures:
+    about 25 us against 8 x 30 us)."""
+    t = np.asarray(t, float)
+    Y = np.asarray(Y, float)
+    n = Y.shape[0]
+    cols = np.arange(Y.shape[1])
+    i = np.argmax(Y, axis=0)
+    y0, y1, y2 = Y[(i - 1) % n, cols], Y[i, cols], Y[(i + 1) % n, cols]
+    d0 = t[(i - 1) % n] - np.where(i == 0, period, 0.0) - t[i]
+    d2 = t[(i + 1) % n] + np.where(i == n - 1, period, 0.0) - t[i]
+    det = d0 * d2 * (d0 - d2)
+    a = ((y0 - y1) * d2 - (y2 - y1) * d0) / det
+    b = ((y2 - y1) * d0 * d0 - (y0 - y1) * d2 * d2) / det
+    bends = a < 0.0
+    tv = np.clip(-b / (2.0 * np.where(bends, a, -1.0)), d0, d2)
+    # the Lagrange basis of (d0, 0, d2) at the vertex tv
+    w0 = tv * (tv - d2) / (d0 * (d0 - d2))
+    w1 = (tv - d0) * (tv - d2) / (d0 * d2)
+    w2 = (tv - d0) * tv / (d2 * (d2 - d0))
+    return np.where(bends, w0 * y0 + w1 * y1 + w2 * y2, y1)
+
+
 def sensor_response(t, u, tau, sigma, hold, seed, name):
     """Measured signal of a first-order lag sensor with held Gaussian noise.
 
@@ -260,18 +284,17 @@ class Engine:
         self.n_intervals, self.stages = int(n_intervals), int(stages)
         w = self.spec.omega
         rep = f"unit{self.spec.firing_order[0]}"
-        self.symmetry = [
-            Symmetry(
-                rep,
-                {
-                    f"unit{k}": (self.spec.firing_offset(k) - self.spec.firing_offset(int(rep[4:])))
-                    / w
-                    for k in range(1, n + 1)
-                    if f"unit{k}" != rep
-                },
-                ("cyl.firing_offset",),
-            )
-        ]
+        copies = {
+            f"unit{k}": (self.spec.firing_offset(k) - self.spec.firing_offset(int(rep[4:]))) / w
+            for k in range(1, n + 1)
+            if f"unit{k}" != rep
+        }
+        # equal firing intervals: the manifolds, turbocharger and crankshaft repeat every firing
+        # interval in a symmetric cycle and are solved over one (Symmetry.shared_period)
+        interval = self.spec.period / n
+        phases = sorted(round((v % self.spec.period) / interval, 9) for v in copies.values())
+        even = phases == [float(k) for k in range(1, n)]
+        self.symmetry = [Symmetry(rep, copies, ("cyl.firing_offset",), shared_period=even)]
         # every cylinder's crank angle grows by one cycle per period (copies and solved alike)
         self.shift = {
             f"unit{k}.cyl.theta": CYCLE
@@ -409,13 +432,14 @@ class Engine:
 
     def _same_solver(self, start: PeriodicSolution, structure) -> bool:
         """Whether ``start`` was solved on this engine's grid with the cylinder ``structure``
-        (:meth:`_structure`), so that its factorisation applies."""
+        (:meth:`_structure`) and symmetry, so that its factorisation applies."""
         key = start.key
         return (
-            len(key) > 4
+            len(key) > 6
             and key[2] == self.n_intervals
             and key[3] == self.stages
             and key[4] == structure
+            and key[6] == repr(self.symmetry)
         )
 
     def _with_factorisation(
@@ -521,9 +545,11 @@ class Engine:
         def update(W, p):
             X, Z = solver.expand(W)
             cycle = PeriodicSolution(
-                self.model, 0.0, 0, 0, solver.t, X, Z, p, self.model.default_u, W
+                self.model, 0.0, 0, 0, solver.t, X, Z, p, self.model.default_u, W, _solver=solver
             )
-            pmax = max(peak_of_samples(solver.t, P, solver.T)[0] for P in cycle.columns(names))
+            pmax = float(
+                np.max(peak_values(solver.t, np.column_stack(cycle.columns(names)), solver.T))
+            )
             if abs(pmax - p[i]) < pmax_tol:
                 return p
             q = p.copy()
@@ -926,11 +952,12 @@ class Engine:
     def _pmax_cyl(self, sol) -> np.ndarray:
         """Peak pressure of each cylinder [bar]: the vertex of the parabola through the highest
         stage point and its two neighbours (:func:`peak_of_samples`)."""
-        n = self.spec.cylinders
-        names = [f"unit{k}.cyl.p" for k in range(1, n + 1)]
-        return (
-            np.array([peak_of_samples(sol.t, P, sol.period)[0] for P in sol.columns(names)]) / 1e5
-        )
+        P = np.column_stack(sol.columns(self._pressure_names))
+        return peak_values(sol.t, P, sol.period) / 1e5
+
+    @property
+    def _pressure_names(self) -> list[str]:
+        return [f"unit{k}.cyl.p" for k in range(1, self.spec.cylinders + 1)]
 
     @staticmethod
     def _exhaust_names(k: int) -> tuple[str, str]:
@@ -952,6 +979,9 @@ class Engine:
         continuously, there is no sample-and-hold of the injected mass.
         """
         n = self.spec.cylinders
+        gas_names = [v for k in range(1, n + 1) for v in self._exhaust_names(k)]
+        # every variable below in one evaluation (the solution keeps them)
+        sol.columns([*CYCLE_MEANS, *self.fuel_names, *self._pressure_names, *gas_names])
         means = sol.means([*CYCLE_MEANS, *self.fuel_names])
         pcyl = self._pmax_cyl(sol)
         p = sol.p
@@ -962,7 +992,6 @@ class Engine:
         # exhaust temperature after each cylinder: the gas temperature averaged over what leaves
         # through the exhaust valve, int m_out T dt / int m_out dt (m_out = -m_flow of the port,
         # positive out of the cylinder; backflow excluded)
-        gas_names = [v for k in range(1, n + 1) for v in self._exhaust_names(k)]
         gas = dict(zip(gas_names, sol.columns(gas_names), strict=True))
         w = sol.weights
         exh_cyl = []

@@ -118,6 +118,23 @@ def test_peak_of_samples_is_the_vertex_of_the_parabola_through_three_samples():
     assert (value, idx, w) == (3.0, [0], [1.0])
 
 
+def test_peak_values_are_peak_of_samples_column_by_column():
+    """The vectorised form gives the scalar one's value for every column: an inner peak, a peak
+    at either end of the period (wrap), a flat column and random ones (same closed form, so
+    agreement to rounding)."""
+    from seatwin.models.engine_model import peak_of_samples, peak_values
+
+    period = 1.0
+    t = np.array([0.0, 0.1, 0.25, 0.33, 0.5, 0.8])
+    rng = np.random.default_rng(3)
+    cols = [7.0 - 40.0 * (t - 0.27) ** 2, 7.0 - 40.0 * (((t - 0.83 + 0.5) % period) - 0.5) ** 2]
+    cols += [7.0 - 40.0 * (((t - 0.02 + 0.5) % period) - 0.5) ** 2, np.full(6, 3.0)]
+    cols += [rng.normal(size=6) for _ in range(20)]
+    Y = np.column_stack(cols)
+    expected = [peak_of_samples(t, Y[:, c], period)[0] for c in range(Y.shape[1])]
+    np.testing.assert_allclose(peak_values(t, Y, period), expected, rtol=1e-13, atol=0)
+
+
 def _parameter(engine, name):
     """A parameter's value [SI] in the engine's parameter file."""
     m = engine.model
@@ -235,6 +252,23 @@ def test_chord_warm_start_agrees_with_full_newton(engine, point75):
     assert not fast.solution.lu_exact  # the chord path was taken
     for k in ("TC_RPM", "Exh_T", "Exh_T_after_turbine", "Pmax", "CA_P", "CA_T", "FOC"):
         assert fast.outputs[k] == pytest.approx(full.outputs[k], rel=1e-4), k
+
+
+def test_the_firing_interval_reduction_gives_the_full_period_cycle(point75):
+    """Eight cylinders firing at equal intervals: in the symmetric cycle the manifolds, the
+    turbocharger and the crankshaft repeat every firing interval, so they are solved over one
+    (Symmetry.shared_period: 4,380 unknowns). The same engine solved with them over the whole
+    period (18,240 unknowns) gives the same outputs to the Newton tolerance (1e-9 scaled
+    residual: outputs within about 1e-8; 1e-6 leaves room for the friction fixed point)."""
+    import dataclasses
+
+    other = Engine()
+    other.symmetry = [dataclasses.replace(other.symmetry[0], shared_period=False)]
+    full = other.steady(75.0, chord=False)
+    assert point75.solution.W.size * 4 < full.solution.W.size
+    for k in ("TC_RPM", "Exh_T", "Exh_T_after_turbine", "Pmax", "CA_P", "CA_T", "FOC"):
+        assert point75.outputs[k] == pytest.approx(full.outputs[k], rel=1e-6), k
+    np.testing.assert_allclose(point75.outputs["Exh_T_cyl"], full.outputs["Exh_T_cyl"], rtol=1e-6)
 
 
 def test_warm_start_from_a_point_that_lost_its_factorisation(engine, point75):

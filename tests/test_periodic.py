@@ -142,6 +142,56 @@ def test_symmetric_copies_solved_once_give_the_same_answer():
     )
 
 
+def test_shared_period_solves_the_rest_over_one_nth_and_gives_the_same_answer():
+    """Three branches lagging by thirds of the period drive one node: with ``shared_period`` the
+    node's temperature is an unknown over the first third only (it repeats every T/3 in the
+    symmetric solution), and the answer is the full solve's to the Newton tolerance; its exact
+    sensitivity agrees with central differences, and a warm start with the tangent predictor
+    reaches the cold solve's answer."""
+    period, n = 1 / F, 48
+    model = symmetric_system([0.0, -2 * math.pi / 3, -4 * math.pi / 3]).build()
+    copies = {"b2": period / 3, "b3": 2 * period / 3}
+    full = periodic_steady_state(model, period, n, stages=2)
+    sym = [Symmetry("b1", copies, ("src.phase",))]
+    copies_only = periodic_steady_state(model, period, n, stages=2, symmetry=sym)
+    sym = [Symmetry("b1", copies, ("src.phase",), shared_period=True)]
+    reduced = periodic_steady_state(model, period, n, stages=2, symmetry=sym)
+    # the node is one unknown per stage point: 2 n of them, now 2 n / 3
+    points = 2 * n
+    assert copies_only.W.size - reduced.W.size == points - points // 3
+    names = ["b1.mass.T", "b2.mass.T", "b3.mass.T", "node.T"]
+    np.testing.assert_allclose(
+        reduced.values(names)[names].to_numpy(), full.values(names)[names].to_numpy(), atol=1e-8
+    )
+    node = reduced.values(["node.T"])["node.T"].to_numpy()
+    np.testing.assert_array_equal(node, np.roll(node, points // 3))  # by construction
+    # exact dW/dG of the shared conductor (keeps the symmetry) against central differences
+    dW = reduced.sensitivity(["loss.G"])[:, 0]
+    step = 1e-4  # of G = 1 W/K: truncation ~1e-8, rounding ~1e-9 / 1e-4 relative
+    hi, lo = (
+        periodic_steady_state(model, period, n, stages=2, symmetry=sym, params={"loss.G": g})
+        for g in (1.0 + step, 1.0 - step)
+    )
+    np.testing.assert_allclose(dW, (hi.W - lo.W) / (2 * step), rtol=1e-5, atol=1e-6)
+    # warm start with a tangent predictor: the cold solve's answer at the new parameter
+    params = {"loss.G": 1.5}
+    warm = periodic_steady_state(
+        model, period, n, stages=2, symmetry=sym, guess=reduced, params=params
+    )
+    cold = periodic_steady_state(model, period, n, stages=2, params=params)
+    np.testing.assert_allclose(
+        warm.values(names)[names].to_numpy(), cold.values(names)[names].to_numpy(), atol=1e-6
+    )
+
+
+def test_shared_period_needs_evenly_spaced_copies():
+    period = 1 / F
+    model = symmetric_system([0.0, -2 * math.pi / 3, -2 * math.pi / 3 * 1.5]).build()
+    sym = [Symmetry("b1", {"b2": period / 3, "b3": period / 2}, ("src.phase",), shared_period=True)]
+    with pytest.raises(ValueError, match=r"shared_period: the 2 copies must be shifted by k T/3"):
+        periodic_steady_state(model, period, 48, symmetry=sym)
+
+
 def test_shift_symmetry_interval_mismatch_is_an_error():
     model = symmetric_system([0.0, -math.pi]).build()
     with pytest.raises(ValueError, match="not a multiple of the interval"):
