@@ -1097,6 +1097,55 @@ class Engine:
         return {k: float(v) for k, v in terms.items()}
 
     # ------------------------------------------------------------------ sensitivities
+    def _output_jacobians(self, sol, names, pidx) -> tuple[np.ndarray, np.ndarray]:
+        """d ``names`` / d (x, z) and d ``names`` / d p[``pidx``] at every stage point of ``sol``:
+        arrays (ny, npts, nx + nz) and (ny, npts, len(pidx)).
+
+        One mapped call through the function buffers, scattered from the nonzeros: the
+        Jacobian in all 384 parameters converted to a dense array cost 0.46 s a call (4.8 M
+        elements), that in the listed ones alone a few ms. Cached per parameter set (at most 8).
+        """
+        import casadi as ca
+        from seatwin.assembly.compiled import Tiered
+
+        m = self.model
+        npts = len(sol.t)
+        key = ("engine_output_jac", tuple(names), tuple(pidx), npts)
+        cache = m._cache.setdefault("engine_output_jacs", {})
+        if key not in cache:
+            if len(cache) >= 8:
+                cache.pop(next(iter(cache)))
+            t = ca.SX.sym("t")
+            x = ca.SX.sym("x", m.n_states)
+            z = ca.SX.sym("z", m.n_unknowns)
+            u = ca.SX.sym("u", m.u.numel())
+            p = ca.SX.sym("p", m.p.numel())
+            y = m.function(names)(t, x, z, u, p)
+            psel = ca.vertcat(*[p[i] for i in pidx])
+            base = ca.Function(
+                "y_jac", [t, x, z, u, p], [ca.jacobian(y, ca.vertcat(x, z)), ca.jacobian(y, psel)]
+            )
+            fm = Tiered(base, lambda f: f.map(npts, "thread", 2))
+            # nonzero k of mapped output i (column-major, column = point * width + variable)
+            # -> flat position in the (ny, npts, width) array
+            where = []
+            for i, width in ((0, m.n_states + m.n_unknowns), (1, len(pidx))):
+                rows, cols = (
+                    np.asarray(a, dtype=np.int64) for a in fm.get().sparsity_out(i).get_triplet()
+                )
+                where.append((rows * npts * width + cols, width))
+            cache[key] = (fm, where)
+        fm, where = cache[key]
+        P = np.tile(np.asarray(sol.p, float), (npts, 1))
+        U = np.tile(np.asarray(sol.u, float).ravel(), (npts, 1))
+        vals = fm.evaluate(sol.t, sol.X, sol.Z, U, P, copy=False)
+        out = []
+        for v, (flat, width) in zip(vals, where, strict=True):
+            a = np.zeros(len(names) * npts * width)
+            a[flat] = v
+            out.append(a.reshape(len(names), npts, width))
+        return out[0], out[1]
+
     def sensitivity(self, point: EnginePoint, wrt: list[str]) -> dict[str, dict[str, float]]:
         """Exact derivatives d output / d parameter at a solved point, {output: {param: value}}.
 
@@ -1106,7 +1155,6 @@ class Engine:
         point (the derivative of the discrete maximum). Units: output unit per parameter unit
         (SI). ``crank.p_max`` (the friction law's peak pressure) is held at its solved value.
         """
-        import casadi as ca
 
         self.check_names(wrt)
         patterns = {w: self.expand(w) for w in wrt if "*" in w}
@@ -1122,32 +1170,9 @@ class Engine:
         mean_names = [*CYCLE_MEANS, *self.fuel_names]
         p_names = [f"unit{k}.cyl.p" for k in range(1, n + 1)]
         names = mean_names + p_names
-        key = ("engine_output_jac", tuple(names))
-        if key not in m._cache:
-            f = m.function(names)
-            t = ca.SX.sym("t")
-            x = ca.SX.sym("x", m.n_states)
-            z = ca.SX.sym("z", m.n_unknowns)
-            u = ca.SX.sym("u", m.u.numel())
-            p = ca.SX.sym("p", m.p.numel())
-            y = f(t, x, z, u, p)
-            jac = ca.Function(
-                "y_jac", [t, x, z, u, p], [ca.jacobian(y, ca.vertcat(x, z)), ca.jacobian(y, p)]
-            )
-            m._cache[key] = jac.map(len(sol.t))
-        jac = m._cache[key]
-        npts = len(sol.t)
-        Jv, Jp = jac(
-            sol.t,
-            sol.X.T,
-            sol.Z.T,
-            np.tile(sol.u.reshape(-1, 1), (1, npts)),
-            np.tile(sol.p[:, None], (1, npts)),
-        )
-        ny, nv = len(names), m.n_states + m.n_unknowns
-        Jv = np.asarray(Jv).reshape(ny, npts, nv)
+        nv, npts = m.n_states + m.n_unknowns, len(sol.t)
         pidx = [m._pindex[w] for w in wrt]
-        Jp = np.asarray(Jp).reshape(ny, npts, -1)[:, :, pidx]
+        Jv, Jp = self._output_jacobians(sol, names, pidx)
         dW = solver.sensitivity(sol, list(wrt))  # (n_w, n_wrt)
         dWext = np.vstack([dW, np.zeros((len(solver.dead), len(wrt)))])  # dead states: fixed
         idx = solver.idx.reshape(npts, nv)
