@@ -69,7 +69,11 @@ def table4_problem(parameter_file=None) -> CalibrationProblem:
     starting from the parameter file's values."""
     start = current_values(parameter_file)
     params = [
-        _tuned("turb.flow_scale", 0.33, 0.49, "1", start),
+        # the lower bound reaches below the wide case's 0.33: with the estimated dwell cams the
+        # 75 % engine passes about 8 % more air than estimated, and the published temperatures
+        # ask for a turbine about 20 % smaller than the map's estimate (optimum 0.334, 1 % above
+        # 0.33, where NSGA-III's population closed in from one side only)
+        _tuned("turb.flow_scale", 0.25, 0.49, "1", start),
         _tuned("turb.eff_scale", 0.85, 1.10, "1", start),
     ]
     targets = read_targets(
