@@ -359,10 +359,15 @@ class PeriodicSolver:
         idx = np.empty((N, s, nv), dtype=np.int64)
         dpos = {i: k for k, i in enumerate(self.dead)}
         # additive offsets: a copy taking the representative's value from the previous period
-        # subtracts the representative's per-period shift (angles); a shared state repeating
-        # its first sub-period adds the shift of the sub-periods before
+        # subtracts the representative's per-period shift (angles)
         offset = np.zeros((N, s, nv))
         shared_set = set(shared)
+        for i in shared_set & set(shift_of):
+            raise ValueError(
+                f"symmetry with shared_period: {names[i]} outside the group grows by a shift "
+                "per period; repeating it every sub-period is not supported (leave "
+                "shared_period off)"
+            )
         for k in range(N):
             for j in range(s):
                 for i in range(nv):
@@ -379,8 +384,6 @@ class PeriodicSolver:
                             offset[k, j, i] = -shift_of[r]
                     elif i in shared_set:
                         idx[k, j, i] = pos[k % M, j, i]
-                        if i in shift_of:
-                            offset[k, j, i] = (k // M) * shift_of[i] / self.subperiods
                     else:
                         idx[k, j, i] = pos[k, j, i]
         # ---- residual rows kept: rows matched to the unknowns of the interval
@@ -461,7 +464,10 @@ class PeriodicSolver:
         whose copies are all active and spaced evenly (shifts k T / n, k = 1 .. n - 1): the
         variables outside the group then repeat every T / n and are solved over the first n-th
         only. ``(1, all free variables)`` otherwise."""
-        for sym in symmetry or []:
+        groups = [g for g in symmetry or [] if any(c in self.copy_prefixes for c in g.copies)]
+        if len(groups) > 1:  # the rest is not shifted by one group alone: no sub-period
+            return 1, set(self.free)
+        for sym in groups:
             if not sym.shared_period or any(c not in self.copy_prefixes for c in sym.copies):
                 continue
             n = len(sym.copies) + 1

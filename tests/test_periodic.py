@@ -190,6 +190,11 @@ def test_shared_period_needs_evenly_spaced_copies():
     sym = [Symmetry("b1", {"b2": period / 3, "b3": period / 2}, ("src.phase",), shared_period=True)]
     with pytest.raises(ValueError, match=r"shared_period: the 2 copies must be shifted by k T/3"):
         periodic_steady_state(model, period, 48, symmetry=sym)
+    # a state outside the group that grows per period (an angle) cannot repeat every T/n
+    model = symmetric_system([0.0, -2 * math.pi / 3, -4 * math.pi / 3]).build()
+    sym = [Symmetry("b1", {"b2": period / 3, "b3": 2 * period / 3}, ("src.phase",), True)]
+    with pytest.raises(ValueError, match=r"node.T outside the group grows by a shift"):
+        periodic_steady_state(model, period, 48, symmetry=sym, shift={"node.T": 1.0})
 
 
 def test_shift_symmetry_interval_mismatch_is_an_error():
