@@ -344,12 +344,12 @@ class PeriodicSolver:
         shift_of = {model.x_names.index(n): v for n, v in self.shift_names.items()}
         # unknowns of each point (interval k, stage j): every free variable in the first M
         # intervals, the representative's alone after them (the shared ones repeat)
-        own = {k: self.free if k < M else [i for i in self.free if i in rep_vars] for k in (0, M)}
+        rep_only = [i for i in self.free if i in rep_vars]
         pos = {}
         owner = []  # (point, variable) of each entry of W
         for k in range(N):
             for j in range(s):
-                for i in own[0 if k < M else M]:
+                for i in self.free if k < M else rep_only:
                     pos[k, j, i] = len(owner)
                     owner.append(((k * s + j), i))
         self.n_w = len(owner)
@@ -362,10 +362,11 @@ class PeriodicSolver:
         # subtracts the representative's per-period shift (angles)
         offset = np.zeros((N, s, nv))
         shared_set = set(shared)
-        for i in shared_set & set(shift_of):
+        grown = sorted(names[i] for i in shared_set & set(shift_of))
+        if grown:
             raise ValueError(
-                f"symmetry with shared_period: {names[i]} outside the group grows by a shift "
-                "per period; repeating it every sub-period is not supported (leave "
+                f"symmetry with shared_period: {', '.join(grown)} outside the group grows by a "
+                "shift per period; repeating it every sub-period is not supported (leave "
                 "shared_period off)"
             )
         for k in range(N):
@@ -436,7 +437,7 @@ class PeriodicSolver:
         for lo, hi in ((0, M), (M, N)):
             if hi <= lo:
                 continue
-            mine = set(own[lo])
+            mine = set(self.free if lo == 0 else rep_only)
             keep = [r for r in range(nv) if row_var[r] in mine]
             keep_local = np.array([j * nv + r for j in range(s) for r in keep], dtype=np.int64)
             g = _IntervalGroup(self, lo, hi, keep_local, col_of, first_row)
