@@ -432,7 +432,7 @@ class PeriodicSolver:
             model.structure.alg_labels[r] for r in range(nz)
         ]
         self.t = np.array([(k + c[j]) * self.h for k in range(N) for j in range(s)])
-        row_label, row_time = [], []
+        row_label, row_time, row_point, row_var_of = [], [], [], []
         first_row = 0
         for lo, hi in ((0, M), (M, N)):
             if hi <= lo:
@@ -447,9 +447,14 @@ class PeriodicSolver:
                 for j in range(s):
                     row_label += [labels[r] for r in keep]
                     row_time += [self.t[k * s + j]] * len(keep)
+                    row_point += [k * s + j] * len(keep)
+                    row_var_of += [row_var[r] for r in keep]
         assert first_row == self.n_w, (first_row, self.n_w)
         self.row_label = row_label
         self.row_time = np.array(row_time)
+        # the (stage point, matched variable) of each residual row, as _owner_* of each unknown
+        self._row_point = np.array(row_point, dtype=np.int64)
+        self._row_var = np.array(row_var_of, dtype=np.int64)
         self._g_rows = np.concatenate([g.g_rows for g in self.groups])
         self._g_cols = np.concatenate([g.g_cols for g in self.groups])
         self._sens_cache = {}

@@ -317,6 +317,9 @@ class Engine:
         # distance added for a solved point of another cylinder symmetry (:meth:`_distance_to`):
         # as far as a 25 % load step
         self.structure_penalty = 1.0
+        # a point whose only own settings are one cylinder's (a leaking valve) is the rotated
+        # copy of the same anomaly on the first cylinder in the firing order (_by_rotation)
+        self.rotate_anomalies = True
 
     # ------------------------------------------------------------------ parameters
     @property
@@ -716,6 +719,13 @@ class Engine:
             else float(overrides.get("amb.T", self.model.default_p[self.model._pindex["amb.T"]]))
         )
         params = self.operating_parameters(load_pct, amb_T, overrides)
+        if guess == "nearest" and self.rotate_anomalies:
+            rotated = self._by_rotation(
+                load_pct, amb_T, overrides, params, pmax_tol, max_pmax_iterations, chord
+            )
+            if rotated is not None:
+                rotated.seconds = time.perf_counter() - t_start
+                return self._keep(rotated)
         if guess == "nearest":
             guess = self._nearest(load_pct, amb_T, overrides)
         start = guess.solution if isinstance(guess, EnginePoint) else None
@@ -767,6 +777,10 @@ class Engine:
             time.perf_counter() - t_start,
             n_pmax,
         )
+        return self._keep(pt)
+
+    def _keep(self, pt: EnginePoint) -> EnginePoint:
+        """Remember a solved point for warm starts (the 64 most recent)."""
         self._solved.append(pt)
         if len(self._solved) > 64:
             self._solved.pop(0)
@@ -775,6 +789,159 @@ class Engine:
         for old in self._solved[: -self.keep_factorisations]:
             old.solution._lu = None
         return pt
+
+    # ------------------------------------------------------------------ rotated anomalies
+    def _rotation(self, overrides: dict) -> tuple[int, dict] | None:
+        """``(m, moved)`` when the overrides set parameters of one cylinder c other than the
+        first in the firing order (and any shared ones): m is c's firing position, ``moved`` the
+        overrides with c's parameters given to the first cylinder instead. None otherwise."""
+        n, rep = self.spec.cylinders, self.spec.firing_order[0]
+        units = set()
+        for k in overrides:
+            for name in self.expand(k):
+                head = name.split(".", 1)[0]
+                if re.fullmatch(r"unit\d+", head):
+                    units.add(int(head[4:]))
+        if len(units) != 1 or n < 2:
+            return None
+        (c,) = units
+        if c == rep:
+            return None
+        moved = {}
+        for k, v in overrides.items():
+            for name in self.expand(k):
+                head, rest = name.split(".", 1)
+                moved[f"unit{rep}.{rest}" if head == f"unit{c}" else name] = v
+        return self.spec.firing_order.index(c), moved
+
+    def _rotation_maps(
+        self, solver, m: int
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Index maps of a rotation by m firing positions (cached per solver): the cylinder at
+        firing position q takes the values of the one at q - m of the rotated engine, m firing
+        intervals earlier; shared variables are shifted in time only. Returns ``(point,
+        variable, offset)`` gathers for the full (stage points x variables) arrays, and the
+        gather of the residual rows (for the row scale)."""
+        key = ("rotation_maps", m)
+        cache = solver.__dict__.setdefault("_rotation_cache", {})
+        if key in cache:
+            return cache[key]
+        model, spec = self.model, self.spec
+        n, order = spec.cylinders, spec.firing_order
+        names = model.x_names + model.z_names
+        where = {v: i for i, v in enumerate(names)}
+        var = np.arange(len(names))
+        for i, v in enumerate(names):
+            head, _, rest = v.partition(".")
+            if re.fullmatch(r"unit\d+", head):
+                src = order[(order.index(int(head[4:])) - m) % n]
+                var[i] = where[f"unit{src}.{rest}"]
+        npts = solver.N * solver.s
+        shift = m * (solver.N // n) * solver.s  # stage points of m firing intervals
+        point = (np.arange(npts) - shift) % npts
+        wraps = np.arange(npts) < shift
+        grow = np.zeros(len(names))
+        for v, inc in solver.shift_names.items():
+            grow[where[v]] = inc
+        offset = -np.outer(wraps, grow[var])  # a value from the previous period: one shift less
+        owners = list(zip(solver._row_point.tolist(), solver._row_var.tolist(), strict=True))
+        row_of = {o: r for r, o in enumerate(owners)}
+        row_gather = np.array([row_of[int(point[pt]), int(var[v])] for pt, v in owners])
+        cache[key] = (point, var, offset, row_gather)
+        return cache[key]
+
+    def _by_rotation(self, load_pct, amb_T, overrides, params, pmax_tol, max_pmax, chord):
+        """The point with one cylinder's own parameters (a leaking valve) as the rotated copy of
+        the same anomaly on the first cylinder in the firing order.
+
+        The cylinders are alike and fire at equal intervals into common manifolds, so an engine
+        with the anomaly on the cylinder at firing position m is the engine with it on the
+        first cylinder, with every cylinder relabelled m positions on and time shifted by m
+        firing intervals (m (N / n) whole intervals of the grid). That point is solved (or
+        reused), rotated, and checked: the rotated unknowns' scaled residual must not exceed the
+        solved one's (1.5 times, or 1e-10), so it solves the discrete equations as well as the
+        solved point. It differs from a direct solve only by the phase of the time grid against
+        the crank angle, which the pinned crank angles of any guess set (two direct solves of
+        one engine from different guesses: 1e-5 apart in TC speed, 1.4e-4 in Pmax; rotated
+        against direct: 2.5e-6 and 3.5e-5). The outputs are evaluated on the rotated cycle
+        (W8L50DF, 75 %, exhaust-valve leak on cylinder 3, 5 or 8: 0.07-0.25 s against 5.7-11 s
+        from a transient, 2.4 s from the nearest point). None when the
+        overrides are not of one cylinder, the engine's other parameters differ between
+        cylinders, or the check fails (the caller then solves the point directly).
+        """
+        rot = self._rotation(overrides)
+        if rot is None or self._active(params):
+            return None
+        m, moved = rot
+        mp = self.model
+        p_vec = mp.parameter_vector(params)
+        base = self.steady(
+            load_pct, amb_T, moved, pmax_tol=pmax_tol, max_pmax_iterations=max_pmax, chord=chord
+        )
+        sol_b = base.solution
+        solver = sol_b._solver
+        if sol_b.key[4] != self._active(params) or sol_b.scale is None:
+            return None
+        point, var, offset, row_gather = self._rotation_maps(solver, m)
+        # the parameters must be the rotated ones too (a file with cylinder-to-cylinder
+        # differences is not symmetric under rotation): compare by the same relabelling
+        i_pmax = mp._pindex["crank.p_max"]
+        if "crank.p_max" not in overrides:
+            p_vec[i_pmax] = sol_b.p[i_pmax]
+        if not np.array_equal(self._rotated_parameters(sol_b.p, m), p_vec):
+            return None
+        full = np.concatenate([sol_b.X, sol_b.Z], axis=1)[point][:, var] + offset
+        nx = mp.n_states
+        W = solver.guess_from_trajectory(full[:, :nx], full[:, nx:])
+        solver.pin_values = solver.start_phase(W)
+        r = solver.R(W, p_vec, sol_b.u)
+        scale = sol_b.scale[row_gather]
+        rel = float(np.max(np.abs(r) / scale)) if r.size else 0.0
+        if not rel <= max(1.5 * sol_b.residual, 1e-10):
+            _log.info("rotation by %d firing positions: residual %.3g, solved instead", m, rel)
+            return None
+        X, Z = solver.expand(W)
+        sol = replace(
+            sol_b,
+            X=X,
+            Z=Z,
+            p=p_vec,
+            W=W,
+            iterations=0,
+            residual=rel,
+            _lu=None,
+            lu_exact=False,
+            scale=scale,
+            pin_values=solver.pin_values.copy(),
+            _computed=None,
+        )
+        return EnginePoint(
+            float(load_pct),
+            amb_T,
+            dict(overrides),
+            self.outputs(sol),
+            sol,
+            0,
+            0.0,
+            0,
+            meta={"rotated_from": f"unit{self.spec.firing_order[0]}", "firing_positions": m},
+        )
+
+    def _rotated_parameters(self, p_base: np.ndarray, m: int) -> np.ndarray:
+        """The parameter vector of the engine rotated by m firing positions from ``p_base``:
+        each cylinder's parameters from the cylinder m positions before it in the firing order,
+        its phase parameters (firing offset) its own."""
+        key = ("rotated_parameter_index", m)
+        if key not in self.model._cache:
+            order, n = self.spec.firing_order, self.spec.cylinders
+            idx = np.arange(len(self.model.param_names))
+            for i, name in enumerate(self.model.param_names):
+                head, _, rest = name.partition(".")
+                if re.fullmatch(r"unit\d+", head) and rest not in self.symmetry[0].phase_parameters:
+                    src = order[(order.index(int(head[4:])) - m) % n]
+                    idx[i] = self.model._pindex[f"unit{src}.{rest}"]
+            self.model._cache[key] = idx
+        return p_base[self.model._cache[key]]
 
     def sweep(self, loads, ambient_temperature=None, overrides=None) -> list[EnginePoint]:
         """Steady states along ``loads`` (solved from the highest load down, warm-started)."""

@@ -271,6 +271,42 @@ def test_the_firing_interval_reduction_gives_the_full_period_cycle(point75):
     np.testing.assert_allclose(point75.outputs["Exh_T_cyl"], full.outputs["Exh_T_cyl"], rtol=1e-6)
 
 
+def test_a_leak_on_any_cylinder_is_the_rotated_leak_on_the_first(engine, point75):
+    """Eight alike cylinders firing at equal intervals: the engine with a leaking exhaust valve
+    on cylinder k is the one with the leak on the first cylinder of the firing order, every
+    cylinder relabelled and the cycle shifted by whole firing intervals. Rotated (no solve,
+    one residual as the check) it agrees with solving the cylinder-k engine directly: both
+    fully converged (chord=False, scaled residuals about 1e-12) at the same friction peak
+    pressure. What is left is the phase of the time grid against the crank angle, which the
+    pinned crank angles of a guess set: the same cylinder-1 engine solved from the 75 % point
+    and from a transient differed by 1.0e-5 in TC speed and 1.4e-4 in Pmax (measured), so
+    3e-4; the leaking cylinder keeps its own (lowest) peak pressure."""
+    over = {"crank.p_max": 140e5}
+    first = engine.steady(75.0, None, {**over, "unit1.ev.leak_lift": 0.2e-3}, chord=False)
+    rotated = engine.steady(75.0, None, {**over, "unit5.ev.leak_lift": 0.2e-3}, chord=False)
+    # firing order 1-6-2-5-8-3-7-4: cylinder 5 fires three intervals after cylinder 1
+    assert rotated.meta == {"rotated_from": "unit1", "firing_positions": 3}
+    assert rotated.iterations == 0 and rotated.solution.residual <= 1e-9
+    engine.rotate_anomalies = False
+    try:
+        direct = engine.steady(
+            75.0, None, {**over, "unit5.ev.leak_lift": 0.2e-3}, guess=first, chord=False
+        )
+    finally:
+        engine.rotate_anomalies = True
+    assert not direct.meta and direct.iterations > 0
+    for k in ("TC_RPM", "Exh_T", "Exh_T_after_turbine", "Pmax", "CA_P", "CA_T", "FOC"):
+        assert rotated.outputs[k] == pytest.approx(direct.outputs[k], rel=3e-4), k
+    np.testing.assert_allclose(rotated.outputs["Pmax_cyl"], direct.outputs["Pmax_cyl"], rtol=3e-4)
+    np.testing.assert_allclose(rotated.outputs["Exh_T_cyl"], direct.outputs["Exh_T_cyl"], rtol=3e-4)
+    assert int(np.argmin(rotated.outputs["Pmax_cyl"])) == 4  # cylinder 5 leaks
+    # the cycle means are the first cylinder's leak's (a relabelling and a time shift)
+    assert rotated.outputs["TC_RPM"] == pytest.approx(first.outputs["TC_RPM"], rel=1e-9)
+    # two cylinders with their own settings: not a rotation, solved directly
+    two = {**over, "unit5.ev.leak_lift": 0.2e-3, "unit2.ev.leak_lift": 0.1e-3}
+    assert engine._rotation(two) is None
+
+
 def test_warm_start_from_a_point_that_lost_its_factorisation(engine, point75):
     # old points drop their LU (memory); a warm start from one borrows a recent neighbour's
     # (same solver structure, within borrow_distance) or refactorises it, so the tangent
