@@ -8,6 +8,8 @@ Run: ``python benchmarks/bench_engine.py [--quick]``. Prints
 - the four-load sweep (100, 75, 50, 25 %) warm-started down the loads;
 - a 100-point sweep over load x ambient x exhaust-valve leakage (4 x 5 x 5; ``--quick``: 2 x 2 x
   2), ordered for continuation, with the number of points solved by chord steps;
+- an exhaust-valve leak on each cylinder in turn, rotated from the first cylinder's against
+  solved one by one;
 - the transient's speed against real time (a 50 -> 65 % load step; Radau marching and IDAS);
 - exact (AD + implicit function theorem) against central finite-difference sensitivities, and
   their cost ratio.
@@ -90,6 +92,27 @@ def main(argv=None):
     print(
         f"{len(grid)}-point sweep load x ambient x EV leak: {wall:.1f} s, "
         f"{wall / len(grid):.2f} s per point ({chord} by chord steps, {failed} failed)"
+    )
+
+    # one exhaust-valve leak on each cylinder in turn (a dataset's anomaly axis): the leak on
+    # cylinder k is the rotated leak on the first cylinder (Engine._by_rotation), against
+    # solving each from the nearest point
+    e.steady(75.0)
+    lift = 0.15e-3 if not args.quick else 0.25e-3
+    times = {}
+    solved = list(e._solved)
+    for rotate in (True, False):
+        e._solved[:] = solved  # both runs start from the same solved points
+        e.rotate_anomalies = rotate
+        t0 = time.perf_counter()
+        for k in range(1, e.spec.cylinders + 1):
+            e.steady(75.0, None, {f"unit{k}.ev.leak_lift": lift})
+        times[rotate] = time.perf_counter() - t0
+    e.rotate_anomalies = True
+    print(
+        f"exhaust leak on each of the {e.spec.cylinders} cylinders in turn at 75 %: "
+        f"{times[True]:.1f} s rotated from cylinder 1, {times[False]:.1f} s solved one by one "
+        f"(ratio {times[False] / times[True]:.1f})"
     )
 
     e.steady(50.0)  # the start point, so the timing below is the transient alone
