@@ -27,7 +27,7 @@ from __future__ import annotations
 import logging
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import casadi as ca
 import numpy as np
@@ -267,6 +267,37 @@ class PeriodicSolution:
     def sensitivity(self, wrt: list[str]) -> np.ndarray:
         """dW/dp of the solved unknowns (implicit function theorem with the factorised Jacobian)."""
         return self._solver.sensitivity(self, wrt)
+
+    def without_symmetry(self) -> PeriodicSolution:
+        """The same cycle as a solution of the solver without symmetric copies (every subsystem
+        solved for, over the whole period), its factorisation still to be made; ``self`` when it
+        has no active copies.
+
+        A symmetric solution also solves the full equations, but its sensitivities do not tell
+        one copy's parameter from the others: a copy's states are the representative's, so a
+        derivative with respect to one cylinder's parameter would move every cylinder's states
+        while only that cylinder's own equations see the change. Derivatives with respect to
+        one copy's (or the representative's) own parameters need this form."""
+        solver = self._solver
+        if not solver.copy_prefixes:
+            return self
+        symmetry, shift, pin_phase = solver._args
+        key, full = _solver(
+            self.model, self.period, self.n_intervals, self.stages, symmetry, (), shift, pin_phase
+        )
+        W = full.guess_from_trajectory(self.X, self.Z)
+        pins = full.start_phase(W)
+        return replace(
+            self,
+            W=W,
+            key=key,
+            _lu=None,
+            _solver=full,
+            scale=None,
+            lu_exact=True,
+            pin_values=pins,
+            _computed=None,
+        )
 
 
 class PeriodicSolver:
@@ -1022,6 +1053,27 @@ def resample_periodic(sol: PeriodicSolution, t_new: np.ndarray, shift=None):
     return sample(sol.X, shifts), sample(sol.Z, np.zeros(sol.Z.shape[1]))
 
 
+def _solver(model, period, n_intervals, stages, symmetry, active, shift, pin_phase):
+    """``(key, solver)``: the :class:`PeriodicSolver` of this grid and symmetry pattern, built
+    once per model (its key is the solutions' ``key``)."""
+    key = (
+        "periodic",
+        float(period),
+        int(n_intervals),
+        stages,
+        tuple(active),
+        tuple(sorted((shift or {}).items())),
+        repr(symmetry),
+        bool(pin_phase),
+    )
+    if key not in model._cache:
+        model._cache[key] = PeriodicSolver(
+            model, period, n_intervals, stages, symmetry, active, shift, pin_phase
+        )
+        model._cache[key]._args = (symmetry, dict(shift or {}), bool(pin_phase))
+    return key, model._cache[key]
+
+
 @with_solver_blas
 def periodic_steady_state(
     model,
@@ -1072,21 +1124,7 @@ def periodic_steady_state(
     p = model.parameter_vector(params)
     u = model.input_vector(inputs)
     active = _active_copies(model, symmetry, p)
-    key = (
-        "periodic",
-        float(period),
-        int(n_intervals),
-        stages,
-        active,
-        tuple(sorted((shift or {}).items())),
-        repr(symmetry),
-        bool(pin_phase),
-    )
-    if key not in model._cache:
-        model._cache[key] = PeriodicSolver(
-            model, period, n_intervals, stages, symmetry, active, shift, pin_phase
-        )
-    solver: PeriodicSolver = model._cache[key]
+    key, solver = _solver(model, period, n_intervals, stages, symmetry, active, shift, pin_phase)
     what = f"periodic steady state (T = {period:g} s, {n_intervals} intervals)"
 
     def from_simulation():

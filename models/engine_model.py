@@ -1321,17 +1321,39 @@ class Engine:
         cycle means by the same quadrature as :meth:`outputs`, peak pressures at their stage
         point (the derivative of the discrete maximum). Units: output unit per parameter unit
         (SI). ``crank.p_max`` (the friction law's peak pressure) is held at its solved value.
+
+        At a point solved with symmetric cylinders, a parameter of some cylinders only (a leak
+        on cylinder 1) is differentiated on the full cycle (:meth:`PeriodicSolution.
+        without_symmetry`: one more factorisation, about 0.4 s); a pattern over every cylinder
+        (``unit*.cyl.soc``) moves them alike and keeps the symmetric cycle.
         """
 
         self.check_names(wrt)
+        sol = point.solution
+        if sol._solver.copy_prefixes and self._tells_cylinders_apart(wrt):
+            sol = sol.without_symmetry()
         patterns = {w: self.expand(w) for w in wrt if "*" in w}
         if patterns:  # d/d(pattern) = sum of the derivatives by every matching parameter
             names = list(dict.fromkeys(n for w in wrt for n in self.expand(w)))
-            d = self.sensitivity(point, names)
+            d = self._sensitivity(sol, names)
             return {
                 o: {w: sum(row[n] for n in self.expand(w)) for w in wrt} for o, row in d.items()
             }
-        sol, m = point.solution, self.model
+        return self._sensitivity(sol, list(wrt))
+
+    def _tells_cylinders_apart(self, wrt) -> bool:
+        """Whether some name or pattern of ``wrt`` moves cylinder parameters other than on every
+        cylinder alike (the derivative then needs the full cycle)."""
+        for w in wrt:
+            own = [x for x in self.expand(w) if re.match(r"unit\d+\.", x)]
+            suffixes = {x.split(".", 1)[1] for x in own}
+            if own and len(own) != self.spec.cylinders * len(suffixes):
+                return True
+        return False
+
+    def _sensitivity(self, sol: PeriodicSolution, wrt: list[str]) -> dict[str, dict[str, float]]:
+        """:meth:`sensitivity` of the solution ``sol`` for parameter names (no patterns)."""
+        m = self.model
         solver = sol._solver
         n = self.spec.cylinders
         mean_names = [*CYCLE_MEANS, *self.fuel_names]

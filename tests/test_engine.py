@@ -307,6 +307,42 @@ def test_a_leak_on_any_cylinder_is_the_rotated_leak_on_the_first(engine, point75
     assert engine._rotation(two) is None
 
 
+def test_one_cylinders_parameter_is_differentiated_on_the_full_cycle(engine, point75):
+    """At the symmetric point a copy's states are the representative's, so a derivative by one
+    cylinder's own parameter must be taken on the cycle with every cylinder solved for
+    (PeriodicSolution.without_symmetry). It matches central differences of two such solves
+    (cylinder 5's start of combustion +- 1e-4 rad, friction peak pressure held; rotation off so
+    that both keep the start point's crank-angle phase): to 1e-5, the differences' truncation
+    and Newton error being about 1e-6 (measured 4e-6). Pmax itself, the largest of eight equal
+    peaks, has no derivative here; cylinder 5's own peak has. A pattern over all cylinders
+    keeps the symmetric cycle and equals the sum of the eight full-cycle derivatives (1e-9:
+    the same linear algebra in another order)."""
+    name = "unit5.cyl.soc"
+    m = engine.model
+    v0 = float(m.default_p[m._pindex[name]])
+    held = {"crank.p_max": float(point75.solution.p[m._pindex["crank.p_max"]])}
+    d = engine.sensitivity(point75, [name])
+    engine.rotate_anomalies = False
+    try:
+        up, dn = (
+            engine.steady(75.0, None, {**held, name: v0 + s}, guess=point75, chord=False)
+            for s in (1e-4, -1e-4)
+        )
+    finally:
+        engine.rotate_anomalies = True
+    for k in ("TC_RPM", "Exh_T", "CA_P", "CA_T", "FOC"):
+        fd = (up.outputs[k] - dn.outputs[k]) / 2e-4
+        assert d[k][name] == pytest.approx(fd, rel=1e-5), k
+    fd = (up.outputs["Pmax_cyl"][4] - dn.outputs["Pmax_cyl"][4]) / 2e-4
+    assert d["Pmax_cyl5"][name] == pytest.approx(fd, rel=1e-5)
+    names = [f"unit{k}.cyl.soc" for k in range(1, 9)]
+    each = engine.sensitivity(point75, names)
+    together = engine.sensitivity(point75, ["unit*.cyl.soc"])
+    for k in ("TC_RPM", "Pmax", "FOC"):
+        total = sum(each[k][n] for n in names)
+        assert together[k]["unit*.cyl.soc"] == pytest.approx(total, rel=1e-9), k
+
+
 def test_warm_start_from_a_point_that_lost_its_factorisation(engine, point75):
     # old points drop their LU (memory); a warm start from one borrows a recent neighbour's
     # (same solver structure, within borrow_distance) or refactorises it, so the tangent
