@@ -281,10 +281,10 @@ class PeriodicSolution:
         solver = self._solver
         if not solver.copy_prefixes:
             return self
-        symmetry, shift, pin_phase = solver._args
         key, full = _solver(
-            self.model, self.period, self.n_intervals, self.stages, symmetry, (), shift, pin_phase
-        )
+            self.model, self.period, self.n_intervals, self.stages, solver.symmetry, (),
+            solver.shift_names, solver.pin_phase,
+        )  # fmt: skip
         W = full.guess_from_trajectory(self.X, self.Z)
         pins = full.start_phase(W)
         return replace(
@@ -317,6 +317,7 @@ class PeriodicSolver:
         if stages not in RADAU:
             raise ValueError(f"stages must be one of {sorted(RADAU)}, got {stages}")
         self.model, self.T, self.N, self.s = model, float(period), int(n_intervals), stages
+        self.symmetry, self.pin_phase = symmetry, bool(pin_phase)
         self.h = self.T / self.N
         self.nonmonotone = 3  # Newton steps allowed to raise the residual before Armijo rules
         self.last_scale = None  # row scale of the last Newton solve's convergence test
@@ -1070,7 +1071,6 @@ def _solver(model, period, n_intervals, stages, symmetry, active, shift, pin_pha
         model._cache[key] = PeriodicSolver(
             model, period, n_intervals, stages, symmetry, active, shift, pin_phase
         )
-        model._cache[key]._args = (symmetry, dict(shift or {}), bool(pin_phase))
     return key, model._cache[key]
 
 

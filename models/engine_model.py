@@ -95,6 +95,33 @@ SAFETY_LIMITS = {
 }
 
 
+def _vertices(t, Y, period):
+    """The parabola through each column's largest sample of ``Y`` (n samples x k signals) and
+    its two neighbours (wrapping around the period): ``(i, idx, w, bends)``, the largest
+    sample's index (k,), the three samples' indices (k, 3), their Lagrange weights at the
+    vertex (k, 3), and whether the three bend downwards (k,)."""
+    t = np.asarray(t, float)
+    Y = np.asarray(Y, float)
+    n = Y.shape[0]
+    cols = np.arange(Y.shape[1])
+    i = np.argmax(Y, axis=0)
+    idx = np.stack([(i - 1) % n, i, (i + 1) % n], axis=1)
+    y0, y1, y2 = (Y[idx[:, j], cols] for j in range(3))
+    # the parabola y1 + b x + a x^2 through (d0, y0), (0, y1), (d2, y2), x = t - t_i (closed form)
+    d0 = t[idx[:, 0]] - np.where(i == 0, period, 0.0) - t[i]
+    d2 = t[idx[:, 2]] + np.where(i == n - 1, period, 0.0) - t[i]
+    det = d0 * d2 * (d0 - d2)
+    a = ((y0 - y1) * d2 - (y2 - y1) * d0) / det
+    b = ((y2 - y1) * d0 * d0 - (y0 - y1) * d2 * d2) / det
+    bends = a < 0.0
+    tv = np.clip(-b / (2.0 * np.where(bends, a, -1.0)), d0, d2)  # vertex, relative to t_i
+    # the Lagrange basis of (d0, 0, d2) at the vertex
+    w0 = tv * (tv - d2) / (d0 * (d0 - d2))
+    w1 = (tv - d0) * (tv - d2) / (d0 * d2)
+    w2 = (tv - d0) * tv / (d2 * (d2 - d0))
+    return i, idx, np.stack([w0, w1, w2], axis=1), bends
+
+
 def peak_of_samples(t, y, period):
     """Peak of a periodic signal sampled at times ``t`` (one period [s]): the vertex of the
     parabola through the largest sample and its two neighbours (wrapping around the period).
@@ -107,49 +134,21 @@ def peak_of_samples(t, y, period):
     converge smoothly with the grid; the vertex does (error of third order in the spacing).
     Falls back to the largest sample when the three points do not bend downwards.
     """
-    t = np.asarray(t, float)
     y = np.asarray(y, float)
-    n = len(y)
-    i = int(np.argmax(y))
-    idx = [(i - 1) % n, i, (i + 1) % n]
-    ts = np.array([t[idx[0]] - (period if i == 0 else 0.0), t[i],
-                   t[idx[2]] + (period if i == n - 1 else 0.0)])  # fmt: skip
-    y0, y1, y2 = (float(v) for v in y[idx])
-    # the parabola y1 + b x + a x^2 through (d0, y0), (0, y1), (d2, y2), x = t - t_i (closed form)
-    d0, d2 = float(ts[0] - ts[1]), float(ts[2] - ts[1])
-    det = d0 * d2 * (d0 - d2)
-    a = ((y0 - y1) * d2 - (y2 - y1) * d0) / det
-    b = ((y2 - y1) * d0 * d0 - (y0 - y1) * d2 * d2) / det
-    if not a < 0.0:
-        return float(y[i]), [i], [1.0]
-    tv = min(max(-b / (2.0 * a), d0), d2)  # vertex, relative to t_i
-    xs = (d0, 0.0, d2)
-    w = [math.prod((tv - xs[m]) / (xs[j] - xs[m]) for m in range(3) if m != j) for j in range(3)]
-    return w[0] * y0 + w[1] * y1 + w[2] * y2, idx, w
+    i, idx, w, bends = _vertices(t, y[:, None], period)
+    if not bends[0]:
+        return float(y[i[0]]), [int(i[0])], [1.0]
+    return float(w[0] @ y[idx[0]]), idx[0].tolist(), w[0].tolist()
 
 
 def peak_values(t, Y, period) -> np.ndarray:
-    """:func:`peak_of_samples` of every column of ``Y`` (n samples x k signals) at once: the
-    values only (k,), by the same closed form, vectorised (one cycle's eight cylinder pressures:
-    about 25 us against 8 x 30 us)."""
-    t = np.asarray(t, float)
+    """:func:`peak_of_samples` of every column of ``Y`` (n samples x k signals) at once, the
+    values only (k,) (one cycle's eight cylinder pressures in one vectorised pass)."""
     Y = np.asarray(Y, float)
-    n = Y.shape[0]
+    i, idx, w, bends = _vertices(t, Y, period)
     cols = np.arange(Y.shape[1])
-    i = np.argmax(Y, axis=0)
-    y0, y1, y2 = Y[(i - 1) % n, cols], Y[i, cols], Y[(i + 1) % n, cols]
-    d0 = t[(i - 1) % n] - np.where(i == 0, period, 0.0) - t[i]
-    d2 = t[(i + 1) % n] + np.where(i == n - 1, period, 0.0) - t[i]
-    det = d0 * d2 * (d0 - d2)
-    a = ((y0 - y1) * d2 - (y2 - y1) * d0) / det
-    b = ((y2 - y1) * d0 * d0 - (y0 - y1) * d2 * d2) / det
-    bends = a < 0.0
-    tv = np.clip(-b / (2.0 * np.where(bends, a, -1.0)), d0, d2)
-    # the Lagrange basis of (d0, 0, d2) at the vertex tv
-    w0 = tv * (tv - d2) / (d0 * (d0 - d2))
-    w1 = (tv - d0) * (tv - d2) / (d0 * d2)
-    w2 = (tv - d0) * tv / (d2 * (d2 - d0))
-    return np.where(bends, w0 * y0 + w1 * y1 + w2 * y2, y1)
+    vertex = np.einsum("kj,kj->k", w, Y[idx, cols[:, None]])
+    return np.where(bends, vertex, Y[i, cols])
 
 
 def sensor_response(t, u, tau, sigma, hold, seed, name):
@@ -791,28 +790,38 @@ class Engine:
         return pt
 
     # ------------------------------------------------------------------ rotated anomalies
+    @staticmethod
+    def _cylinder(name: str) -> tuple[int, str] | None:
+        """``(k, rest)`` for a name ``unit<k>.<rest>`` of a cylinder unit, else None."""
+        found = re.fullmatch(r"unit(\d+)\.(.+)", name)
+        return (int(found.group(1)), found.group(2)) if found else None
+
+    def _rotated_name(self, name: str, m: int) -> str:
+        """The name whose value ``name`` takes in a rotation by m firing positions: a cylinder's
+        variable or parameter from the cylinder m positions before it in the firing order;
+        anything else is its own."""
+        cyl = self._cylinder(name)
+        if cyl is None:
+            return name
+        order = self.spec.firing_order
+        return f"unit{order[(order.index(cyl[0]) - m) % len(order)]}.{cyl[1]}"
+
     def _rotation(self, overrides: dict) -> tuple[int, dict] | None:
         """``(m, moved)`` when the overrides set parameters of one cylinder c other than the
         first in the firing order (and any shared ones): m is c's firing position, ``moved`` the
         overrides with c's parameters given to the first cylinder instead. None otherwise."""
-        n, rep = self.spec.cylinders, self.spec.firing_order[0]
-        units = set()
-        for k in overrides:
-            for name in self.expand(k):
-                head = name.split(".", 1)[0]
-                if re.fullmatch(r"unit\d+", head):
-                    units.add(int(head[4:]))
-        if len(units) != 1 or n < 2:
+        rep = self.spec.firing_order[0]
+        expanded = {k: self.expand(k) for k in overrides}
+        units = {c[0] for names in expanded.values() for n in names if (c := self._cylinder(n))}
+        if len(units) != 1 or units == {rep}:
             return None
-        (c,) = units
-        if c == rep:
-            return None
-        moved = {}
-        for k, v in overrides.items():
-            for name in self.expand(k):
-                head, rest = name.split(".", 1)
-                moved[f"unit{rep}.{rest}" if head == f"unit{c}" else name] = v
-        return self.spec.firing_order.index(c), moved
+        m = self.spec.firing_order.index(units.pop())
+        # the overrides of the cylinder at position m go to the cylinder m positions before it,
+        # the first
+        moved = {
+            self._rotated_name(n, m): overrides[k] for k, names in expanded.items() for n in names
+        }
+        return m, moved
 
     def _rotation_maps(
         self, solver, m: int
@@ -822,20 +831,14 @@ class Engine:
         intervals earlier; shared variables are shifted in time only. Returns ``(point,
         variable, offset)`` gathers for the full (stage points x variables) arrays, and the
         gather of the residual rows (for the row scale)."""
-        key = ("rotation_maps", m)
-        cache = solver.__dict__.setdefault("_rotation_cache", {})
+        key = ("rotation_maps", id(solver), m)  # the solver lives in the same cache
+        cache = self.model._cache
         if key in cache:
             return cache[key]
-        model, spec = self.model, self.spec
-        n, order = spec.cylinders, spec.firing_order
-        names = model.x_names + model.z_names
+        names = self.model.x_names + self.model.z_names
         where = {v: i for i, v in enumerate(names)}
-        var = np.arange(len(names))
-        for i, v in enumerate(names):
-            head, _, rest = v.partition(".")
-            if re.fullmatch(r"unit\d+", head):
-                src = order[(order.index(int(head[4:])) - m) % n]
-                var[i] = where[f"unit{src}.{rest}"]
+        var = np.array([where[self._rotated_name(v, m)] for v in names])
+        n = self.spec.cylinders
         npts = solver.N * solver.s
         shift = m * (solver.N // n) * solver.s  # stage points of m firing intervals
         point = (np.arange(npts) - shift) % npts
@@ -870,7 +873,7 @@ class Engine:
         cylinders, or the check fails (the caller then solves the point directly).
         """
         rot = self._rotation(overrides)
-        if rot is None or self._active(params):
+        if rot is None or self._active(params):  # only an engine without symmetric copies
             return None
         m, moved = rot
         mp = self.model
@@ -880,7 +883,7 @@ class Engine:
         )
         sol_b = base.solution
         solver = sol_b._solver
-        if sol_b.key[4] != self._active(params) or sol_b.scale is None:
+        if sol_b.key[4] or sol_b.scale is None:  # the first cylinder's point: no copies either
             return None
         point, var, offset, row_gather = self._rotation_maps(solver, m)
         # the parameters must be the rotated ones too (a file with cylinder-to-cylinder
@@ -932,16 +935,16 @@ class Engine:
         each cylinder's parameters from the cylinder m positions before it in the firing order,
         its phase parameters (firing offset) its own."""
         key = ("rotated_parameter_index", m)
-        if key not in self.model._cache:
-            order, n = self.spec.firing_order, self.spec.cylinders
-            idx = np.arange(len(self.model.param_names))
-            for i, name in enumerate(self.model.param_names):
-                head, _, rest = name.partition(".")
-                if re.fullmatch(r"unit\d+", head) and rest not in self.symmetry[0].phase_parameters:
-                    src = order[(order.index(int(head[4:])) - m) % n]
-                    idx[i] = self.model._pindex[f"unit{src}.{rest}"]
-            self.model._cache[key] = idx
-        return p_base[self.model._cache[key]]
+        mp = self.model
+        if key not in mp._cache:
+            phase = self.symmetry[0].phase_parameters
+            idx = np.arange(len(mp.param_names))
+            for i, name in enumerate(mp.param_names):
+                cyl = self._cylinder(name)
+                if cyl is not None and cyl[1] not in phase:
+                    idx[i] = mp._pindex[self._rotated_name(name, m)]
+            mp._cache[key] = idx
+        return p_base[mp._cache[key]]
 
     def sweep(self, loads, ambient_temperature=None, overrides=None) -> list[EnginePoint]:
         """Steady states along ``loads`` (solved from the highest load down, warm-started)."""
@@ -1345,8 +1348,8 @@ class Engine:
         """Whether some name or pattern of ``wrt`` moves cylinder parameters other than on every
         cylinder alike (the derivative then needs the full cycle)."""
         for w in wrt:
-            own = [x for x in self.expand(w) if re.match(r"unit\d+\.", x)]
-            suffixes = {x.split(".", 1)[1] for x in own}
+            own = [c for x in self.expand(w) if (c := self._cylinder(x))]
+            suffixes = {rest for _, rest in own}
             if own and len(own) != self.spec.cylinders * len(suffixes):
                 return True
         return False
@@ -1357,7 +1360,7 @@ class Engine:
         solver = sol._solver
         n = self.spec.cylinders
         mean_names = [*CYCLE_MEANS, *self.fuel_names]
-        p_names = [f"unit{k}.cyl.p" for k in range(1, n + 1)]
+        p_names = self._pressure_names
         names = mean_names + p_names
         nv, npts = m.n_states + m.n_unknowns, len(sol.t)
         pidx = [m._pindex[w] for w in wrt]
