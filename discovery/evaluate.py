@@ -1,0 +1,179 @@
+"""Simulate a (possibly edited) model at recorded conditions, with exact sensitivities.
+
+:class:`SteadyEvaluator` builds a :class:`~seatwin.assembly.system.System` once and solves its
+steady state at each recorded operating point (conditions set as parameters, see
+:mod:`seatwin.discovery.setup`), warm-started from the last solution of the same point.
+Sensitivities ``d channel / d parameter`` come from the implicit function theorem
+(:meth:`OperatingPoint.sensitivity`), exact to rounding.
+
+The measurement model adds the sensor hypotheses on top of the physics::
+
+    y_meas[c] = (1 + g_c) y[c] + b_c          (bias b_c [channel unit], gain g_c [-])
+
+with ``g = b = 0`` unless a sensor hypothesis is adopted; their parameters are named
+``sensor:bias:<channel>`` and ``sensor:gain:<channel>``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+
+def is_sensor(name: str) -> bool:
+    return name.startswith("sensor:")
+
+
+class SteadyEvaluator:
+    """Steady predictions of the recorded channels of ``system`` at recorded conditions.
+
+    ``setup``: the :class:`~seatwin.discovery.setup.DiscoverySetup`; ``links``: parameters of
+    inserted elements that follow the environment (``{parameter: "temperature"|"pressure"}``);
+    ``params``: parameter values that differ from the system's defaults (a parameter file's,
+    a refit's).
+    """
+
+    def __init__(self, system, setup, links=None, params=None, reference=None):
+        self.system = system
+        self.setup = setup
+        self.links = dict(links or {})
+        self.model = system.build()
+        self.params = dict(params or {})
+        self._ops: dict = {}
+        self._rows: dict = {}
+        self.n_solves = 0
+        # an evaluator of the unedited model: its solutions start this one's (by name)
+        self.reference = reference
+        names = set(self.model.param_names)
+        for c in setup.conditions:
+            if c.parameter not in names:
+                raise KeyError(
+                    f"{setup.source}: condition {c.name!r} sets {c.parameter!r}, which is not a "
+                    f"parameter of {system.name!r}"
+                )
+
+    # ------------------------------------------------------------------ one point
+    def point_parameters(self, row: dict, params: dict) -> dict:
+        p = {k: v for k, v in {**self.params, **params}.items() if not is_sensor(k)}
+        for c in self.setup.conditions:
+            p[c.parameter] = float(row[c.name])
+        for par, key in self.links.items():
+            p[par] = self.setup.environment_value(key, row)
+        return p
+
+    def solve(self, key, row: dict, params: dict):
+        """The steady state at one point (``row``: its conditions), warm-started from this
+        point's last solution, else from the nearest solved point; when Newton fails from
+        there, by continuation: the conditions (and parameters) marched in steps from a solved
+        point, or from the low end of every condition's range (solved from the start values)."""
+        p = self.point_parameters(row, params)
+        guess = self._ops.get(key)
+        if guess is None and self.reference is not None:
+            guess = self._transfer(self.reference.solve(key, row, {}))
+        if guess is None and self._ops:
+            guess = self._nearest(row)
+        op = None
+        try:
+            op = self.model.steady_state(p, guess=guess)
+        except Exception:
+            pass
+        if op is None or not self._plausible(op):
+            # Newton from that start failed or reached a root outside the channels' plausible
+            # ranges (a second, unphysical solution): march from the nearest solved point of
+            # this model, else from the low end of the conditions
+            near = self._nearest(row) if self._ops else None
+            op = self._continuation(p, near)
+            if not self._plausible(op):
+                raise ValueError(
+                    f"{self.system.name}: the steady state at {dict(row)} has channels outside "
+                    "their plausible ranges (an unphysical solution); check the parameters"
+                )
+        self._ops[key] = op
+        self._rows[key] = dict(row)
+        self.n_solves += 1
+        return op
+
+    def _plausible(self, op) -> bool:
+        ch = self.setup.channels
+        v = op.values([c.variable for c in ch]).to_numpy()
+        return bool(
+            np.all(np.isfinite(v))
+            and all(c.plausible[0] <= x <= c.plausible[1] for c, x in zip(ch, v, strict=True))
+        )
+
+    def _transfer(self, op):
+        """A start for this model from a solution of another (an edited model from the
+        unedited one): variables of the same name take its values, new ones their starts."""
+        from seatwin.assembly.solvers import OperatingPoint
+
+        m = self.model
+        x0, z0 = m.start_values()
+        xs = dict(zip(op.model.x_names, op.x, strict=True))
+        zs = dict(zip(op.model.z_names, op.z, strict=True))
+        x = np.array([xs.get(n, v) for n, v in zip(m.x_names, x0, strict=True)])
+        z = np.array([zs.get(n, v) for n, v in zip(m.z_names, z0, strict=True)])
+        return OperatingPoint(m, op.t, x, z, m.input_vector(None), m.default_p.copy(), "guess")
+
+    def _nearest(self, row):
+        def dist(k):
+            r = self._rows[k]
+            return sum(
+                ((float(r[c.name]) - float(row[c.name])) / (c.high - c.low)) ** 2
+                for c in self.setup.conditions
+            )
+
+        return self._ops[min(self._rows, key=dist)]
+
+    def _continuation(self, p: dict, guess, steps=(0.25, 0.5, 0.75, 1.0)):
+        if guess is None:
+            low = {c.name: c.low for c in self.setup.conditions}
+            start = self.point_parameters(low, {})
+            guess = self.model.steady_state(start)
+        names = list(p)
+        p0 = {n: float(guess.p[self.model._pindex[n]]) for n in names}
+        op = guess
+        for s in steps:
+            op = self.model.steady_state({n: p0[n] + s * (p[n] - p0[n]) for n in names}, guess=op)
+        return op
+
+    # ------------------------------------------------------------------ many points
+    def predict(self, conditions: pd.DataFrame, channels, params=None, wrt=()):
+        """Predicted channels (a frame: the conditions' index x channels) and, with ``wrt``,
+        the sensitivities as an array (points, channels, wrt) [channel unit / parameter unit].
+
+        Sensor parameters in ``params`` / ``wrt`` act by the measurement model."""
+        params = dict(params or {})
+        wrt = list(wrt)
+        variables = [self.setup.channel(c).variable for c in channels]
+        phys = [w for w in wrt if not is_sensor(w)]
+        Y = np.empty((len(conditions), len(channels)))
+        D = np.zeros((len(conditions), len(channels), len(wrt)))
+        for i, (key, row) in enumerate(conditions.iterrows()):
+            op = self.solve(key, row.to_dict(), params)
+            Y[i] = op.values(variables).to_numpy()
+            if phys:
+                S = op.sensitivity(variables, phys).to_numpy()
+                for j, w in enumerate(wrt):
+                    if not is_sensor(w):
+                        D[i, :, j] = S[:, phys.index(w)]
+        Yp = Y.copy()
+        for k, ch in enumerate(channels):
+            g = float(params.get(f"sensor:gain:{ch}", 0.0))
+            b = float(params.get(f"sensor:bias:{ch}", 0.0))
+            Yp[:, k] = (1.0 + g) * Y[:, k] + b
+            D[:, k, :] *= 1.0 + g
+            for j, w in enumerate(wrt):
+                if w == f"sensor:bias:{ch}":
+                    D[:, k, j] = 1.0
+                elif w == f"sensor:gain:{ch}":
+                    D[:, k, j] = Y[:, k]
+        frame = pd.DataFrame(Yp, index=conditions.index, columns=list(channels))
+        return (frame, D) if wrt else frame
+
+    def value(self, name: str, params=None) -> float:
+        """A parameter's current value (set-up overrides, else the system's default)."""
+        if params and name in params:
+            return float(params[name])
+        if name in self.params:
+            return float(self.params[name])
+        return float(self.model.default_p[self.model._pindex[name]])

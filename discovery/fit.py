@@ -1,0 +1,120 @@
+"""Weighted least squares with priors and Fisher uncertainties, on exact sensitivities.
+
+For recorded values ``m_ij`` (point i, channel j) with standard uncertainties ``s_ij``, model
+predictions ``y_ij(theta)`` and Gaussian priors ``theta_k ~ N(theta0_k, u0_k^2)`` on the existing
+calibration parameters (none on new strengths), the objective is
+
+    S(theta) = sum_ij ((m_ij - y_ij(theta)) / s_ij)^2 + sum_k ((theta_k - theta0_k) / u0_k)^2
+
+(the negative log-posterior up to constants; Bard 1974, ch. 4 and 7). It is minimised by
+scipy's trust-region reflective Gauss-Newton (``least_squares(method="trf")``, Branch, Coleman &
+Li 1999) within the bounds, with the Jacobian from the model's exact sensitivities. At the
+optimum ``F = J^T J`` of the whitened residuals (data and prior rows) is the Fisher information
+and ``cov = F^-1`` the linearised covariance; ``u(theta_k) = sqrt(cov_kk)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import least_squares
+
+
+@dataclass
+class FitResult:
+    names: list[str]
+    values: dict
+    uncertainties: dict
+    covariance: np.ndarray
+    chi2_data: float
+    chi2_prior: float
+    n_data: int
+    n_evaluations: int
+    success: bool
+    message: str = ""
+    start: dict = field(default_factory=dict)
+
+    @property
+    def chi2(self) -> float:
+        return self.chi2_data + self.chi2_prior
+
+    def as_dict(self) -> dict:
+        return {
+            "parameters": {k: float(v) for k, v in self.values.items()},
+            "uncertainties": {k: float(v) for k, v in self.uncertainties.items()},
+            "chi2_data": float(self.chi2_data),
+            "chi2_prior": float(self.chi2_prior),
+            "n_data": int(self.n_data),
+            "n_evaluations": int(self.n_evaluations),
+            "success": bool(self.success),
+            "message": self.message,
+        }
+
+
+def fit(evaluator, rec, params: list[dict], base_params=None, max_nfev: int = 30) -> FitResult:
+    """Fit the parameters ``params`` (each ``{"name", "start", "lower", "upper", "prior":
+    (theta0, u0) or None, "scale"}``) to the recordings ``rec`` with the evaluator.
+
+    ``base_params``: further fixed parameter values (other adopted strengths)."""
+    base = dict(base_params or {})
+    names = [p["name"] for p in params]
+    scale = np.array([float(p.get("scale") or 1.0) for p in params])
+    x0 = np.array([float(p["start"]) for p in params]) / scale
+    lo = np.array([p["lower"] if p["lower"] is not None else -np.inf for p in params]) / scale
+    hi = np.array([p["upper"] if p["upper"] is not None else np.inf for p in params]) / scale
+    x0 = np.clip(x0, lo + 1e-12 * np.abs(lo), hi - 1e-12 * np.abs(hi))
+    priors = [(k, p["prior"]) for k, p in enumerate(params) if p.get("prior") is not None]
+    channels = rec.channels
+    meas = rec.values[channels].to_numpy()
+    sig = rec.sigma[channels].to_numpy()
+    cache: dict = {}
+    count = [0]
+
+    def evaluate(x):
+        key = tuple(np.round(x, 15))
+        if key not in cache:
+            theta = {**base, **dict(zip(names, x * scale, strict=True))}
+            Y, D = evaluator.predict(rec.conditions, channels, theta, names)
+            count[0] += len(rec)
+            r = ((meas - Y.to_numpy()) / sig).ravel()
+            J = -(D / sig[:, :, None]).reshape(-1, len(names)) * scale
+            pr = np.array([(x[k] * scale[k] - t0) / u0 for k, (t0, u0) in priors])
+            Jp = np.zeros((len(priors), len(names)))
+            for row, (k, (_, u0)) in enumerate(priors):
+                Jp[row, k] = scale[k] / u0
+            cache.clear()
+            cache[key] = (np.concatenate([r, pr]), np.vstack([J, Jp]))
+        return cache[key]
+
+    res = least_squares(
+        lambda x: evaluate(x)[0],
+        x0,
+        jac=lambda x: evaluate(x)[1],
+        bounds=(lo, hi),
+        method="trf",
+        x_scale="jac",
+        max_nfev=max_nfev,
+        xtol=1e-10,
+        ftol=1e-10,
+        gtol=1e-10,
+    )
+    r, J = evaluate(res.x)
+    n = meas.size
+    F = J.T @ J
+    cov_z = np.linalg.pinv(F, rcond=1e-12)
+    cov = cov_z * np.outer(scale, scale)
+    theta = res.x * scale
+    return FitResult(
+        names,
+        dict(zip(names, map(float, theta), strict=True)),
+        dict(zip(names, map(float, np.sqrt(np.maximum(np.diag(cov), 0.0))), strict=True)),
+        cov,
+        float(np.sum(r[:n] ** 2)),
+        float(np.sum(r[n:] ** 2)),
+        n,
+        count[0],
+        bool(res.success),
+        str(res.message),
+        {p["name"]: float(p["start"]) for p in params},
+    )

@@ -1,0 +1,430 @@
+"""The discovery chain: detect, re-tune, locate, name, model, show the fit improve.
+
+:func:`discover` takes a model's set-up (:mod:`seatwin.discovery.setup`) and recordings in the
+one recordings format (:mod:`seatwin.models.recordings`) and never sees how they were made.
+
+1. **Split**: a fraction ``holdout`` of the distinct operating conditions (fixed ``seed``) is
+   held out of every fit and used only for the before/after comparison.
+2. **Detect**: whitened residuals ``r = (m - y(theta0)) / s`` of the model at its commissioning
+   parameters; ``chi2 = sum r^2`` against the chi-square distribution with ``dof = n`` (the
+   number of recorded values): detected when ``chi2 > chi2_{1-alpha}(n)``. On recordings that
+   hold only noise of the stated uncertainties this fires with probability alpha.
+3. **Re-tune**: the existing calibration parameters refit within their priors
+   (:mod:`seatwin.discovery.fit`); if the refit leaves ``chi2 <= chi2_{1-alpha}(n)`` (data plus
+   prior terms) the verdict is "parameter drift", naming the parameters that moved by more
+   than twice their posterior uncertainty.
+4. **Locate and name**: score tests of every library hypothesis at zero strength on one
+   augmented model holding them all (:mod:`seatwin.discovery.locate`), aliased hypotheses and a
+   discriminating experiment.
+5. **Model it**: the best ``confirm`` hypotheses are each inserted alone as a new model version
+   and refit (strength free, existing parameters held near their commissioning values by their
+   priors); the one with the smallest chi-square is adopted. Explained when ``chi2 <=
+   chi2_{1-alpha}(n - 1)``; the verdict is "sensor fault" for a sensor hypothesis, "missing
+   physics" otherwise. When nothing explains the residual, a sparse closure is fitted at the
+   best physical location (:mod:`seatwin.discovery.closure`).
+6. **Show the fit improve**: chi-square and RMS of the whitened residuals on the held-out
+   points, before (commissioning model) and after (new version), per channel and per point.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from scipy import stats
+
+from .evaluate import SteadyEvaluator, is_sensor
+from .fit import fit
+from .hypotheses import library
+from .locate import discriminating_point, score_tests
+from .version import base_system, edited_system, version_dict
+
+ALPHA = 0.01
+
+
+def split_holdout(rec, fraction: float = 0.25, seed: int = 0):
+    """Row labels (train, holdout): ``round(fraction * k)`` of the k distinct operating
+    conditions (at least one when fraction > 0 and k > 1) chosen with ``seed``."""
+    cond = rec.conditions.round(9)
+    keys = [tuple(r) for r in cond.to_numpy()]
+    distinct = sorted(set(keys))
+    k = len(distinct)
+    n_hold = int(round(fraction * k))
+    if fraction > 0 and k > 1:
+        n_hold = min(max(n_hold, 1), k - 1)
+    else:
+        n_hold = 0
+    rng = np.random.default_rng(seed)
+    held = {distinct[i] for i in rng.choice(k, size=n_hold, replace=False)} if n_hold else set()
+    hold = [i for i, key in zip(rec.ids, keys, strict=True) if key in held]
+    train = [i for i, key in zip(rec.ids, keys, strict=True) if key not in held]
+    return train, hold
+
+
+def whitened(rec, pred: pd.DataFrame) -> np.ndarray:
+    ch = rec.channels
+    return (rec.values[ch].to_numpy() - pred[ch].to_numpy()) / rec.sigma[ch].to_numpy()
+
+
+def fit_table(rec, pred) -> dict:
+    """chi2 and RMS of the whitened residuals, overall, per channel and per point."""
+    r = whitened(rec, pred)
+    return {
+        "chi2": float(np.sum(r**2)),
+        "rms": float(np.sqrt(np.mean(r**2))),
+        "n": int(r.size),
+        "per_channel": {
+            c: {"chi2": float(np.sum(r[:, j] ** 2)), "rms": float(np.sqrt(np.mean(r[:, j] ** 2)))}
+            for j, c in enumerate(rec.channels)
+        },
+        "per_point": {
+            str(i): {"chi2": float(np.sum(r[k] ** 2)), "rms": float(np.sqrt(np.mean(r[k] ** 2)))}
+            for k, i in enumerate(rec.ids)
+        },
+        "residuals": r.tolist(),
+    }
+
+
+def _prior_params(setup, evaluator, values=None):
+    out = []
+    for p in setup.calibration:
+        v0 = evaluator.value(p.name)
+        start = v0 if values is None else values.get(p.name, v0)
+        out.append(
+            {
+                "name": p.name,
+                "start": start,
+                "lower": p.lower,
+                "upper": p.upper,
+                "prior": (v0, p.prior_sigma),
+                "scale": p.prior_sigma,
+            }
+        )
+    return out
+
+
+def _strength_param(h, beta, u):
+    scale = abs(beta) if beta else (u if np.isfinite(u) else 1.0)
+    lower = 0.0 if h.sign > 0 else None
+    upper = 0.99 if h.unit == "1" and h.sign > 0 else None
+    start = max(beta, 0.0) if h.sign > 0 else beta
+    return {
+        "name": h.strength,
+        "start": start,
+        "lower": lower,
+        "upper": upper,
+        "prior": None,
+        "scale": scale or 1.0,
+    }
+
+
+def _typical_flow(setup) -> float:
+    return float(setup.environment.get("typical_flow", 1.0))
+
+
+def discover(
+    setup,
+    rec,
+    parameter_file=None,
+    holdout: float = 0.25,
+    seed: int = 0,
+    alpha: float = ALPHA,
+    confirm: int = 3,
+    closure: bool = True,
+    experiments: bool = True,
+    log=None,
+) -> dict:
+    """Run the discovery chain (module docstring) and return the result as a JSON-ready dict
+    (the keys of ``seatwin discover --json`` and the details the report uses)."""
+    t0 = time.perf_counter()
+    say = log or (lambda msg: None)
+    train_ids, hold_ids = split_holdout(rec, holdout, seed)
+    train, hold = rec.subset(train_ids), rec.subset(hold_ids) if hold_ids else None
+    channels = rec.channels
+    n = len(train) * len(channels)
+
+    # the augmented model: every testable hypothesis at zero strength
+    probe = base_system(setup, parameter_file)
+    hyps = library(probe, setup, channels)
+    testable = [h for h in hyps if h.testable]
+    physical = [h for h in testable if not h.is_sensor]
+    aug_sys, links = edited_system(setup, physical, parameter_file, _typical_flow(setup))
+    base = SteadyEvaluator(probe, setup)
+    aug = SteadyEvaluator(aug_sys, setup, links, reference=base)
+    theta0 = {p.name: aug.value(p.name) for p in setup.calibration}
+    cal_names = [p.name for p in setup.calibration]
+    strengths = [h.strength for h in testable]
+    say(
+        f"augmented model: {len(physical)} physical and {len(testable) - len(physical)} sensor "
+        f"hypotheses at zero strength; {len(train)} training, {len(hold_ids)} held-out points"
+    )
+    Y0, D = aug.predict(train.conditions, channels, {}, cal_names + strengths)
+    r0 = whitened(train, Y0)
+    chi2_0 = float(np.sum(r0**2))
+    threshold = float(stats.chi2.ppf(1.0 - alpha, n))
+    detected = chi2_0 > threshold
+    result = {
+        "model": setup.name,
+        "detected": bool(detected),
+        "chi2": chi2_0,
+        "dof": n,
+        "alpha": alpha,
+        "threshold": threshold,
+        "p_value": float(stats.chi2.sf(chi2_0, n)),
+        "verdict": "consistent",
+        "ranking": [],
+        "adopted": None,
+        "drift": None,
+        "retune": None,
+        "experiment": None,
+        "closure": None,
+        "train_ids": [str(i) for i in train_ids],
+        "holdout_ids": [str(i) for i in hold_ids],
+        "untestable": [
+            {"hypothesis": h.kind, "location": h.location, "reason": h.reason}
+            for h in hyps
+            if not h.testable
+        ],
+    }
+    new_values: dict = {}
+    adopted_h = []
+    adopted_fit = None
+
+    if detected:
+        say(f"detected: chi2 = {chi2_0:.1f} > {threshold:.1f} (dof {n})")
+        # 2. re-tune the existing parameters within their priors
+        rt = fit(aug, train, _prior_params(setup, aug)) if cal_names else None
+        if rt is not None:
+            result["retune"] = rt.as_dict()
+        if rt is not None and rt.chi2 <= threshold:
+            moved = {
+                k: (rt.values[k] - theta0[k]) / max(rt.uncertainties[k], 1e-300) for k in cal_names
+            }
+            named = [k for k, z in moved.items() if abs(z) >= 2.0] or [
+                max(moved, key=lambda k: abs(moved[k]))
+            ]
+            result["verdict"] = "parameter drift"
+            result["drift"] = {
+                "parameters": named,
+                "values": {k: rt.values[k] for k in named},
+                "commissioning": {k: theta0[k] for k in named},
+                "uncertainties": {k: rt.uncertainties[k] for k in named},
+                "z": {k: moved[k] for k in named},
+            }
+            new_values = dict(rt.values)
+            adopted_fit = rt
+            say(f"parameter drift: {named}")
+        else:
+            # 3-4. locate and name: score tests on the augmented model
+            sig = train.sigma[channels].to_numpy()
+            Dw = D / sig[:, :, None]
+            J = Dw[:, :, : len(cal_names)].reshape(n, -1)
+            G = Dw[:, :, len(cal_names) :].reshape(n, -1)
+            Lam = np.array([(aug.value(p.name) * 0 + p.prior_sigma) for p in setup.calibration])
+            scores = score_tests(r0.ravel(), J, G, testable, prior_sigma=Lam)
+            result["ranking"] = [
+                {
+                    "hypothesis": s.hypothesis.kind,
+                    "location": s.hypothesis.location,
+                    "score": s.score,
+                    "aliased_with": s.aliased_with,
+                    "coefficient": s.beta,
+                    "uncertainty": s.uncertainty,
+                    "unit": s.hypothesis.unit,
+                    "verdict_class": s.hypothesis.verdict,
+                    "components": list(s.hypothesis.components),
+                    "chi2_left": s.chi2_left,
+                }
+                for s in scores
+            ]
+            say("ranking: " + "; ".join(f"{s.hypothesis.key} {s.score:.1f}" for s in scores[:5]))
+            # 5. model it: confirm the best few by a nonlinear refit of each alone
+            best = None
+            for s in [s for s in scores if s.score > 0][:confirm]:
+                h = s.hypothesis
+                vs_sys, vs_links = edited_system(
+                    setup, [] if h.is_sensor else [h], parameter_file, _typical_flow(setup)
+                )
+                ev = SteadyEvaluator(vs_sys, setup, vs_links, reference=base)
+                pars = _prior_params(setup, ev) + [_strength_param(h, s.beta, s.uncertainty)]
+                try:
+                    fr = fit(ev, train, pars)
+                except Exception as err:  # a version that cannot be solved is not adopted
+                    say(f"  {h.key}: refit failed ({err})")
+                    continue
+                say(f"  {h.key}: refit chi2 = {fr.chi2:.1f}, strength {fr.values[h.strength]:.4g}")
+                if best is None or fr.chi2 < best[1].chi2:
+                    best = (h, fr, ev)
+            if best is not None:
+                h, fr, ev = best
+                thr1 = float(stats.chi2.ppf(1.0 - alpha, n - 1))
+                explained = fr.chi2 <= thr1
+                adopted_h = [h]
+                adopted_fit = fr
+                new_values = dict(fr.values)
+                result["verdict"] = h.verdict if explained else "missing physics"
+                result["adopted"] = {
+                    "hypothesis": h.kind,
+                    "location": h.location,
+                    "components": list(h.components),
+                    "strength": h.strength,
+                    "coefficient": fr.values[h.strength],
+                    "uncertainty": fr.uncertainties[h.strength],
+                    "unit": h.unit,
+                    "chi2": fr.chi2,
+                    "threshold": thr1,
+                    "explained": bool(explained),
+                    "parameters": fr.values,
+                    "parameter_uncertainties": fr.uncertainties,
+                }
+                top = scores[0]
+                rivals = [s for s in scores[1:] if s.hypothesis.key in top.aliased_with] or [
+                    s for s in scores[1:2] if s.score > 0.5 * top.score
+                ]
+                if experiments and rivals:
+                    result["experiment"] = _experiment(aug, setup, channels, train, top, rivals[0])
+                if closure and not explained:
+                    from .closure import sparse_closure
+
+                    loc = next((s.hypothesis for s in scores if not s.hypothesis.is_sensor), None)
+                    if loc is not None:
+                        say(f"not explained to noise: sparse closure at {loc.location}")
+                        result["closure"] = sparse_closure(setup, aug, train, loc, seed=seed)
+    result["adopted_parameters"] = new_values
+    # 6. held-out comparison
+    if hold is not None and len(hold):
+        before = aug.predict(hold.conditions, channels, {})
+        if adopted_h or new_values:
+            if adopted_h and not adopted_h[0].is_sensor:
+                vs_sys, vs_links = edited_system(
+                    setup, adopted_h, parameter_file, _typical_flow(setup)
+                )
+                ev = SteadyEvaluator(vs_sys, setup, vs_links, reference=base)
+            else:
+                ev = aug
+            after = ev.predict(hold.conditions, channels, new_values)
+        else:
+            after = before
+        fb, fa = fit_table(hold, before), fit_table(hold, after)
+        result["holdout"] = {
+            "chi2_before": fb["chi2"],
+            "chi2_after": fa["chi2"],
+            "rms_before": fb["rms"],
+            "rms_after": fa["rms"],
+            "n": fb["n"],
+            "before": fb,
+            "after": fa,
+        }
+        # non-regression on the held-out checks: no channel's chi-square may get worse
+        # beyond what noise allows (a chi-square with k values varies by sqrt(2 k))
+        worse = [
+            c
+            for c in channels
+            if fa["per_channel"][c]["chi2"]
+            > fb["per_channel"][c]["chi2"] + 2.0 * np.sqrt(2.0 * len(hold))
+        ]
+        result["nonregression"] = {
+            "verdict": "pass" if not worse else "fail",
+            "kind": "held-out chi-square per channel",
+            "regressed": worse,
+        }
+    else:
+        result["holdout"] = None
+        result["nonregression"] = None
+    if adopted_fit is not None:
+        result["version"] = version_dict(
+            setup,
+            parameter_file,
+            adopted_h,
+            adopted_fit.values,
+            adopted_fit.uncertainties,
+            note=f"seatwin discover: {result['verdict']}",
+        )
+    result["seconds"] = time.perf_counter() - t0
+    result["n_solves"] = aug.n_solves
+    return result
+
+
+def _experiment(aug, setup, channels, train, a, b) -> dict:
+    """A discriminating operating point among the corners and centre of the conditions' ranges
+    (each at the low, middle and high end), for the two hypotheses a and b."""
+    import itertools
+
+    levels = [(c.low, 0.5 * (c.low + c.high), c.high) for c in setup.conditions]
+    rows = [dict(zip(setup.condition_names, v, strict=True)) for v in itertools.product(*levels)]
+    cand = pd.DataFrame(rows, index=[f"candidate{i}" for i in range(len(rows))])
+    sig = np.array([setup.channel(c).sigma for c in channels])
+    try:
+        _, row, val = discriminating_point(
+            aug, channels, lambda df: np.broadcast_to(sig, (len(df), len(sig))), cand, a, b
+        )
+    except Exception as err:  # an operating point the model cannot solve is no suggestion
+        return {"between": [a.hypothesis.key, b.hypothesis.key], "error": str(err)}
+    return {
+        "between": [a.hypothesis.key, b.hypothesis.key],
+        "operating_point": row,
+        "expected_chi2_separation": val,
+    }
+
+
+def save(result: dict, out: str | Path, parameter_file=None) -> Path:
+    """Write ``result.json``, the new version (``version.json``) and its parameter file
+    (``parameters.csv``: the base file's rows, refit ones as ``calibrated``, new strengths as
+    ``discovered`` with their provenance)."""
+    from seatwin.models.parameters import ParameterRow, read_parameter_file, write_parameter_file
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "result.json").write_text(json.dumps(result, indent=1, default=_json))
+    version = result.get("version")
+    if version:
+        (out / "version.json").write_text(json.dumps(version, indent=1, default=_json))
+        rows = list(read_parameter_file(parameter_file)) if parameter_file else []
+        by_name = {r.name: r for r in rows}
+        strengths = {e["strength"] for e in version["edits"]}
+        for k, v in version["parameters"].items():
+            u = version["uncertainties"].get(k, float("nan"))
+            if k in strengths:
+                status = "discovered"
+                src = (
+                    f"seatwin discover ({result['verdict']}): "
+                    f"{next(e['kind'] for e in version['edits'] if e['strength'] == k)} at "
+                    f"{next(e['location'] for e in version['edits'] if e['strength'] == k)}, "
+                    f"least squares on {len(result['train_ids'])} points, u = {u:.3g}"
+                )
+            else:
+                status = "calibrated"
+                src = f"seatwin discover refit with prior, u = {u:.3g}"
+            unit = version["edits"][0]["unit"] if k in strengths and version["edits"] else ""
+            if k in by_name:
+                unit = by_name[k].unit
+            by_name[k] = ParameterRow(k, float(v), unit or _unit_of(k, version), status, src, 0)
+        write_parameter_file(
+            out / "parameters.csv",
+            list(by_name.values()),
+            f"parameters of the discovered version {result['model']} ({result['verdict']})",
+        )
+    return out
+
+
+def _unit_of(name, version):
+    for e in version["edits"]:
+        if e["strength"] == name:
+            return e["unit"]
+    return ""
+
+
+def _json(o):
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, float) and not np.isfinite(o):
+        return None
+    return str(o)
+
+
+__all__ = ["discover", "save", "split_holdout", "fit_table", "is_sensor"]

@@ -1,0 +1,242 @@
+"""What discovery needs to know about a model: its conditions, channels, calibration priors.
+
+A discovery set-up is a TOML file (data only: read with :mod:`tomllib`, nothing in it is
+executed) next to the model's builder, ``<builder module>_discovery.toml``::
+
+    [model]
+    builder = "seatwin.models.air_line:build_air_line"   # "module:callable" returning a System
+    name = "air_line"
+
+    [conditions.p_supply]          # a recording condition column ...
+    parameter = "supply.p"         # ... sets this parameter of the system at each point
+    unit = "Pa"
+    low = 1.1e5
+    high = 3.0e5
+
+    [channels.m_flow]              # a recording channel ...
+    variable = "outlet.m_flow"     # ... is this variable of the solved model
+    unit = "kg/s"
+    sigma = 0.002                  # the sensor's standard uncertainty [unit]
+    plausible = [0.0, 5.0]
+
+    [[calibration]]                # an existing calibration parameter and its prior
+    name = "outlet.Cd"
+    prior_sigma = 0.04             # standard deviation of the prior [parameter unit]
+    lower = 0.5                    # admissible range of the refit
+    upper = 1.0
+
+    [environment]                  # where heat and leaks go (hypotheses of the library)
+    temperature = "T_coolant"      # a condition name, or a number [K]
+    pressure = 1.0e5               # a condition name, or a number [Pa]
+
+    [hypotheses]                   # optional: schedules (timing parameters) to test
+    schedules = []
+    exclude = []                   # locations (component names) not to test
+
+Everything is SI. :func:`read_setup` checks the file and names the key at fault.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from seatwin.models.recordings import Channel, Condition, RecordingSchema
+
+
+class SetupError(ValueError):
+    """A malformed discovery set-up: the message names the file and the key."""
+
+
+@dataclass(frozen=True)
+class ConditionSpec:
+    name: str
+    parameter: str
+    unit: str
+    low: float
+    high: float
+    description: str = ""
+
+
+@dataclass(frozen=True)
+class ChannelSpec:
+    name: str
+    variable: str
+    unit: str
+    sigma: float
+    plausible: tuple[float, float]
+    description: str = ""
+
+
+@dataclass(frozen=True)
+class PriorSpec:
+    """An existing calibration parameter: refit within ``[lower, upper]`` with a Gaussian prior
+    of standard deviation ``prior_sigma`` around its commissioning value."""
+
+    name: str
+    prior_sigma: float
+    lower: float
+    upper: float
+
+
+@dataclass
+class DiscoverySetup:
+    name: str
+    builder: str
+    conditions: list[ConditionSpec]
+    channels: list[ChannelSpec]
+    calibration: list[PriorSpec]
+    environment: dict = field(default_factory=dict)
+    schedules: list[str] = field(default_factory=list)
+    exclude: list[str] = field(default_factory=list)
+    builder_kwargs: dict = field(default_factory=dict)
+    source: str = ""
+
+    @property
+    def condition_names(self) -> list[str]:
+        return [c.name for c in self.conditions]
+
+    @property
+    def channel_names(self) -> list[str]:
+        return [c.name for c in self.channels]
+
+    def channel(self, name: str) -> ChannelSpec:
+        for c in self.channels:
+            if c.name == name:
+                return c
+        raise SetupError(f"{self.source}: no channel {name!r}; channels: {self.channel_names}")
+
+    def schema(self) -> RecordingSchema:
+        """The recordings schema (:mod:`seatwin.models.recordings`) of this set-up."""
+        return RecordingSchema(
+            tuple(Condition(c.name, c.unit, c.low, c.high, c.description) for c in self.conditions),
+            tuple(
+                Channel(c.name, c.unit, c.sigma, c.plausible, c.description) for c in self.channels
+            ),
+            ("case", "hypothesis", "location", "strength", "seed"),
+            name=self.name,
+        )
+
+    def environment_value(self, key: str, conditions: dict) -> float:
+        """The environment's temperature [K] or pressure [Pa] at one point's conditions."""
+        v = self.environment.get(key)
+        if v is None:
+            raise SetupError(f"{self.source}: [environment] lacks {key!r}")
+        if isinstance(v, str):
+            if v not in conditions:
+                raise SetupError(
+                    f"{self.source}: [environment] {key} = {v!r} is not a condition "
+                    f"({self.condition_names})"
+                )
+            return float(conditions[v])
+        return float(v)
+
+
+def _need(table: dict, key: str, where: str, kind=None):
+    if key not in table:
+        raise SetupError(f"{where}: missing key {key!r}")
+    v = table[key]
+    if kind is float:
+        try:
+            return float(v)
+        except (TypeError, ValueError):
+            raise SetupError(f"{where}: {key} = {v!r} is not a number") from None
+    return v
+
+
+def read_setup(path: str | Path) -> DiscoverySetup:
+    """Read and check a discovery set-up TOML file (see the module docstring)."""
+    path = Path(path)
+    if not path.exists():
+        raise SetupError(
+            f"discovery set-up {str(path)!r} does not exist: write one (see "
+            "seatwin.discovery.setup) or pass --setup FILE"
+        )
+    try:
+        with path.open("rb") as fh:
+            raw = tomllib.load(fh)
+    except tomllib.TOMLDecodeError as err:
+        raise SetupError(f"{path}: not valid TOML: {err}") from None
+    src = str(path)
+    model = raw.get("model", {})
+    builder = _need(model, "builder", f"{src} [model]")
+    conds = []
+    for name, t in raw.get("conditions", {}).items():
+        w = f"{src} [conditions.{name}]"
+        conds.append(
+            ConditionSpec(
+                name,
+                _need(t, "parameter", w),
+                _need(t, "unit", w),
+                _need(t, "low", w, float),
+                _need(t, "high", w, float),
+                t.get("description", ""),
+            )
+        )
+    chans = []
+    for name, t in raw.get("channels", {}).items():
+        w = f"{src} [channels.{name}]"
+        sigma = _need(t, "sigma", w, float)
+        if sigma <= 0:
+            raise SetupError(f"{w}: sigma must be positive, got {sigma}")
+        pl = t.get("plausible", [-1e300, 1e300])
+        chans.append(
+            ChannelSpec(
+                name,
+                _need(t, "variable", w),
+                _need(t, "unit", w),
+                sigma,
+                (float(pl[0]), float(pl[1])),
+                t.get("description", ""),
+            )
+        )
+    if not conds or not chans:
+        raise SetupError(f"{src}: declare at least one [conditions.X] and one [channels.Y]")
+    cal = []
+    for i, t in enumerate(raw.get("calibration", [])):
+        w = f"{src} [[calibration]] #{i + 1}"
+        p = PriorSpec(
+            _need(t, "name", w),
+            _need(t, "prior_sigma", w, float),
+            _need(t, "lower", w, float),
+            _need(t, "upper", w, float),
+        )
+        if not (p.prior_sigma > 0 and p.lower < p.upper):
+            raise SetupError(f"{w}: need prior_sigma > 0 and lower < upper")
+        cal.append(p)
+    hyp = raw.get("hypotheses", {})
+    return DiscoverySetup(
+        name=model.get("name", path.stem.replace("_discovery", "")),
+        builder=builder,
+        conditions=conds,
+        channels=chans,
+        calibration=cal,
+        environment=dict(raw.get("environment", {})),
+        schedules=list(hyp.get("schedules", [])),
+        exclude=list(hyp.get("exclude", [])),
+        builder_kwargs=dict(model.get("kwargs", {})),
+        source=src,
+    )
+
+
+def setup_for(model: str) -> Path:
+    """The set-up file of a registered model name or a ``module:callable`` builder:
+    ``<builder module>_discovery.toml`` next to the builder's module."""
+    import importlib.util
+
+    builder = model
+    if ":" not in model:
+        from seatwin.models.registry import MODELS
+
+        if model not in MODELS:
+            raise SetupError(
+                f"unknown model {model!r}: give a registered name ({', '.join(sorted(MODELS))}) "
+                "or a builder 'module:callable'"
+            )
+        builder = MODELS[model][0]
+    module = builder.split(":", 1)[0]
+    spec = importlib.util.find_spec(module)
+    if spec is None or spec.origin is None:
+        raise SetupError(f"cannot find the module {module!r} of model {model!r}")
+    return Path(spec.origin).with_name(Path(spec.origin).stem + "_discovery.toml")

@@ -1,0 +1,106 @@
+"""A discovered model version: the base model plus graph edits, rebuilt from a JSON file.
+
+``version.json`` (schema ``seatwin.discovery.version/1``) holds the base builder and its keyword
+arguments, the base parameter file, the edits (hypotheses by kind and location, as
+:mod:`seatwin.discovery.hypotheses` applies them) and the parameter values of the new version.
+:func:`build_version` rebuilds the edited System from it, so a discovered version is an ordinary
+builder (``seatwin.discovery.version:build_version`` with ``version=FILE``) for the batch runner
+and the trust assessment.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from seatwin.assembly.evaluation import resolve
+from seatwin.models.parameters import apply_parameters, read_parameter_file
+
+from .hypotheses import Hypothesis, apply
+
+SCHEMA = "seatwin.discovery.version/1"
+
+
+def base_system(setup, parameter_file=None):
+    """The set-up's model as a System, with the parameter file applied (if any)."""
+    system = resolve(setup.builder)(**setup.builder_kwargs)
+    if parameter_file is not None:
+        apply_parameters(system, read_parameter_file(parameter_file), str(parameter_file))
+    return system
+
+
+def edited_system(setup, hypotheses, parameter_file=None, typical_flow=1.0):
+    """The base system with every hypothesis of ``hypotheses`` inserted at zero strength;
+    returns (system, links)."""
+    system = base_system(setup, parameter_file)
+    links = {}
+    for h in hypotheses:
+        links.update(apply(system, h, 0.0, typical_flow))
+    return system, links
+
+
+def version_dict(setup, parameter_file, hypotheses, values, uncertainties, note="") -> dict:
+    return {
+        "schema": SCHEMA,
+        "model": setup.name,
+        "builder": setup.builder,
+        "builder_kwargs": setup.builder_kwargs,
+        "base_parameter_file": str(parameter_file) if parameter_file else None,
+        "edits": [
+            {
+                "kind": h.kind,
+                "location": h.location,
+                "strength": h.strength,
+                "unit": h.unit,
+                "edit": list(h.edit),
+                "components": list(h.components),
+                "verdict": h.verdict,
+                "sign": h.sign,
+                "description": h.description,
+            }
+            for h in hypotheses
+        ],
+        "parameters": {k: float(v) for k, v in values.items()},
+        "uncertainties": {k: float(v) for k, v in uncertainties.items()},
+        "note": note,
+    }
+
+
+def hypotheses_of(version: dict) -> list[Hypothesis]:
+    return [
+        Hypothesis(
+            e["kind"],
+            e["location"],
+            e["strength"],
+            e["unit"],
+            e.get("description", ""),
+            tuple(e.get("components", ())),
+            int(e.get("sign", 1)),
+            e.get("verdict", "missing physics"),
+            edit=tuple(e["edit"]),
+        )
+        for e in version["edits"]
+    ]
+
+
+def build_version(version: str | Path, **_ignored):
+    """The System of a discovered version file (base model, edits, the version's values of the
+    physical parameters; sensor corrections are not part of the physics)."""
+    path = Path(version)
+    data = json.loads(path.read_text())
+    if data.get("schema") != SCHEMA:
+        raise ValueError(f"{path}: not a discovered version (schema {data.get('schema')!r})")
+    system = resolve(data["builder"])(**data.get("builder_kwargs", {}))
+    if data.get("base_parameter_file"):
+        f = data["base_parameter_file"]
+        apply_parameters(system, read_parameter_file(f), f)
+    for h in hypotheses_of(data):
+        apply(system, h, 0.0)
+    from seatwin.models.parameters import system_parameters
+
+    params = system_parameters(system)
+    for name, value in data["parameters"].items():
+        if name in params:
+            params[name].value = float(value)
+            params[name].provenance = "discovered"
+    return system
