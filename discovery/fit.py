@@ -63,7 +63,8 @@ def fit(evaluator, rec, params: list[dict], base_params=None, max_nfev: int = 30
     x0 = np.array([float(p["start"]) for p in params]) / scale
     lo = np.array([p["lower"] if p["lower"] is not None else -np.inf for p in params]) / scale
     hi = np.array([p["upper"] if p["upper"] is not None else np.inf for p in params]) / scale
-    x0 = np.clip(x0, lo + 1e-12 * np.abs(lo), hi - 1e-12 * np.abs(hi))
+    span = np.where(np.isfinite(hi - lo), hi - lo, 1.0)
+    x0 = np.minimum(np.maximum(x0, lo + 1e-9 * span), hi - 1e-9 * span)
     priors = [(k, p["prior"]) for k, p in enumerate(params) if p.get("prior") is not None]
     channels = rec.channels
     meas = rec.values[channels].to_numpy()

@@ -85,6 +85,29 @@ def fit_table(rec, pred) -> dict:
             for k, i in enumerate(rec.ids)
         },
         "residuals": r.tolist(),
+        "channels": list(rec.channels),
+        "ids": [str(i) for i in rec.ids],
+        "measured": rec.values[rec.channels].to_numpy().tolist(),
+        "predicted": pred[rec.channels].to_numpy().tolist(),
+        "sigma": rec.sigma[rec.channels].to_numpy().tolist(),
+    }
+
+
+def detect(r: np.ndarray, alpha: float = ALPHA) -> dict:
+    """Chi-square test of whitened residuals ``r`` (any shape): ``chi2 = sum r^2`` against
+    ``chi2_{1-alpha}(dof)`` with ``dof = r.size`` (the model at its commissioning values, no
+    parameter fitted). Under noise of the stated uncertainties it fires with probability
+    ``alpha``."""
+    r = np.asarray(r, float)
+    chi2 = float(np.sum(r**2))
+    dof = int(r.size)
+    thr = float(stats.chi2.ppf(1.0 - alpha, dof))
+    return {
+        "detected": chi2 > thr,
+        "chi2": chi2,
+        "dof": dof,
+        "threshold": thr,
+        "p_value": float(stats.chi2.sf(chi2, dof)),
     }
 
 
@@ -163,9 +186,8 @@ def discover(
     )
     Y0, D = aug.predict(train.conditions, channels, {}, cal_names + strengths)
     r0 = whitened(train, Y0)
-    chi2_0 = float(np.sum(r0**2))
-    threshold = float(stats.chi2.ppf(1.0 - alpha, n))
-    detected = chi2_0 > threshold
+    det = detect(r0, alpha)
+    chi2_0, threshold, detected = det["chi2"], det["threshold"], det["detected"]
     result = {
         "model": setup.name,
         "detected": bool(detected),
@@ -173,7 +195,7 @@ def discover(
         "dof": n,
         "alpha": alpha,
         "threshold": threshold,
-        "p_value": float(stats.chi2.sf(chi2_0, n)),
+        "p_value": det["p_value"],
         "verdict": "consistent",
         "ranking": [],
         "adopted": None,
@@ -199,7 +221,21 @@ def discover(
         rt = fit(aug, train, _prior_params(setup, aug)) if cal_names else None
         if rt is not None:
             result["retune"] = rt.as_dict()
-        if rt is not None and rt.chi2 <= threshold:
+        # "within their priors": every shift inside the prior's two-sided 1 - alpha range
+        # (Bonferroni over the p parameters), and the whole residual down to noise
+        z_prior = (
+            {
+                p.name: abs(rt.values[p.name] - theta0[p.name]) / p.prior_sigma
+                for p in setup.calibration
+            }
+            if rt is not None
+            else {}
+        )
+        z_max = float(stats.norm.ppf(1.0 - alpha / (2.0 * max(len(cal_names), 1))))
+        if rt is not None:
+            result["retune"]["prior_z"] = z_prior
+            result["retune"]["prior_z_limit"] = z_max
+        if rt is not None and rt.chi2 <= threshold and max(z_prior.values()) <= z_max:
             moved = {
                 k: (rt.values[k] - theta0[k]) / max(rt.uncertainties[k], 1e-300) for k in cal_names
             }
@@ -286,13 +322,16 @@ def discover(
                 ]
                 if experiments and rivals:
                     result["experiment"] = _experiment(aug, setup, channels, train, top, rivals[0])
-                if closure and not explained:
+                if closure and not explained and not h.is_sensor:
                     from .closure import sparse_closure
 
-                    loc = next((s.hypothesis for s in scores if not s.hypothesis.is_sensor), None)
-                    if loc is not None:
-                        say(f"not explained to noise: sparse closure at {loc.location}")
-                        result["closure"] = sparse_closure(setup, aug, train, loc, seed=seed)
+                    say(f"not explained to noise: sparse closure of {h.key}")
+                    try:
+                        result["closure"] = sparse_closure(
+                            setup, ev, train, h, fr.values[h.strength], fr.values, seed=seed
+                        )
+                    except Exception as err:  # reported, the adopted version stands
+                        result["closure"] = {"location": h.location, "error": str(err)}
     result["adopted_parameters"] = new_values
     # 6. held-out comparison
     if hold is not None and len(hold):

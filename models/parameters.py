@@ -8,7 +8,8 @@ Format (header required, one parameter per row; ``#`` starts a comment line)::
 - ``name``: dotted parameter name in the assembled system (``seatwin parameters MODEL`` lists
   them); a name may use ``*`` as a wildcard for one level (``cyl*.bore``) to set every match;
 - ``value``: a number in SI units (checked against ``unit``, which must match the component's);
-- ``status``: ``published``, ``derived``, ``estimated`` or ``calibrated``; ``source``: free text.
+- ``status``: ``published``, ``derived``, ``estimated``, ``calibrated``, ``assumed`` or
+  ``discovered`` (found by ``seatwin discover``); ``source``: free text.
 
 Files are parsed as data only (the csv module): nothing in a file is ever executed.
 """
@@ -22,7 +23,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-STATUSES = ("published", "derived", "estimated", "calibrated", "assumed")
+STATUSES = ("published", "derived", "estimated", "calibrated", "assumed", "discovered")
 REQUIRED = ("name", "value", "unit", "status", "source")
 
 

@@ -1,0 +1,201 @@
+"""Discovery benchmark: recordings with one concealed effect each, the chain run blind on them.
+
+Each case edits a fresh copy of the model by graph editing (its own code here; the discovery
+code never sees it), solves it at 4 loads x 3 ambient (coolant) temperatures, adds sensor noise
+of the set-up's uncertainties (seed per case), and runs :func:`seatwin.discovery.discover` on
+the recordings (a quarter of the conditions held out, seed 0). Printed per case: whether the
+location is top-1, the physics named, the verdict, the recovered coefficient's relative error
+and the held-out chi-square and RMS (whitened) before and after.
+
+    python benchmarks/bench_discovery.py                 # the small gas system (air_line)
+    python benchmarks/bench_discovery.py --cases fouling clean --json out.json
+
+Targets of issue 23: location top-1 >= 90 %, named >= 80 %, no discovery on the clean case,
+the sensor bias called a sensor fault, held-out RMS after <= 1.2 (noise level), coefficient
+within 10 % for the library cases.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+from seatwin.components.fluid import Ambient, Restriction
+from seatwin.components.thermal import FixedTemperature, ThermalConductor
+from seatwin.discovery import discover, grid, make_recordings, read_setup, setup_for
+
+LEVELS = {"p_supply": [1.3e5, 1.6e5, 2.0e5, 2.5e5], "T_coolant": [290.0, 305.0, 320.0]}
+
+
+def _wall(volume, G):
+    def edit(s):
+        wall = s.add(FixedTemperature("truth_wall", T=300.0))
+        g = s.add(ThermalConductor("truth_conductor", G=G))
+        s.connect(s[volume].heat_port, g.port_a)
+        s.connect(g.port_b, wall.port)
+        return {"truth_wall.T": "temperature"}
+
+    return edit
+
+
+def _leak(volume, area):
+    def edit(s):
+        vol = s[volume]
+        leak = s.add(Restriction("truth_leak", vol.medium, Cd=1.0, A=area))
+        env = s.add(Ambient("truth_env", vol.medium, p=1.0e5, T=300.0))
+        s.connect(vol.port_3, leak.port_a)
+        s.connect(leak.port_b, env.port)
+        return {"truth_env.T": "temperature"}
+
+    return edit
+
+
+def _scale(component, parameter, factor):
+    def edit(s):
+        s[component]._parameters[parameter].value *= factor
+        return {}
+
+    return edit
+
+
+def _set(component, parameter, value):
+    def edit(s):
+        s[component]._parameters[parameter].value = value
+        return {}
+
+    return edit
+
+
+def _filter_k(dp=4.0e3, m=0.25, rho=1.5, frac=0.01):
+    return dp * rho / (m * (m * m + (frac * m) ** 2) ** 0.5)
+
+
+#: case -> (concealment, truth: kind, location component, coefficient, verdict), extra kwargs
+CASES = {
+    "clean": (None, (None, None, None, "consistent"), {}),
+    "cooler fouling": (
+        _scale("cooler", "UA_nominal", 0.75),
+        ("fouling: UA loss", "cooler", 0.25, "missing physics"),
+        {},
+    ),
+    "plenum heat loss": (
+        _wall("plenum", 8.0),
+        ("wall heat loss", "plenum", 8.0, "missing physics"),
+        {},
+    ),
+    "filter clogging": (
+        _scale("filter", "dp_nominal", 1.6),
+        ("extra pressure loss", "filter", 0.6 * _filter_k(), "missing physics"),
+        {},
+    ),
+    "receiver leak": (
+        _leak("receiver", 3.0e-5),
+        ("leakage orifice", "receiver", 3.0e-5, "missing physics"),
+        {},
+    ),
+    "orifice Cd drift": (
+        None,
+        ("parameter drift", "outlet", 0.77, "parameter drift"),
+        {"params": {"outlet.Cd": 0.77}},
+    ),
+    "T_receiver sensor bias": (
+        None,
+        ("sensor bias", "T_receiver", 1.5, "sensor fault"),
+        {"sensor": {"T_receiver": (1.5, 0.0)}},
+    ),
+    "outside library: UA exponent": (
+        _set("cooler", "UA_exponent", 1.0),
+        ("(outside the library)", "cooler", None, "missing physics"),
+        {},
+    ),
+}
+
+
+def run_case(setup, name, seed):
+    conceal, (kind, loc, coef, verdict), kw = CASES[name]
+    cond = grid(setup, LEVELS)
+    rec = make_recordings(setup, cond, conceal, seed=seed, case=name, **kw)
+    t0 = time.perf_counter()
+    res = discover(setup, rec, holdout=0.25, seed=0)
+    secs = time.perf_counter() - t0
+    top = res["ranking"][0] if res["ranking"] else None
+    adopted = res.get("adopted")
+    located = named = None
+    err = None
+    if verdict == "parameter drift":
+        named = located = bool(res["drift"]) and any(
+            p.startswith(loc + ".") for p in res["drift"]["parameters"]
+        )
+        if res["drift"]:
+            p = f"{loc}.Cd"
+            err = abs(res["drift"]["values"].get(p, float("nan")) - coef) / coef
+    elif kind is not None and top is not None:
+        where = adopted or top
+        comps = where.get("components") or [where["location"]]
+        located = loc in comps or loc == where["location"]
+        named = where["hypothesis"] == kind
+        if coef is not None and adopted and named:
+            err = abs(adopted["coefficient"] - coef) / abs(coef)
+    ho = res.get("holdout") or {}
+    return {
+        "case": name,
+        "detected": res["detected"],
+        "verdict": res["verdict"],
+        "expected_verdict": verdict,
+        "top": f"{top['hypothesis']} @ {top['location']}" if top else "",
+        "adopted": f"{adopted['hypothesis']} @ {adopted['location']}" if adopted else "",
+        "located": located,
+        "named": named,
+        "coefficient_error": err,
+        "chi2_before": ho.get("chi2_before"),
+        "chi2_after": ho.get("chi2_after"),
+        "rms_before": ho.get("rms_before"),
+        "rms_after": ho.get("rms_after"),
+        "n_holdout": ho.get("n"),
+        "closure": (res.get("closure") or {}).get("form"),
+        "seconds": secs,
+        "n_points": len(rec),
+    }
+
+
+def _fmt(v, f="{:.3g}"):
+    if v is None:
+        return "-"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    return f.format(v) if isinstance(v, float) else str(v)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--model", default="seatwin.models.air_line:build_air_line")
+    ap.add_argument("--cases", nargs="*", default=list(CASES))
+    ap.add_argument("--json")
+    args = ap.parse_args(argv)
+    setup = read_setup(setup_for(args.model))
+    rows = []
+    for k, name in enumerate(args.cases):
+        rows.append(run_case(setup, name, seed=100 + k))
+        r = rows[-1]
+        print(
+            f"{r['case']:32s} verdict={r['verdict']:16s} top={r['top']:45s} "
+            f"located={_fmt(r['located'])} named={_fmt(r['named'])} "
+            f"coef_err={_fmt(r['coefficient_error'])} holdout chi2 {_fmt(r['chi2_before'])} -> "
+            f"{_fmt(r['chi2_after'])} (n={r['n_holdout']}), rms {_fmt(r['rms_before'])} -> "
+            f"{_fmt(r['rms_after'])}  [{r['seconds']:.1f} s, {r['n_points']} recordings]",
+            flush=True,
+        )
+    lib = [r for r in rows if r["expected_verdict"] != "consistent"]
+    print(
+        f"\nlocated top-1: {sum(bool(r['located']) for r in lib)}/{len(lib)}, named: "
+        f"{sum(bool(r['named']) for r in lib)}/{len(lib)}, verdict as expected: "
+        f"{sum(r['verdict'] == r['expected_verdict'] for r in rows)}/{len(rows)}"
+    )
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump(rows, fh, indent=1)
+
+
+if __name__ == "__main__":
+    main()

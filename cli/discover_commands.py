@@ -1,0 +1,78 @@
+"""``seatwin discover``: discrepancy discovery on recordings (see docs/discovery.md)."""
+
+from __future__ import annotations
+
+import json
+import sys
+
+
+def cmd_discover(args) -> int:
+    from seatwin.discovery import discover, read_setup, save, setup_for
+    from seatwin.discovery.report import write_report
+    from seatwin.models.recordings import read_recordings
+
+    setup = read_setup(args.setup or setup_for(args.model))
+    rec = read_recordings(args.recordings, setup.schema())
+    log = None if args.json else (lambda msg: print(msg, file=sys.stderr, flush=True))
+    result = discover(
+        setup,
+        rec,
+        parameter_file=args.params,
+        holdout=args.holdout,
+        seed=args.seed,
+        alpha=args.alpha,
+        log=log,
+    )
+    save(result, args.out, args.params)
+    write_report(result, args.out)
+    keys = ("detected", "chi2", "dof", "verdict", "ranking", "adopted", "nonregression")
+    short = {k: result.get(k) for k in keys}
+    short["ranking"] = [
+        {
+            k: r[k]
+            for k in (
+                "hypothesis",
+                "location",
+                "score",
+                "aliased_with",
+                "coefficient",
+                "uncertainty",
+            )
+        }
+        for r in result["ranking"]
+    ]
+    ho = result.get("holdout")
+    short["holdout"] = (
+        {k: ho[k] for k in ("chi2_before", "chi2_after", "rms_before", "rms_after")} if ho else None
+    )
+    if args.json:
+        print(json.dumps(short, default=lambda o: None if o != o else str(o)))
+    else:
+        print(f"verdict: {result['verdict']} (chi2 {result['chi2']:.1f} on {result['dof']} values)")
+        if result.get("adopted"):
+            a = result["adopted"]
+            print(
+                f"adopted: {a['hypothesis']} at {a['location']}: {a['coefficient']:.4g} ± "
+                f"{a['uncertainty']:.2g} {a['unit']}"
+            )
+        if ho:
+            print(f"held out: chi2 {ho['chi2_before']:.1f} -> {ho['chi2_after']:.1f}")
+        print(f"report: {args.out}/index.html")
+    return 0
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "discover",
+        help="locate a model/recordings mismatch, name and model the missing physics",
+    )
+    p.add_argument("model", help="registered model name or builder 'module:callable'")
+    p.add_argument("--recordings", required=True, help="recordings file (.csv or .parquet)")
+    p.add_argument("--params", help="parameter file of the model (commissioning values)")
+    p.add_argument("--setup", help="discovery set-up TOML (default: next to the model's builder)")
+    p.add_argument("--holdout", type=float, default=0.25, help="fraction of conditions held out")
+    p.add_argument("--seed", type=int, default=0, help="seed of the held-out choice")
+    p.add_argument("--alpha", type=float, default=0.01, help="false-alarm level of the tests")
+    p.add_argument("--out", required=True, help="output directory (JSON, HTML report, version)")
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.set_defaults(func=cmd_discover)

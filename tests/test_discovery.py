@@ -1,0 +1,207 @@
+"""Discrepancy discovery (seatwin.discovery) on the small gas system models/air_line.py.
+
+The recordings are synthetic with a concealed effect made here by graph editing; the chain
+never sees it (only the recordings go in)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+from scipy import stats
+from seatwin.discovery import discover, grid, library, make_recordings, read_setup, setup_for
+from seatwin.discovery.closure import stlsq
+from seatwin.discovery.evaluate import SteadyEvaluator
+from seatwin.discovery.locate import score_tests
+from seatwin.discovery.pipeline import detect, split_holdout, whitened
+from seatwin.discovery.version import base_system, edited_system
+
+MODEL = "seatwin.models.air_line:build_air_line"
+LEVELS = {"p_supply": [1.3e5, 1.6e5, 2.0e5, 2.5e5], "T_coolant": [290.0, 305.0, 320.0]}
+
+
+@pytest.fixture(scope="module")
+def setup():
+    return read_setup(setup_for(MODEL))
+
+
+def test_false_alarm_rate_at_the_chosen_level(setup):
+    # noise-only recordings: the model's own predictions plus Gaussian noise of the stated
+    # sigmas; the chi-square test must fire in a fraction alpha of them
+    cond = grid(setup, LEVELS)
+    clean = make_recordings(setup, cond, noise=False)
+    pred = clean.values.copy()  # the model's exact predictions (noise-free truth = model)
+    rng = np.random.default_rng(7)
+    alpha, trials = 0.05, 1000
+    fired = 0
+    for _ in range(trials):
+        noisy = clean.values + rng.normal(0.0, 1.0, clean.values.shape) * clean.sigma
+        rec = type(clean)(clean.schema, clean.conditions, noisy, clean.sigma)
+        fired += detect(whitened(rec, pred), alpha)["detected"]
+    # binomial(1000, 0.05): mean 50, sd 6.9; 3.5 sd either side
+    assert 26 <= fired <= 74, fired
+
+
+def test_detect_dof_and_threshold():
+    r = np.zeros((9, 6))
+    d = detect(r, 0.01)
+    assert d["dof"] == 54 and not d["detected"]
+    # the 0.99 quantile of chi-square with 54 dof (scipy), exceeded by 54 values of 1.5 sigma
+    assert d["threshold"] == pytest.approx(stats.chi2.ppf(0.99, 54))
+    assert detect(np.full((9, 6), 1.5), 0.01)["detected"]
+
+
+def test_holdout_split_is_a_quarter_of_the_conditions_and_fixed_by_seed(setup):
+    rec = make_recordings(setup, grid(setup, LEVELS), noise=False)
+    train, hold = split_holdout(rec, 0.25, seed=0)
+    assert len(hold) == 3 and len(train) == 9  # 12 conditions, a quarter held out
+    assert split_holdout(rec, 0.25, seed=0) == (train, hold)
+    assert not set(train) & set(hold)
+
+
+def test_every_hypothesis_at_zero_strength_equals_the_original(setup):
+    cond = pd.DataFrame({"p_supply": [1.6e5], "T_coolant": [305.0]})
+    base = SteadyEvaluator(base_system(setup), setup)
+    y0 = base.predict(cond, setup.channel_names)
+    sig = np.array([c.sigma for c in setup.channels])
+    hyps = [h for h in library(base.system, setup, setup.channel_names) if not h.is_sensor]
+    kinds = {h.kind for h in hyps}
+    assert {"wall heat loss", "leakage orifice", "fouling: UA loss", "extra pressure loss"} <= kinds
+    for h in hyps:
+        s, links = edited_system(setup, [h])
+        y = SteadyEvaluator(s, setup, links, reference=base).predict(cond, setup.channel_names)
+        dev = np.abs((y - y0).to_numpy()[0]) / sig
+        # exact for the parameter edits and conductors; a leak orifice at zero area adds a
+        # connected port whose smooth stream weights carry m_flow_small / 2 (1e-5 kg/s) of
+        # enthalpy difference: below 1 % of a sensor sigma
+        assert dev.max() < 0.01, (h.key, dev)
+
+
+def test_strength_sensitivity_matches_finite_differences(setup):
+    # d outputs / d G of the wall heat loss at zero, by the implicit function theorem and by
+    # central differences of two solves (G = +-0.5 W/K: linear enough, far above Newton's tol)
+    cond = pd.DataFrame({"p_supply": [2.0e5], "T_coolant": [290.0]})
+    base = SteadyEvaluator(base_system(setup), setup)
+    hyps = library(base.system, setup, setup.channel_names)
+    h = next(x for x in hyps if x.kind == "wall heat loss" and x.location == "plenum")
+    s, links = edited_system(setup, [h])
+    ev = SteadyEvaluator(s, setup, links, reference=base)
+    _, D = ev.predict(cond, setup.channel_names, {}, [h.strength])
+    yp = ev.predict(cond, setup.channel_names, {h.strength: 0.5}).to_numpy()[0]
+    ym = ev.predict(cond, setup.channel_names, {h.strength: -0.5}).to_numpy()[0]
+    fd = (yp - ym) / 1.0
+    sig = np.array([c.sigma for c in setup.channels])
+    assert np.allclose(D[0, :, 0], fd, atol=1e-4 * sig, rtol=1e-3)
+    # physics: a heat loss from the hot plenum cools it (dT/dG < 0)
+    assert D[0, setup.channel_names.index("T_plenum"), 0] < 0
+
+
+def test_score_test_recovers_a_strength_and_ignores_what_parameters_absorb():
+    rng = np.random.default_rng(3)
+    n = 40
+    J = rng.normal(size=(n, 2))
+    g_free = rng.normal(size=n)
+    g_absorbed = J @ np.array([0.7, -0.2])  # exactly what the parameters can absorb
+    r = 2.5 * g_free + J @ np.array([1.0, 3.0])
+
+    class H:
+        def __init__(self, key, sign=0):
+            self.key, self.sign = key, sign
+
+    hs = [H("free"), H("absorbed"), H("wrong sign", sign=1)]
+    G = np.column_stack([g_free, g_absorbed, -g_free])
+    sc = {s.hypothesis.key: s for s in score_tests(r, J, G, hs)}
+    # flat priors: the projection removes J exactly, so the free strength is recovered exactly
+    assert sc["free"].beta == pytest.approx(2.5, rel=1e-10)
+    assert sc["absorbed"].score == 0.0
+    # a one-sided hypothesis whose best strength is negative scores zero
+    assert sc["wrong sign"].score == 0.0
+
+
+def test_stlsq_recovers_a_sparse_form():
+    x = np.linspace(0.5, 1.5, 12)
+    X = np.column_stack([np.ones_like(x), x, x**2])
+    y = 0.2 + 0.3 * x
+    xi = stlsq(X, y, np.ones_like(x), threshold=0.02)
+    assert xi[2] == 0.0 and xi[0] == pytest.approx(0.2) and xi[1] == pytest.approx(0.3)
+
+
+def _fouled(s):
+    s["cooler"]._parameters["UA_nominal"].value *= 0.75  # 25 % UA loss, concealed
+    return {}
+
+
+def test_clean_recordings_discover_nothing(setup):
+    rec = make_recordings(setup, grid(setup, LEVELS), seed=11)
+    res = discover(setup, rec)
+    assert res["verdict"] == "consistent" and not res["detected"]
+    assert res["holdout"]["chi2_after"] == res["holdout"]["chi2_before"]
+
+
+def test_concealed_cooler_fouling_is_located_named_and_recovered(setup, tmp_path):
+    rec = make_recordings(setup, grid(setup, LEVELS), _fouled, seed=5)
+    res = discover(setup, rec)
+    assert res["detected"] and res["verdict"] == "missing physics"
+    a = res["adopted"]
+    assert (a["hypothesis"], a["location"]) == ("fouling: UA loss", "cooler")
+    assert a["explained"]
+    # the UA prior (4 %) holds the commissioning value, so the 25 % loss is the new term;
+    # recovered within 3 standard uncertainties of the truth
+    assert abs(a["coefficient"] - 0.25) < 3 * a["uncertainty"]
+    ho = res["holdout"]
+    assert ho["chi2_after"] < 0.1 * ho["chi2_before"]
+    assert res["nonregression"]["verdict"] == "pass"
+    from seatwin.discovery import save
+    from seatwin.models.parameters import read_parameter_file
+
+    out = save(res, tmp_path / "out")
+    rows = {r.name: r for r in read_parameter_file(out / "parameters.csv")}
+    assert rows["cooler.disc_UA_loss"].status == "discovered"
+    from seatwin.discovery.version import build_version
+
+    system = build_version(out / "version.json")
+    assert "disc_UA_loss" in system["cooler"]._parameters
+
+
+@pytest.mark.slow
+def test_concealed_sensor_bias_is_a_sensor_fault(setup):
+    rec = make_recordings(setup, grid(setup, LEVELS), sensor={"T_receiver": (1.5, 0.0)}, seed=8)
+    res = discover(setup, rec)
+    assert res["verdict"] == "sensor fault"
+    assert res["adopted"]["location"] == "T_receiver"
+
+
+@pytest.mark.slow
+def test_drift_within_the_prior_is_parameter_drift(setup):
+    rec = make_recordings(setup, grid(setup, LEVELS), params={"outlet.Cd": 0.77}, seed=9)
+    res = discover(setup, rec)
+    assert res["verdict"] == "parameter drift"
+    assert res["drift"]["parameters"] == ["outlet.Cd"]
+
+
+def test_cli_discover_json(setup, tmp_path, capsys):
+    from seatwin.cli import main
+    from seatwin.models.recordings import write_recordings
+
+    rec = make_recordings(
+        setup, grid(setup, {"p_supply": [1.3e5, 2.0e5], "T_coolant": [290.0, 320.0]}), seed=2
+    )
+    path = write_recordings(rec, tmp_path / "rec.csv")
+    assert (
+        main(["discover", MODEL, "--recordings", str(path), "--out", str(tmp_path / "o"), "--json"])
+        == 0
+    )
+    out = json.loads(capsys.readouterr().out)
+    assert set(out) >= {
+        "detected",
+        "chi2",
+        "dof",
+        "verdict",
+        "ranking",
+        "adopted",
+        "holdout",
+        "nonregression",
+    }
+    assert (tmp_path / "o" / "index.html").exists()
