@@ -14,11 +14,12 @@ dimensionless by their means over the points (``m^ = m / mean(m)``, ``dT^ = dT /
 
     s = xi_0 + xi_1 m^ + xi_2 dT^ + xi_3 m^ dT^ + xi_4 m^^2 + xi_5 dT^^2
 
-so every coefficient carries the strength's unit. Sparse regression is sequentially thresholded
-weighted least squares (STLSQ, Brunton, Proctor & Kutz 2016: terms with
-``|xi_k| < threshold`` are dropped and the rest refit, until nothing changes), with the
-threshold a tenth of the mean strength; stability is judged by the bootstrap (points resampled
-with replacement, ``n_boot`` times; Meinshausen & Buehlmann 2010): a term's inclusion
+so every coefficient carries the strength's unit. Sparse regression is thresholded weighted
+least squares, refit after each drop until nothing changes (as STLSQ, Brunton, Proctor & Kutz
+2016; the threshold here is on significance, ``|xi_k| < 2 u(xi_k)``, one term at a time:
+:func:`sparse_t`; :func:`stlsq` is the magnitude-threshold form). Stability is judged by the
+bootstrap (points resampled with replacement, ``n_boot`` times; Meinshausen & Buehlmann 2010):
+a term's inclusion
 probability is the fraction of resamples that keep it, and the recovered form keeps the terms
 included in at least ``keep`` of them, refit by weighted least squares with their covariance.
 """
@@ -49,6 +50,28 @@ def stlsq(X, y, w, threshold, iterations=10):
         if np.array_equal(new, keep):
             break
         keep = new
+    xi[~keep] = 0.0
+    return xi
+
+
+def sparse_t(X, y, w, t_min=2.0):
+    """Sparse weighted least squares by thresholding on significance: the term with the
+    smallest ``|xi_k| / u(xi_k)`` below ``t_min`` is dropped and the rest refit, until every kept
+    term is significant (u from the weights, known measurement uncertainty). Coefficients, zeros
+    where dropped."""
+    keep = np.ones(X.shape[1], bool)
+    Xw, yw = X * w[:, None], y * w
+    xi = np.zeros(X.shape[1])
+    while keep.any():
+        A = Xw[:, keep]
+        c = np.linalg.lstsq(A, yw, rcond=None)[0]
+        u = np.sqrt(np.maximum(np.diag(np.linalg.pinv(A.T @ A)), 1e-300))
+        t = np.abs(c) / u
+        xi = np.zeros(X.shape[1])
+        xi[keep] = c
+        if t.min() >= t_min:
+            break
+        keep[np.flatnonzero(keep)[int(np.argmin(t))]] = False
     xi[~keep] = 0.0
     return xi
 
@@ -102,12 +125,12 @@ def sparse_closure(setup, ev, rec, hyp, value, params, n_boot=200, keep=0.6, see
     X_all = _features(m, dT)
     X = X_all[:, [FEATURES.index(n) for n in names]]
     w = 1.0 / u
-    thr = 0.1 * max(abs(float(np.average(s, weights=w**2))), 1e-300)
+    thr = 2.0  # significance threshold of sparse_t [standard uncertainties]
     rng = np.random.default_rng(seed)
     counts = np.zeros(len(names))
     for _ in range(n_boot):
         idx = rng.integers(0, len(s), len(s))
-        counts += stlsq(X[idx], s[idx], w[idx], thr) != 0
+        counts += sparse_t(X[idx], s[idx], w[idx]) != 0
     incl = counts / n_boot
     sel = incl >= keep
     if not sel.any():

@@ -38,6 +38,7 @@ class Score:
     beta: float
     uncertainty: float
     chi2_left: float
+    two_sided: float = 0.0
     cosines: dict = field(default_factory=dict)
     aliased_with: list = field(default_factory=list)
 
@@ -82,13 +83,13 @@ def score_tests(r, J, G, hypotheses, prior_sigma=None) -> list[Score]:
     for k, h in enumerate(hypotheses):
         nk = norms[k]
         if nk <= 1e-12 * max(1.0, norms.max()):
-            scores.append(Score(h, 0.0, 0.0, np.inf, base))
+            scores.append(Score(h, 0.0, 0.0, np.inf, base, 0.0))
             continue
         beta = float(Gt[:, k] @ rt) / nk**2
-        T = float(Gt[:, k] @ rt) ** 2 / nk**2
+        T2 = T = float(Gt[:, k] @ rt) ** 2 / nk**2
         if h.sign > 0 and beta < 0:
             T = 0.0
-        scores.append(Score(h, T, beta, 1.0 / nk, base - T))
+        scores.append(Score(h, T, beta, 1.0 / nk, base - T, T2))
     # aliasing among the hypotheses that score
     for k, sk in enumerate(scores):
         if norms[k] <= 0:

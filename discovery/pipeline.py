@@ -155,7 +155,7 @@ def discover(
     holdout: float = 0.25,
     seed: int = 0,
     alpha: float = ALPHA,
-    confirm: int = 3,
+    confirm: int = 2,
     closure: bool = True,
     experiments: bool = True,
     log=None,
@@ -235,7 +235,60 @@ def discover(
         if rt is not None:
             result["retune"]["prior_z"] = z_prior
             result["retune"]["prior_z_limit"] = z_max
-        if rt is not None and rt.chi2 <= threshold and max(z_prior.values()) <= z_max:
+        # 3-4. locate and name: score tests on the augmented model (before the drift verdict:
+        # a drift explains the residual only if no hypothesis beats it significantly)
+        sig = train.sigma[channels].to_numpy()
+        Dw = D / sig[:, :, None]
+        J = Dw[:, :, : len(cal_names)].reshape(n, -1)
+        G = Dw[:, :, len(cal_names) :].reshape(n, -1)
+        Lam = np.array([p.prior_sigma for p in setup.calibration])
+        scores = score_tests(r0.ravel(), J, G, testable, prior_sigma=Lam)
+        result["ranking"] = [
+            {
+                "hypothesis": s.hypothesis.kind,
+                "location": s.hypothesis.location,
+                "score": s.score,
+                "aliased_with": s.aliased_with,
+                "coefficient": s.beta,
+                "uncertainty": s.uncertainty,
+                "unit": s.hypothesis.unit,
+                "verdict_class": s.hypothesis.verdict,
+                "components": list(s.hypothesis.components),
+                "chi2_left": s.chi2_left,
+            }
+            for s in scores
+        ]
+        drift_ok = rt is not None and rt.chi2 <= threshold and max(z_prior.values()) <= z_max
+        say("ranking: " + "; ".join(f"{s.hypothesis.key} {s.score:.1f}" for s in scores[:5]))
+        # 5. model it: confirm the best few by a nonlinear refit of each alone
+        confirmed = []
+        # the best few physical and the best few sensor hypotheses (a sensor signature is
+        # simple and often scores high on a residual it cannot explain)
+        pos = [s for s in scores if s.score > 0]
+        picks = [s for s in pos if not s.hypothesis.is_sensor][:confirm] + [
+            s for s in pos if s.hypothesis.is_sensor
+        ][:confirm]
+        for s in sorted(picks, key=lambda s: -s.score):
+            h = s.hypothesis
+            vs_sys, vs_links = edited_system(
+                setup, [] if h.is_sensor else [h], parameter_file, _typical_flow(setup)
+            )
+            ev = SteadyEvaluator(vs_sys, setup, vs_links, reference=base)
+            pars = _prior_params(setup, ev) + [_strength_param(h, s.beta, s.uncertainty)]
+            try:
+                fr = fit(ev, train, pars)
+            except Exception as err:  # a version that cannot be solved is not adopted
+                say(f"  {h.key}: refit failed ({err})")
+                continue
+            say(f"  {h.key}: refit chi2 = {fr.chi2:.1f}, strength {fr.values[h.strength]:.4g}")
+            confirmed.append((h, fr, ev))
+        confirmed.sort(key=lambda c: c[1].chi2)
+        best = confirmed[0] if confirmed else None
+        thr1 = float(stats.chi2.ppf(1.0 - alpha, n - 1))
+        # drift or new term: the likelihood-ratio test of one more parameter (chi-square with
+        # one dof at level alpha) between the re-tuned model and the best new version
+        lr_thr = float(stats.chi2.ppf(1.0 - alpha, 1))
+        if drift_ok and (best is None or rt.chi2 - best[1].chi2 < lr_thr):
             moved = {
                 k: (rt.values[k] - theta0[k]) / max(rt.uncertainties[k], 1e-300) for k in cal_names
             }
@@ -253,85 +306,77 @@ def discover(
             new_values = dict(rt.values)
             adopted_fit = rt
             say(f"parameter drift: {named}")
-        else:
-            # 3-4. locate and name: score tests on the augmented model
-            sig = train.sigma[channels].to_numpy()
-            Dw = D / sig[:, :, None]
-            J = Dw[:, :, : len(cal_names)].reshape(n, -1)
-            G = Dw[:, :, len(cal_names) :].reshape(n, -1)
-            Lam = np.array([(aug.value(p.name) * 0 + p.prior_sigma) for p in setup.calibration])
-            scores = score_tests(r0.ravel(), J, G, testable, prior_sigma=Lam)
-            result["ranking"] = [
-                {
-                    "hypothesis": s.hypothesis.kind,
-                    "location": s.hypothesis.location,
-                    "score": s.score,
-                    "aliased_with": s.aliased_with,
-                    "coefficient": s.beta,
-                    "uncertainty": s.uncertainty,
-                    "unit": s.hypothesis.unit,
-                    "verdict_class": s.hypothesis.verdict,
-                    "components": list(s.hypothesis.components),
-                    "chi2_left": s.chi2_left,
-                }
-                for s in scores
-            ]
-            say("ranking: " + "; ".join(f"{s.hypothesis.key} {s.score:.1f}" for s in scores[:5]))
-            # 5. model it: confirm the best few by a nonlinear refit of each alone
-            best = None
-            for s in [s for s in scores if s.score > 0][:confirm]:
-                h = s.hypothesis
-                vs_sys, vs_links = edited_system(
-                    setup, [] if h.is_sensor else [h], parameter_file, _typical_flow(setup)
+        elif best is not None:
+            h, fr, ev = best
+            explained = fr.chi2 <= thr1
+            closure_at = None
+            if not explained and closure:
+                # no single library term explains the residual: the closure goes to the best
+                # physical location by the two-sided score (a closure may change sign; a
+                # sensor fault is a simple, constant signature)
+                cand = max(
+                    (
+                        s
+                        for s in scores
+                        if not s.hypothesis.is_sensor
+                        and (s.hypothesis.edit[0] == "modify" or s.beta > 0)
+                    ),
+                    key=lambda s: s.two_sided,
+                    default=None,
                 )
-                ev = SteadyEvaluator(vs_sys, setup, vs_links, reference=base)
-                pars = _prior_params(setup, ev) + [_strength_param(h, s.beta, s.uncertainty)]
-                try:
-                    fr = fit(ev, train, pars)
-                except Exception as err:  # a version that cannot be solved is not adopted
-                    say(f"  {h.key}: refit failed ({err})")
-                    continue
-                say(f"  {h.key}: refit chi2 = {fr.chi2:.1f}, strength {fr.values[h.strength]:.4g}")
-                if best is None or fr.chi2 < best[1].chi2:
-                    best = (h, fr, ev)
-            if best is not None:
-                h, fr, ev = best
-                thr1 = float(stats.chi2.ppf(1.0 - alpha, n - 1))
-                explained = fr.chi2 <= thr1
-                adopted_h = [h]
-                adopted_fit = fr
-                new_values = dict(fr.values)
-                result["verdict"] = h.verdict if explained else "missing physics"
-                result["adopted"] = {
-                    "hypothesis": h.kind,
-                    "location": h.location,
-                    "components": list(h.components),
-                    "strength": h.strength,
-                    "coefficient": fr.values[h.strength],
-                    "uncertainty": fr.uncertainties[h.strength],
-                    "unit": h.unit,
-                    "chi2": fr.chi2,
-                    "threshold": thr1,
-                    "explained": bool(explained),
-                    "parameters": fr.values,
-                    "parameter_uncertainties": fr.uncertainties,
-                }
-                top = scores[0]
-                rivals = [s for s in scores[1:] if s.hypothesis.key in top.aliased_with] or [
-                    s for s in scores[1:2] if s.score > 0.5 * top.score
-                ]
-                if experiments and rivals:
-                    result["experiment"] = _experiment(aug, setup, channels, train, top, rivals[0])
-                if closure and not explained and not h.is_sensor:
-                    from .closure import sparse_closure
+                if cand is not None:
+                    import dataclasses
 
-                    say(f"not explained to noise: sparse closure of {h.key}")
+                    h2 = dataclasses.replace(cand.hypothesis, sign=0)
+                    vs_sys, vs_links = edited_system(
+                        setup, [h2], parameter_file, _typical_flow(setup)
+                    )
+                    ev2 = SteadyEvaluator(vs_sys, setup, vs_links, reference=base)
+                    pars = _prior_params(setup, ev2) + [
+                        _strength_param(h2, cand.beta, cand.uncertainty)
+                    ]
                     try:
-                        result["closure"] = sparse_closure(
-                            setup, ev, train, h, fr.values[h.strength], fr.values, seed=seed
-                        )
-                    except Exception as err:  # reported, the adopted version stands
-                        result["closure"] = {"location": h.location, "error": str(err)}
+                        fr2 = fit(ev2, train, pars)
+                        closure_at = (h2, fr2, ev2)
+                        say(f"  closure location {h2.key}: two-sided refit chi2 {fr2.chi2:.1f}")
+                    except Exception as err:
+                        say(f"  closure location {h2.key}: refit failed ({err})")
+            if closure_at is not None:
+                h, fr, ev = closure_at
+            adopted_h = [h]
+            adopted_fit = fr
+            new_values = dict(fr.values)
+            result["verdict"] = h.verdict if explained else "missing physics"
+            result["adopted"] = {
+                "hypothesis": h.kind,
+                "location": h.location,
+                "components": list(h.components),
+                "strength": h.strength,
+                "coefficient": fr.values[h.strength],
+                "uncertainty": fr.uncertainties[h.strength],
+                "unit": h.unit,
+                "chi2": fr.chi2,
+                "threshold": thr1,
+                "explained": bool(explained),
+                "parameters": fr.values,
+                "parameter_uncertainties": fr.uncertainties,
+            }
+            top = scores[0]
+            rivals = [s for s in scores[1:] if s.hypothesis.key in top.aliased_with] or [
+                s for s in scores[1:2] if s.score > 0.5 * top.score
+            ]
+            if experiments and rivals:
+                result["experiment"] = _experiment(aug, setup, channels, train, top, rivals[0])
+            if closure and not explained and not h.is_sensor:
+                from .closure import sparse_closure
+
+                say(f"not explained to noise: sparse closure of {h.key}")
+                try:
+                    result["closure"] = sparse_closure(
+                        setup, ev, train, h, fr.values[h.strength], fr.values, seed=seed
+                    )
+                except Exception as err:  # reported, the adopted version stands
+                    result["closure"] = {"location": h.location, "error": str(err)}
     result["adopted_parameters"] = new_values
     # 6. held-out comparison
     if hold is not None and len(hold):
