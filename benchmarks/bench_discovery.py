@@ -8,7 +8,8 @@ location is top-1, the physics named, the verdict, the recovered coefficient's r
 and the held-out chi-square and RMS (whitened) before and after.
 
     python benchmarks/bench_discovery.py                 # the small gas system (air_line)
-    python benchmarks/bench_discovery.py --cases fouling clean --json out.json
+    python benchmarks/bench_discovery.py --cases "cooler fouling" clean --json out.json
+    python benchmarks/bench_discovery.py --model cooling_circuit   # the cooling circuit
 
 Targets of issue 23: location top-1 >= 90 %, named >= 80 %, no discovery on the clean case,
 the sensor bias called a sensor fault, held-out RMS after <= 1.2 (noise level), coefficient
@@ -112,9 +113,26 @@ CASES = {
 }
 
 
-def run_case(setup, name, seed):
-    conceal, (kind, loc, coef, verdict), kw = CASES[name]
-    cond = grid(setup, LEVELS)
+#: the jacket-water cooling circuit (models/cooling_circuit.py): 4 heat loads x 3 sea temperatures
+COOLING_LEVELS = {"Q_load": [3.0e5, 4.5e5, 6.0e5, 7.5e5], "T_sea": [283.15, 293.15, 303.15]}
+COOLING_CASES = {
+    "cooling: clean": (None, (None, None, None, "consistent"), {}),
+    "cooling: cooler fouling": (
+        _scale("cooler", "UA", 0.8),
+        ("fouling: UA loss", "cooler", 0.2, "missing physics"),
+        {},
+    ),
+}
+MODELS = {
+    "seatwin.models.air_line:build_air_line": (CASES, LEVELS),
+    "cooling_circuit": (COOLING_CASES, COOLING_LEVELS),
+}
+
+
+def run_case(setup, name, seed, cases=None, levels=None):
+    cases, levels = cases or CASES, levels or LEVELS
+    conceal, (kind, loc, coef, verdict), kw = cases[name]
+    cond = grid(setup, levels)
     rec = make_recordings(setup, cond, conceal, seed=seed, case=name, **kw)
     t0 = time.perf_counter()
     res = discover(setup, rec, holdout=0.25, seed=0)
@@ -177,13 +195,14 @@ def _fmt(v, f="{:.3g}"):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--model", default="seatwin.models.air_line:build_air_line")
-    ap.add_argument("--cases", nargs="*", default=list(CASES))
+    ap.add_argument("--cases", nargs="*", help="case names (default: all of the model's)")
     ap.add_argument("--json")
     args = ap.parse_args(argv)
     setup = read_setup(setup_for(args.model))
+    cases, levels = MODELS[args.model]
     rows = []
-    for k, name in enumerate(args.cases):
-        rows.append(run_case(setup, name, seed=100 + k))
+    for name in args.cases or list(cases):
+        rows.append(run_case(setup, name, 100 + list(cases).index(name), cases, levels))
         r = rows[-1]
         print(
             f"{r['case']:32s} verdict={r['verdict']:16s} top={r['top']:45s} "
