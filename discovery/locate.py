@@ -78,11 +78,14 @@ def score_tests(r, J, G, hypotheses, prior_sigma=None) -> list[Score]:
     rt = Mh @ r
     Gt = Mh @ G
     norms = np.sqrt(np.sum(Gt**2, axis=0))
+    raw = np.sqrt(np.sum(np.asarray(G, float) ** 2, axis=0))
     base = float(rt @ rt)
     scores = []
     for k, h in enumerate(hypotheses):
         nk = norms[k]
-        if nk <= 1e-12 * max(1.0, norms.max()):
+        # absorbed: what is left after the projection is rounding (the square root of M by
+        # an eigendecomposition is exact to about sqrt(machine epsilon) of the raw norm)
+        if nk <= 1e-6 * max(raw[k], 1e-300):
             scores.append(Score(h, 0.0, 0.0, np.inf, base, 0.0))
             continue
         beta = float(Gt[:, k] @ rt) / nk**2
@@ -92,10 +95,10 @@ def score_tests(r, J, G, hypotheses, prior_sigma=None) -> list[Score]:
         scores.append(Score(h, T, beta, 1.0 / nk, base - T, T2))
     # aliasing among the hypotheses that score
     for k, sk in enumerate(scores):
-        if norms[k] <= 0:
+        if not np.isfinite(sk.uncertainty):
             continue
         for j, sj in enumerate(scores):
-            if j == k or norms[j] <= 0:
+            if j == k or not np.isfinite(sj.uncertainty):
                 continue
             c = float(Gt[:, k] @ Gt[:, j]) / (norms[k] * norms[j])
             sk.cosines[sj.hypothesis.key] = c

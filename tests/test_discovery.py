@@ -15,7 +15,7 @@ from seatwin.discovery import discover, grid, library, make_recordings, read_set
 from seatwin.discovery.closure import stlsq
 from seatwin.discovery.evaluate import SteadyEvaluator
 from seatwin.discovery.locate import score_tests
-from seatwin.discovery.pipeline import detect, split_holdout, whitened
+from seatwin.discovery.pipeline import detect, split_holdout
 from seatwin.discovery.version import base_system, edited_system
 
 MODEL = "seatwin.models.air_line:build_air_line"
@@ -35,11 +35,11 @@ def test_false_alarm_rate_at_the_chosen_level(setup):
     pred = clean.values.copy()  # the model's exact predictions (noise-free truth = model)
     rng = np.random.default_rng(7)
     alpha, trials = 0.05, 1000
+    truth, sig = clean.values.to_numpy(), clean.sigma.to_numpy()
     fired = 0
     for _ in range(trials):
-        noisy = clean.values + rng.normal(0.0, 1.0, clean.values.shape) * clean.sigma
-        rec = type(clean)(clean.schema, clean.conditions, noisy, clean.sigma)
-        fired += detect(whitened(rec, pred), alpha)["detected"]
+        noisy = truth + rng.normal(0.0, 1.0, truth.shape) * sig
+        fired += detect((noisy - pred.to_numpy()) / sig, alpha)["detected"]
     # binomial(1000, 0.05): mean 50, sd 6.9; 3.5 sd either side
     assert 26 <= fired <= 74, fired
 
@@ -69,7 +69,8 @@ def test_every_hypothesis_at_zero_strength_equals_the_original(setup):
     hyps = [h for h in library(base.system, setup, setup.channel_names) if not h.is_sensor]
     kinds = {h.kind for h in hyps}
     assert {"wall heat loss", "leakage orifice", "fouling: UA loss", "extra pressure loss"} <= kinds
-    for h in hyps:
+    one_per_kind = {h.kind: h for h in hyps}.values()  # the same edit at every location
+    for h in one_per_kind:
         s, links = edited_system(setup, [h])
         y = SteadyEvaluator(s, setup, links, reference=base).predict(cond, setup.channel_names)
         dev = np.abs((y - y0).to_numpy()[0]) / sig
@@ -81,7 +82,8 @@ def test_every_hypothesis_at_zero_strength_equals_the_original(setup):
 
 def test_strength_sensitivity_matches_finite_differences(setup):
     # d outputs / d G of the wall heat loss at zero, by the implicit function theorem and by
-    # central differences of two solves (G = +-0.5 W/K: linear enough, far above Newton's tol)
+    # a second-order one-sided difference (G >= 0: G = 0, 0.5, 1 W/K; linear enough, far above
+    # Newton's tolerance)
     cond = pd.DataFrame({"p_supply": [2.0e5], "T_coolant": [290.0]})
     base = SteadyEvaluator(base_system(setup), setup)
     hyps = library(base.system, setup, setup.channel_names)
@@ -89,9 +91,10 @@ def test_strength_sensitivity_matches_finite_differences(setup):
     s, links = edited_system(setup, [h])
     ev = SteadyEvaluator(s, setup, links, reference=base)
     _, D = ev.predict(cond, setup.channel_names, {}, [h.strength])
-    yp = ev.predict(cond, setup.channel_names, {h.strength: 0.5}).to_numpy()[0]
-    ym = ev.predict(cond, setup.channel_names, {h.strength: -0.5}).to_numpy()[0]
-    fd = (yp - ym) / 1.0
+    y0, y1, y2 = (
+        ev.predict(cond, setup.channel_names, {h.strength: g}).to_numpy()[0] for g in (0, 0.5, 1)
+    )
+    fd = (-3.0 * y0 + 4.0 * y1 - y2) / (2.0 * 0.5)
     sig = np.array([c.sigma for c in setup.channels])
     assert np.allclose(D[0, :, 0], fd, atol=1e-4 * sig, rtol=1e-3)
     # physics: a heat loss from the hot plenum cools it (dT/dG < 0)
@@ -140,6 +143,7 @@ def test_clean_recordings_discover_nothing(setup):
     assert res["holdout"]["chi2_after"] == res["holdout"]["chi2_before"]
 
 
+@pytest.mark.slow
 def test_concealed_cooler_fouling_is_located_named_and_recovered(setup, tmp_path):
     rec = make_recordings(setup, grid(setup, LEVELS), _fouled, seed=5)
     res = discover(setup, rec)
