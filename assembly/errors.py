@@ -2,20 +2,19 @@
 
 from __future__ import annotations
 
-from seatwin.components.base import ModelDefinitionError
+# defined with the components (which declare and connect them), raised here too
+from seatwin.components.errors import AssemblyError, ConnectionError_, ModelDefinitionError
 
-
-class AssemblyError(ModelDefinitionError):
-    """A system cannot be assembled. ``problems`` lists every issue found, one line each."""
-
-    def __init__(self, title: str, problems: list[str]):
-        self.problems = list(problems)
-        lines = "\n".join(f"  - {p}" for p in self.problems)
-        super().__init__(f"{title}:\n{lines}")
-
-
-class ConnectionError_(AssemblyError):
-    """Incompatible or malformed connections (also raised by System.connect)."""
+__all__ = [
+    "AssemblyError",
+    "ConnectionError_",
+    "ConvergenceError",
+    "InitializationError",
+    "ModelDefinitionError",
+    "ParameterError",
+    "SolverError",
+    "StructuralError",
+]
 
 
 class StructuralError(AssemblyError):

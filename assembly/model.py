@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import difflib
 from collections.abc import Mapping
+from types import MappingProxyType
 
 import casadi as ca
 import numpy as np
@@ -64,6 +65,11 @@ class Model:
         self.default_u = np.array([self.flat.variables[n].start for n in self.input_names])
         self._pindex = {n: i for i, n in enumerate(self.param_names)}
         self._cache: dict = {}
+
+    @property
+    def parameter_index(self) -> Mapping[str, int]:
+        """Position of each parameter in the parameter vector ``p``, by dotted name (read-only)."""
+        return MappingProxyType(self._pindex)
 
     @property
     def dead_states(self) -> list[int]:

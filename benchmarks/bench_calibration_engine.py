@@ -2,9 +2,9 @@
 evaluations, wall time and their ratio (issue 6).
 
 Run: ``python benchmarks/bench_calibration_engine.py [--pop-size 12] [--generations 6]``.
-Both methods run on :func:`seatwin.models.engine_calibration.table4_problem` (turbine mass-flow
-and efficiency scale factors at 75 % load against the published TC speed and turbine inlet and
-outlet temperatures). Prints each result's parameters with the least-squares standard
+Both methods run on the engine's ``table4`` case (``models/w8l50df/calibration.toml``: turbine
+mass-flow and efficiency scale factors at 75 % load against the published TC speed and turbine
+inlet and outlet temperatures). Prints each result's parameters with the least-squares standard
 uncertainties, the distance between the two optima in those uncertainties, and the ratio of
 model evaluations. Evaluations go to ``--out`` (resumable).
 """
@@ -13,8 +13,8 @@ from __future__ import annotations
 
 import argparse
 
-from seatwin.assembly.calibration import calibrate_least_squares, calibrate_nsga3
-from seatwin.models.engine_calibration import table4_problem
+from seatwin.calibration import calibrate_least_squares, calibrate_nsga3
+from seatwin.engine_commands import calibration_problem
 
 
 def main(argv=None):
@@ -23,7 +23,7 @@ def main(argv=None):
     ap.add_argument("--generations", type=int, default=6)
     ap.add_argument("--out", default="out/bench_calibration_engine")
     args = ap.parse_args(argv)
-    problem = table4_problem()
+    problem = calibration_problem("table4")
     lsq = calibrate_least_squares(problem, out=args.out, progress=False)
     ga = calibrate_nsga3(
         problem, pop_size=args.pop_size, n_gen=args.generations, out=args.out, progress=False

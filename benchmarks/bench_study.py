@@ -2,7 +2,7 @@
 
 Run ``python benchmarks/bench_study.py [--points N] [--cost SECONDS] [--cost-mode sleep|compute]``.
 
-Model: the analytic evaluator of ``seatwin.assembly.study_testing`` with a per-point cost
+Model: the analytic evaluator of ``seatwin.studies.testing`` with a per-point cost
 (default 5 ms, ``sleep``: the cost does not compete for CPU, so the figures show the runner rather
 than how busy the machine is; ``compute`` spins the CPU like a solver).
 
@@ -28,7 +28,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from seatwin.assembly.study import (
+from seatwin.studies import (
     ModelSpec,
     cross_design,
     get_evaluator,
@@ -38,7 +38,7 @@ from seatwin.assembly.study import (
     run_study,
 )
 
-FACTORY = "seatwin.assembly.study_testing:make_evaluator"
+FACTORY = "seatwin.studies.testing:make_evaluator"
 
 
 def _time_run(**kwargs) -> tuple[float, dict]:

@@ -19,8 +19,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from seatwin.assembly.study import load_study
 from seatwin.models.engine_model import W8L50DF
+from seatwin.studies import load_study
 from seatwin.trust.assess import assess
 from seatwin.trust.spec import load_spec, parse_spec
 

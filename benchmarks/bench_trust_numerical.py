@@ -18,8 +18,8 @@ import tempfile
 import time
 
 import seatwin.trust.assess as assess_module
-from seatwin.assembly.study import load_study
 from seatwin.models.engine_model import W8L50DF
+from seatwin.studies import load_study
 from seatwin.trust.spec import parse_spec
 
 

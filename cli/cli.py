@@ -1,290 +1,156 @@
-"""The ``seatwin`` command line.
+"""The ``seatwin`` command line: the command table and the entry point.
 
-Commands: ``demo`` (the main job), ``conformance``, ``models``, ``parameters MODEL``,
-``describe MODEL``, ``steady MODEL``, ``simulate MODEL``, ``study MODEL``. Machine-readable output
-with ``--json`` is stable: keys are documented in ``docs/cli.md``.
+Every command lives in a module ``cli/<area>_commands.py`` (package ``seatwin``) with a
+function ``register(subparsers)`` that adds its sub-commands to ``argparse`` and sets each
+one's ``func`` (called with the parsed arguments, returns the exit code). The command table
+:data:`COMMAND_MODULES` lists those modules, one line each; ``docs/architecture.md`` says how to
+add one and ``docs/cli.md`` describes every command.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
+import importlib
+import os
 import sys
-from pathlib import Path
+import traceback
 
-import numpy as np
+from ._common import (
+    EXIT_BAD_INPUT,
+    EXIT_FAILED,
+    EXIT_INTERRUPTED,
+    EXIT_NOT_CONVERGED,
+    EXIT_OK,
+)
 
-
-def _parse_sets(items: list[str] | None) -> dict[str, float]:
-    out = {}
-    for item in items or []:
-        name, sep, value = item.partition("=")
-        if not sep:
-            raise SystemExit(f"--set expects NAME=VALUE (SI units), got {item!r}")
-        try:
-            out[name.strip()] = float(value)
-        except ValueError:
-            raise SystemExit(f"--set {name}: {value!r} is not a number") from None
-    return out
-
-
-def _build(name: str):
-    from seatwin.models.registry import build
-
-    try:
-        return build(name).build()
-    except KeyError as err:
-        raise SystemExit(str(err.args[0])) from None
+#: The command modules, one line each, in the order of ``seatwin --help``. A new command module
+#: adds its line under the comment of its area (an own line each, so branches merge cleanly).
+COMMAND_MODULES = (
+    "seatwin.model_commands",  # demo, conformance, models, parameters, describe, steady, simulate
+    "seatwin.engine_commands",  # calibrate, validate
+    "seatwin.study_commands",  # study
+    "seatwin.trust_commands",  # trust, trust-compare
+    # scenarios (issue 21): dataset, fmeca
+    # diagnosis (issue 22): diagnose
+    # discovery (issue 23): discover
+)
 
 
-def cmd_models(args) -> int:
-    from seatwin.models.registry import MODELS
-
-    for name, (_, _, text) in sorted(MODELS.items()):
-        print(f"{name:16s} {text}")
-    return 0
-
-
-def cmd_parameters(args) -> int:
-    model = _build(args.model)
-    table = model.parameters()
-    table["provenance"] = (
-        table["provenance"]
-        .fillna("")
-        .replace("", "component default (not set by the model's parameter file)")
+def build_parser() -> argparse.ArgumentParser:
+    """The ``seatwin`` argument parser with every command of :data:`COMMAND_MODULES`."""
+    parser = argparse.ArgumentParser(
+        prog="seatwin",
+        description="equation-based modelling of marine machinery, with trust assurance",
     )
-    if args.json:
-        print(table.to_json(orient="records"))
-    else:
-        with_pd_opts = table.to_string(index=False, max_colwidth=60)
-        print(with_pd_opts)
-    return 0
+    parser.add_argument("--version", action="version", version="seatwin 0.1.0")
+    parser.add_argument(
+        "--debug", action="store_true", help="show the traceback of an error (or SEATWIN_DEBUG=1)"
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMAND_MODULES:
+        importlib.import_module(name).register(sub)
+    return parser
 
 
-def cmd_describe(args) -> int:
-    model = _build(args.model)
-    print(model.describe())
-    if args.blocks:
-        for k, b in enumerate(model.structure.blocks):
-            print(f"block {k}: {', '.join(b.unknowns)}  <-  {'; '.join(b.equations)}")
-    return 0
+#: at most this many lines of an error message are printed (the rest with --debug)
+MAX_LINES = 6
 
 
-def _engine(name: str, params_file=None):
-    from seatwin.models.engine_model import Engine
-    from seatwin.models.registry import ENGINES
+def _bad_input_types() -> tuple[type[BaseException], ...]:
+    """The seatwin errors that mean the input is wrong (imported when an error occurs)."""
+    from seatwin.assembly.errors import ModelDefinitionError
+    from seatwin.assembly.evaluation import StudyError
+    from seatwin.calibration import CalibrationError
+    from seatwin.components.turbomachinery.maps import MapFormatError
+    from seatwin.models.parameters import ParameterFileError
+    from seatwin.models.recordings import RecordingsError
+    from seatwin.trust.compare import AssessmentFileError
+    from seatwin.trust.spec import SpecError
 
-    return Engine(ENGINES[name], parameter_file=params_file)
+    return (
+        ModelDefinitionError,
+        StudyError,
+        CalibrationError,
+        MapFormatError,
+        ParameterFileError,
+        RecordingsError,
+        AssessmentFileError,
+        SpecError,
+        ValueError,  # the library's own checks raise ValueError subclasses naming the culprit
+    )
 
 
-def cmd_steady_engine(args) -> int:
+def _short(text: str) -> str:
+    lines = [ln for ln in str(text).strip().splitlines() if ln.strip()] or [""]
+    if len(lines) > MAX_LINES:
+        more = len(lines) - MAX_LINES + 1
+        lines = [*lines[: MAX_LINES - 1], f"  ... and {more} more line(s) (--debug shows all)"]
+    return "\n".join(lines)
+
+
+def explain(exc: BaseException) -> tuple[int, str]:
+    """Exit code and message of an error escaping a command (see the EXIT_* codes)."""
     from seatwin.assembly.errors import SolverError
 
-    engine = _engine(args.model, args.params)
-    sets = _parse_sets(args.set)
-    try:
-        engine.check_names(sets)
-    except KeyError as err:
-        raise SystemExit(str(err.args[0])) from None
-    loads = args.load or [75.0]
-    records, status = [], 0
-    order = sorted(range(len(loads)), key=lambda i: -loads[i])
-    results = [None] * len(loads)
-    for i in order:
-        try:
-            pt = engine.steady(loads[i], args.ambient_temperature, sets)
-            results[i] = pt.as_dict()
-        except SolverError as err:  # ConvergenceError is a SolverError
-            results[i] = {"load_pct": loads[i], "error": str(err)}
-            status = 1
-        if args.progress:
-            print(f"load {loads[i]:g} % done", file=sys.stderr)
-    records = results
-    if args.json:
-        print(json.dumps(records))
-    else:
-        from seatwin.models.engine_model import OUTPUTS
-
-        for r in records:
-            print(f"load {r['load_pct']:g} %")
-            if "error" in r:
-                print(f"  did not converge: {r['error']}")
-                continue
-            for k, (unit, _) in OUTPUTS.items():
-                v = r[k]
-                text = ", ".join(f"{x:.4g}" for x in v) if isinstance(v, list) else f"{v:.6g}"
-                print(f"  {k:22s} {text} {unit}")
-    return status
-
-
-def cmd_steady(args) -> int:
-    from seatwin.models.registry import ENGINES
-
-    if args.model in ENGINES:
-        return cmd_steady_engine(args)
-    model = _build(args.model)
-    op = model.steady_state(params=_parse_sets(args.set))
-    names = args.outputs or [n for n in model.x_names if not n.startswith("der")]
-    vals = op.values(names)
-    if args.json:
-        print(json.dumps({n: float(v) for n, v in vals.items()}))
-    else:
-        for n, v in vals.items():
-            print(f"{n:40s} {v:.6g} {model.unit(n)}")
-    return 0
-
-
-def cmd_simulate(args) -> int:
-    from seatwin.models.registry import ENGINES
-
-    if args.model in ENGINES:
-        from .engine_commands import cmd_simulate_engine
-
-        return cmd_simulate_engine(args)
-    if args.load_step:
-        raise SystemExit(f"--load-step applies to the engines ({', '.join(ENGINES)})")
-    model = _build(args.model)
-    t = np.linspace(0.0, args.duration, args.points)
-    df = model.simulate(t, params=_parse_sets(args.set), variables=args.outputs)
-    if args.out:
-        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-        df.to_csv(args.out, index=False)
-        print(f"wrote {len(df)} rows x {df.shape[1]} columns to {args.out}")
-    else:
-        print(df.to_string(index=False, max_rows=40))
-    return 0
-
-
-def run_conformance() -> list[dict]:
-    from seatwin.assembly.conformance import compare, read_reference, shared_dir
-    from seatwin.models.examples import MSL_CASES
-
-    rows = []
-    for case, (builder, columns) in sorted(MSL_CASES.items()):
-        ref = read_reference(shared_dir() / "conformance" / "msl" / f"{case}.csv")
-        sim = builder().build().simulate(ref["time"].to_numpy(), variables=columns)
-        for r in compare(sim, ref, columns):
-            rows.append(
-                {
-                    "case": case,
-                    "column": r.column,
-                    "max_error": r.max_error,
-                    "relative": r.relative,
-                    "worst_time": r.worst_time,
-                    "pass": r.passed,
-                }
-            )
-    return rows
-
-
-def cmd_conformance(args) -> int:
-    rows = run_conformance()
-    if args.json:
-        print(json.dumps(rows))
-    else:
-        for r in rows:
-            verdict = "pass" if r["pass"] else "FAIL"
-            print(f"{r['case']:52s} {r['column']:16s} {r['relative']:.2e}  {verdict}")
-    return 0 if all(r["pass"] for r in rows) else 1
-
-
-def cmd_demo(args) -> int:
-    """Main job: the core's conformance, then the reference engine: calibrated parameters,
-    Table 10 validation, trust assessment and the HTML report."""
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    rows = run_conformance()
-    (out / "conformance.json").write_text(json.dumps(rows, indent=2))
-    print("Modelica conformance (relative tolerance 2e-3 of each column's range):")
-    for r in rows:
-        print(
-            f"  {r['case']:52s} {r['column']:16s} {r['relative']:.2e}  "
-            f"{'pass' if r['pass'] else 'FAIL'}"
+    if isinstance(exc, SolverError):
+        return EXIT_NOT_CONVERGED, f"did not converge: {_short(exc)}"
+    if isinstance(exc, OSError) and exc.filename is not None:
+        what = exc.strerror or type(exc).__name__
+        target = exc.filename if exc.filename2 is None else f"{exc.filename} -> {exc.filename2}"
+        return EXIT_BAD_INPUT, f"error: {target}: {what}"
+    if isinstance(exc, KeyError) and not isinstance(exc, _bad_input_types()):
+        return EXIT_FAILED, (
+            f"internal error: KeyError {exc} (run with --debug or SEATWIN_DEBUG=1 for the "
+            "traceback, and report it)"
         )
-    from .engine_commands import demo_engine
+    if isinstance(exc, _bad_input_types()):
+        return EXIT_BAD_INPUT, f"error: {_short(exc)}"
+    return EXIT_FAILED, (
+        f"internal error: {type(exc).__name__}: {_short(exc)} (run with --debug or "
+        "SEATWIN_DEBUG=1 for the traceback, and report it)"
+    )
 
-    demo_engine(out, trust=not args.no_trust, workers=args.workers)
-    from seatwin.models.examples import build_first
 
-    model = build_first().build()
-    print(model.describe())
-    df = model.simulate(np.linspace(0, 1, 501))
-    df.to_csv(out / "first.csv", index=False)
-    print(f"results written to {out.resolve()}")
-    return 0 if all(r["pass"] for r in rows) else 1
+def debug_requested(argv: list[str]) -> bool:
+    """``--debug`` anywhere on the command line, or ``SEATWIN_DEBUG`` set to a true value."""
+    env = os.environ.get("SEATWIN_DEBUG", "").strip().lower()
+    return "--debug" in argv or env not in ("", "0", "false", "no", "off")
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="seatwin", description=__doc__.split("\n")[0])
-    parser.add_argument("--version", action="version", version="seatwin 0.1.0")
-    sub = parser.add_subparsers(dest="command")
+    """Run ``seatwin`` with ``argv`` (default: the process arguments); returns the exit code.
 
-    p = sub.add_parser("demo", help="the main job: run the built-in example and write a report")
-    p.add_argument("--out", default="out/demo", help="output folder")
-    p.add_argument("--no-trust", action="store_true", help="leave out the trust assessment")
-    p.add_argument("--workers", type=int, default=2, help="Dask workers of the trust assessment")
-    p.set_defaults(func=cmd_demo)
-
-    p = sub.add_parser("conformance", help="compare MSL examples with the reference results")
-    p.add_argument("--json", action="store_true")
-    p.set_defaults(func=cmd_conformance)
-
-    p = sub.add_parser("models", help="list the built-in models")
-    p.set_defaults(func=cmd_models)
-
-    p = sub.add_parser("parameters", help="list a model's parameters")
-    p.add_argument("model")
-    p.add_argument("--json", action="store_true")
-    p.set_defaults(func=cmd_parameters)
-
-    p = sub.add_parser("describe", help="structure of a model (sizes, index reduction, BLT)")
-    p.add_argument("model")
-    p.add_argument("--blocks", action="store_true", help="list the BLT blocks")
-    p.set_defaults(func=cmd_describe)
-
-    p = sub.add_parser("steady", help="steady state of a model")
-    p.add_argument("model")
-    p.add_argument("--set", nargs="*", metavar="NAME=VALUE", help="parameter values in SI")
-    p.add_argument("--outputs", nargs="*")
-    p.add_argument("--json", action="store_true")
-    p.add_argument("--load", nargs="*", type=float, help="engines: loads [%% of rated power]")
-    p.add_argument("--ambient-temperature", type=float, help="engines: ambient temperature [K]")
-    p.add_argument("--params", help="engines: parameter file (default: the model's own)")
-    p.add_argument("--progress", action="store_true", help="engines: report each point")
-    p.set_defaults(func=cmd_steady)
-
-    p = sub.add_parser("simulate", help="transient simulation, results to CSV")
-    p.add_argument("model")
-    p.add_argument("--duration", type=float, default=1.0, help="[s]")
-    p.add_argument("--points", type=int, default=101)
-    p.add_argument("--set", nargs="*", metavar="NAME=VALUE")
-    p.add_argument("--outputs", nargs="*")
-    p.add_argument("--out")
-    p.add_argument(
-        "--load-step",
-        nargs="*",
-        metavar="FROM:TO@T",
-        help="engines: load steps, e.g. 50:75@2 (from 50 to 75 %% at t = 2 s)",
-    )
-    p.add_argument("--ambient-temperature", type=float, help="engines: ambient temperature [K]")
-    p.add_argument("--params", help="engines: parameter file")
-    p.set_defaults(func=cmd_simulate)
-
-    from seatwin.assembly.study_cli import register
-
-    register(sub)
-    from seatwin.trust.cli import add_trust_parser
-
-    from .engine_commands import add_engine_parsers
-
-    add_trust_parser(sub)
-    add_engine_parsers(sub)
-
+    Every error of a command becomes a message of a few lines on stderr and an exit code
+    (:data:`EXIT_BAD_INPUT`, :data:`EXIT_NOT_CONVERGED`, ...); ``--debug`` (anywhere on the
+    line) or ``SEATWIN_DEBUG=1`` shows the traceback instead.
+    """
+    argv = list(sys.argv[1:] if argv is None else argv)
+    debug = debug_requested(argv)
+    argv = [a for a in argv if a != "--debug"]
+    parser = build_parser()
     args = parser.parse_args(argv)
     if args.command is None:
         parser.print_help()
-        return 0
-    return int(args.func(args) or 0)
+        return EXIT_OK
+    name = f"seatwin {args.command}"
+    try:
+        return int(args.func(args) or 0)
+    except KeyboardInterrupt:
+        if debug:
+            raise
+        print(f"{name}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except SystemExit as exc:  # a command's own usage message, or argparse's
+        if exc.code is None or isinstance(exc.code, int):
+            return int(exc.code or 0)
+        print(f"{name}: error: {_short(exc.code)}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except Exception as exc:
+        if debug:
+            traceback.print_exc()
+        code, text = explain(exc)
+        print(f"{name}: {text}", file=sys.stderr)
+        return code
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -22,25 +22,111 @@ import json
 import sys
 from pathlib import Path
 
-ENGINES = ("w8l50df",)
+from ._common import EXIT_NOT_CONVERGED
 
 
-def _check_engine(name: str) -> None:
-    if name not in ENGINES:
+def engine_folder(name: str) -> Path:
+    """The model folder of engine ``name`` (parameters, shop trial, study and case files)."""
+    from seatwin.models.registry import engine_folder as folder
+
+    try:
+        return folder(name)
+    except KeyError as err:
+        raise SystemExit(str(err.args[0])) from None
+
+
+def calibration_cases(name: str = "w8l50df") -> dict:
+    """The engine's calibration cases (``calibration.toml`` of its folder), by name."""
+    from seatwin.calibration.cases import read_calibration_cases
+
+    return read_calibration_cases(engine_folder(name) / "calibration.toml")
+
+
+def default_calibration_loads(name: str = "w8l50df") -> tuple[float, ...]:
+    """Loads [%] whose shop-trial values the least-squares (``wide``) case fits; the other
+    shop-trial loads validate."""
+    return tuple(float(v) for v in calibration_cases(name)["wide"].where["load_pct"])
+
+
+def calibration_problem(case: str, parameter_file=None, loads=None, name: str = "w8l50df"):
+    """The engine's calibration problem ``case`` (``table4`` or ``wide``) started from
+    ``parameter_file``'s values (default: the model's own), at ``loads`` [%] when given."""
+    from seatwin.models.engine_study import current_values, engine_spec
+
+    where = {"load_pct": [float(v) for v in loads]} if loads else None
+    return calibration_cases(name)[case].problem(
+        engine_spec(parameter_file), current_values(parameter_file), where=where
+    )
+
+
+def acceptance_limits(name: str = "w8l50df") -> dict:
+    """Table 10's acceptable errors, from the engine's study file: {output: AcceptanceLimit}."""
+    from seatwin.trust.spec import load_spec
+
+    return dict(load_spec(engine_folder(name) / "trust.toml").acceptance.limits)
+
+
+def validation_table(points, calibration_loads=None, name: str = "w8l50df"):
+    """Table 10 rows of solved ``points`` (EnginePoints) and the verdict.
+
+    The outputs are those with an acceptance limit in the engine's study file (Table 10's six),
+    judged by :func:`seatwin.trust.validation.percentage_validation` as in ``seatwin trust``.
+    Rows: ``parameter, load_pct, reference, predicted, error_pct`` (Eq. 2: (OP - RD)/RD 100),
+    ``limit_pct, pass, status`` (of the reference: published / estimated) and ``role``
+    (``calibration`` when the load's values were calibration targets, else ``validation``).
+    Verdict: ``pass`` (every row), ``partial`` (some) or ``fail`` (none).
+    """
+    import pandas as pd
+    from seatwin.trust.validation import percentage_validation
+
+    if calibration_loads is None:
+        calibration_loads = default_calibration_loads(name)
+    limits = acceptance_limits(name)
+    ref = pd.read_csv(engine_folder(name) / "shop_trial.csv", comment="#")
+    loads = {float(pt.load_pct): pt for pt in points}
+    ref = ref[ref.load_pct.isin(list(loads)) & ref.parameter.isin(list(limits))]
+    ref = ref.assign(output=ref.parameter, condition=ref.load_pct.astype(float))
+    pairs = zip(ref.output, ref.condition, strict=True)
+    predicted = {(o, c): float(loads[c].outputs[o]) for o, c in pairs}
+    judged = percentage_validation(ref, predicted, limits)
+    cal = {float(v) for v in calibration_loads}
+    rows = {
+        "parameter": judged.output,
+        "load_pct": judged.condition.astype(float),
+        "reference": judged.reference,
+        "predicted": judged.predicted,
+        "error_pct": judged.error_pct,
+        "limit_pct": judged.limit_eff_pct,
+        "pass": judged.passed.astype(bool),
+        "status": judged.status,
+        "role": ["calibration" if c in cal else "validation" for c in judged.condition],
+    }
+    table = pd.DataFrame(rows)
+    n_pass = int(table["pass"].sum()) if len(table) else 0
+    verdict = "pass" if n_pass == len(table) and n_pass else ("partial" if n_pass else "fail")
+    return table, verdict
+
+
+def _check_engine(name: str) -> Path:
+    """The folder of engine ``name``, which must have calibration cases (``calibration.toml``)."""
+    from seatwin.models.registry import ENGINES
+
+    calibrated = sorted(n for n, f in ENGINES.items() if (f / "calibration.toml").exists())
+    if name not in calibrated:
         raise SystemExit(
-            f"calibration and validation exist for the engines {', '.join(ENGINES)}; got {name!r}"
+            f"calibration and validation exist for the engines {', '.join(calibrated)}; "
+            f"got {name!r}"
         )
+    return ENGINES[name]
 
 
 def calibration_loads_of(params_file: Path | None) -> tuple[float, ...]:
     """Loads [%] a calibrated parameter file was fitted at (from its ``.json`` result)."""
-    from seatwin.models.engine_calibration import CALIBRATION_LOADS
-
     if params_file is None:
         return ()
     side = Path(str(params_file) + ".json")
     if not side.exists():
-        return CALIBRATION_LOADS
+        return default_calibration_loads()
     data = json.loads(side.read_text())
     loads = set()
     for row in data.get("targets", []):
@@ -53,26 +139,23 @@ def calibration_loads_of(params_file: Path | None) -> tuple[float, ...]:
 
 
 def cmd_calibrate(args) -> int:
-    from seatwin.assembly.calibration import (
+    from seatwin.calibration import (
         calibrate_least_squares,
         calibrate_nsga3,
         save_parameter_file,
     )
-    from seatwin.models.engine_calibration import CALIBRATION_LOADS, table4_problem, wide_problem
-    from seatwin.models.engine_model import W8L50DF
 
-    _check_engine(args.model)
-    base = Path(args.params) if args.params else W8L50DF / "parameters.csv"
+    folder = _check_engine(args.model)
+    base = Path(args.params) if args.params else folder / "parameters.csv"
     out = Path(args.out)
     if out.resolve() == base.resolve():
         raise SystemExit(f"--out {out} is the base parameter file; give a new file name")
     case = args.case or ("table4" if args.method == "nsga3" else "wide")
     work = Path(args.work or f"out/calibration/{args.model}-{args.method}-{case}")
     if case == "table4":
-        problem = table4_problem(args.params)
+        problem = calibration_problem("table4", args.params, name=args.model)
     else:
-        loads = tuple(args.loads) if args.loads else CALIBRATION_LOADS
-        problem = wide_problem(loads, args.params)
+        problem = calibration_problem("wide", args.params, args.loads or None, args.model)
     if args.method == "nsga3":
         result = calibrate_nsga3(
             problem,
@@ -88,16 +171,16 @@ def cmd_calibrate(args) -> int:
     result.to_json(Path(str(out) + ".json"))
     print(result.summary())
     print(f"calibrated parameters written to {out} (result: {out}.json)")
-    return 0 if result.success else 1
+    return 0 if result.success else EXIT_NOT_CONVERGED
 
 
-def validate(params_file: Path | None, progress: bool = True):
-    """Solve the four shop-trial loads with ``params_file``; (table, verdict, points)."""
+def validate(params_file: Path | None, progress: bool = True, name: str = "w8l50df"):
+    """Solve the four shop-trial loads of engine ``name`` with ``params_file``; (table,
+    verdict, points, failed loads, engine)."""
     from seatwin.assembly.errors import SolverError
-    from seatwin.models.engine_calibration import validation_table
     from seatwin.models.engine_model import Engine
 
-    engine = Engine(parameter_file=params_file)
+    engine = Engine(engine_folder(name), parameter_file=params_file)
     points, failed = [], []
     for load in (100.0, 75.0, 50.0, 25.0):
         try:
@@ -106,14 +189,14 @@ def validate(params_file: Path | None, progress: bool = True):
             failed.append({"load_pct": load, "error": str(err)})
         if progress:
             print(f"validate: {load:g} % load solved", file=sys.stderr)
-    table, verdict = validation_table(points, calibration_loads_of(params_file))
+    table, verdict = validation_table(points, calibration_loads_of(params_file), name)
     if failed:
         verdict = "partial" if verdict != "fail" else "fail"
     return table, verdict, points, failed, engine
 
 
 def cmd_validate(args) -> int:
-    from seatwin.models.engine_calibration import CALIBRATED
+    from seatwin.models.engine_study import CALIBRATED
 
     _check_engine(args.model)
     if args.params:
@@ -123,7 +206,7 @@ def cmd_validate(args) -> int:
     else:
         params = None
         print("validate: no calibrated parameter file; using the estimated one", file=sys.stderr)
-    table, verdict, _, failed, _ = validate(params, progress=not args.json)
+    table, verdict, _, failed, _ = validate(params, progress=not args.json, name=args.model)
     if args.json:
         rows = table.to_dict(orient="records")
         print(json.dumps({"rows": rows, "verdict": verdict, "failed": failed}))
@@ -133,7 +216,7 @@ def cmd_validate(args) -> int:
         for f in failed:
             print(f"{f['load_pct']:g} % did not converge: {f['error'][:300]}")
         print(f"verdict: {verdict}")
-    return 0
+    return EXIT_NOT_CONVERGED if failed else 0
 
 
 def parse_load_steps(texts) -> tuple[float, list[tuple[float, float]]]:
@@ -169,10 +252,10 @@ def cmd_simulate_engine(args) -> int:
     if not args.load_step:
         raise SystemExit("engines: give --load-step FROM:TO@TIME (e.g. 50:75@2)")
     start, steps = parse_load_steps(args.load_step)
-    from .cli import _parse_sets
+    from ._common import parse_sets
 
-    sets = _parse_sets(args.set)
-    engine = Engine(parameter_file=args.params)
+    sets = parse_sets(args.set)
+    engine = Engine(engine_folder(args.model), parameter_file=args.params)
     try:
         engine.check_names(sets)
     except KeyError as err:
@@ -185,7 +268,7 @@ def cmd_simulate_engine(args) -> int:
         )
     except SolverError as err:
         df = err.partial
-        status = 1
+        status = EXIT_NOT_CONVERGED
         print(f"transient stopped: {err}", file=sys.stderr)
     wall = time.perf_counter() - t0
     if df is not None and args.out:
@@ -198,7 +281,7 @@ def cmd_simulate_engine(args) -> int:
     return status
 
 
-def add_engine_parsers(sub) -> None:
+def register(sub) -> None:
     """``calibrate`` and ``validate`` sub-commands."""
     p = sub.add_parser(
         "calibrate", help="calibrate the reference engine (NSGA-III or least squares)"
@@ -232,8 +315,8 @@ def demo_engine(out: Path, trust: bool = True, workers: int = 2) -> Path:
     there is none), validate at the four loads (Table 10), assess trust (resumable under
     ``out/trust``) and write the HTML report ``out/index.html``. Returns its path."""
     import pandas as pd
-    from seatwin.models.engine_calibration import CALIBRATED
     from seatwin.models.engine_report import write_engine_report
+    from seatwin.models.engine_study import CALIBRATED
 
     out = Path(out)
     if not CALIBRATED.exists():
@@ -275,8 +358,8 @@ def demo_engine(out: Path, trust: bool = True, workers: int = 2) -> Path:
             calibrations.append({**json.loads(f.read_text()), "label": label})
     summary = None
     if trust:
-        from seatwin.models.engine_calibration import engine_spec
         from seatwin.models.engine_model import W8L50DF
+        from seatwin.models.engine_study import engine_spec
         from seatwin.trust.assess import assess
         from seatwin.trust.spec import load_spec
 

@@ -23,12 +23,11 @@ import keyword
 import math
 import re
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
 
 import casadi as ca
 
-if TYPE_CHECKING:  # pragma: no cover - typing only
-    from .connectors import Connector, Port
+from .connectors import Connector, Port
+from .errors import ModelDefinitionError
 
 #: Global simulation time [s], shared by all components.
 TIME = ca.SX.sym("time")
@@ -36,10 +35,6 @@ TIME = ca.SX.sym("time")
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 
 VARIABLE_KINDS = ("state", "algebraic", "input", "output")
-
-
-class ModelDefinitionError(ValueError):
-    """A component or system is declared wrongly (bad name, duplicate, bad bounds...)."""
 
 
 def check_name(name: str, what: str, where: str = "") -> str:
@@ -234,8 +229,6 @@ class Component:
         ``required`` ports must be connected (signal inputs always are). An unconnected optional
         physical port has zero flow (a free end), as in Modelica.
         """
-        from .connectors import Port
-
         self._check_new(name, "port")
         port = Port(self, name, connector, required)
         self._ports[name] = port

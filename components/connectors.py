@@ -19,10 +19,14 @@ fluid port (pressure; mass flow; specific enthalpy and burnt-gas fraction as str
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import casadi as ca
 
-from .base import Component, ModelDefinitionError
+from .errors import ModelDefinitionError
+
+if TYPE_CHECKING:  # pragma: no cover - typing only
+    from .base import Component
 
 ROLES = ("potential", "flow", "stream", "input", "output")
 

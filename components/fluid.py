@@ -32,7 +32,7 @@ Storage: :class:`Volume` (plenum: mass, internal energy and burnt mass; wall hea
 Flow elements (no storage): :class:`Restriction` (compressible orifice), :class:`QuadraticLoss`
 (air filter, cooler core), :class:`HeatExchanger` (effectiveness-NTU cooler, with alias
 :data:`ChargeAirCooler`).
-Composite: :class:`Pipe` (finite-volume pipe, a System of Volumes and Restrictions).
+Composite: :class:`Pipe` (finite-volume pipe, a Composite of Volumes and Restrictions).
 
 Sources: J. B. Heywood, *Internal Combustion Engine Fundamentals*, McGraw-Hill 1988, App. C
 (nozzle flow) and ch. 6; F. P. Incropera, D. P. DeWitt et al., *Fundamentals of Heat and Mass
@@ -48,10 +48,8 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-# System only imports components.base and components.connectors, so this import cannot cycle
-from seatwin.assembly.system import System
-
 from .base import Component, ModelDefinitionError
+from .composite import Composite
 from .connectors import FluidPort, HeatPort, RealInput, RealOutput
 from .media import T_REF
 
@@ -979,10 +977,10 @@ ChargeAirCooler = HeatExchanger
 # Composite: finite-volume pipe
 
 
-class Pipe(System):
+class Pipe(Composite):
     """Finite-volume pipe on a staggered grid: n Volumes between n + 1 Restrictions.
 
-    Built hierarchically (a System of library components, Modelica.Fluid.Pipes.DynamicPipe with
+    Built hierarchically (a Composite of library components, Modelica.Fluid.Pipes.DynamicPipe with
     ``modelStructure = av_vb``-like staggering, but with flow elements at both ends)::
 
         port_a - r_0 - v_1 - r_1 - v_2 - ... - v_n - r_n - port_b

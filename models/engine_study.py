@@ -31,8 +31,14 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 from seatwin.assembly.errors import ConvergenceError, SolverError
+from seatwin.assembly.evaluation import ModelSpec, parameter_bounds
 
 from .engine_model import OUTPUTS, W8L50DF, Engine
+
+#: the project's calibrated parameter file (written by ``seatwin calibrate``; the default of
+#: ``seatwin validate``, ``seatwin demo`` and of the study file's ``parameter_file =
+#: "calibrated"``)
+CALIBRATED = W8L50DF / "parameters_calibrated.csv"
 
 #: outputs with a sensitivity (:meth:`Engine.sensitivity` rows)
 SENSITIVE = (
@@ -71,6 +77,14 @@ class EngineEvaluator:
             + [f"{o}{k}" for o in PER_CYLINDER for k in range(1, n + 1)]
             + list(BALANCES)
         )
+        # every input is a number; parameters within their declared bounds, a shared
+        # unit*.NAME within those of its cylinders' parameter (checked before any solve)
+        self.text_inputs = ()
+        self.input_bounds = parameter_bounds(engine.model)
+        for shared in engine.shared_parameter_names:
+            first = engine.expand(shared)[0]
+            if first in self.input_bounds:
+                self.input_bounds[shared] = self.input_bounds[first]
         text = engine.model.describe() + repr(engine.model.default_p.tolist())
         self.model_hash = hashlib.sha256(text.encode()).hexdigest()[:16]
 
@@ -131,8 +145,6 @@ def engine_evaluator(
     (a path, or ``"calibrated"``: the project's calibrated file
     ``w8l50df/parameters_calibrated.csv``)."""
     if parameter_file == "calibrated":
-        from .engine_calibration import CALIBRATED
-
         if not CALIBRATED.exists():
             raise FileNotFoundError(
                 f"no calibrated parameter file {CALIBRATED}; run `seatwin calibrate w8l50df "
@@ -145,3 +157,24 @@ def engine_evaluator(
         n_intervals=int(n_intervals),
     )
     return EngineEvaluator(engine)
+
+
+def engine_spec(parameter_file: str | Path | None = None) -> ModelSpec:
+    """Batch-runner model of the engine with ``parameter_file`` (default: the model's own; the
+    project's calibrated file is named ``"calibrated"``, as in ``w8l50df/trust.toml``, so
+    that runs of the demo and of ``seatwin trust`` share their step files)."""
+    if parameter_file and Path(parameter_file).resolve() == CALIBRATED.resolve():
+        return ModelSpec(
+            "seatwin.models.engine_study:engine_evaluator", {"parameter_file": "calibrated"}
+        )
+    kwargs = {"parameter_file": str(Path(parameter_file).resolve())} if parameter_file else {}
+    return ModelSpec("seatwin.models.engine_study:engine_evaluator", kwargs)
+
+
+def current_values(parameter_file: str | Path | None = None) -> dict:
+    """{name: value} of a parameter file (default: the model's own), names as in the file
+    (``unit*.cyl.soc`` stays a pattern): the start of a calibration."""
+    from .parameters import read_parameter_file
+
+    rows = read_parameter_file(parameter_file or W8L50DF / "parameters.csv")
+    return {r.name: r.value for r in rows}

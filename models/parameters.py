@@ -113,9 +113,9 @@ def system_parameters(system) -> dict:
     out = {}
 
     def walk(comp, prefix):
-        for n, par in comp._parameters.items():
+        for n, par in comp.parameters.items():
             out[prefix + n] = par
-        for n, child in comp._children.items():
+        for n, child in comp.children.items():
             walk(child, f"{prefix}{n}.")
 
     walk(system, "")

@@ -1,5 +1,5 @@
-"""Tests of the model-agnostic calibration tool (seatwin.assembly.calibration) on the analytic
-toy model of seatwin.assembly.calibration_testing (y1 = a exp(b L), y2 = a + 2 b^2 L, y3 = c d L
+"""Tests of the model-agnostic calibration tool (seatwin.calibration) on the analytic
+toy model of seatwin.calibration.testing (y1 = a exp(b L), y2 = a + 2 b^2 L, y3 = c d L
 + 0.1 a), evaluated through the study runner like the engine will be."""
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from seatwin.assembly.calibration import (
+from seatwin.calibration import (
     CalibrationError,
     CalibrationProblem,
     IdentifiabilityWarning,
@@ -24,12 +24,12 @@ from seatwin.assembly.calibration import (
     read_targets,
     save_parameter_file,
 )
-from seatwin.assembly.calibration_testing import DEFAULTS, toy_outputs
-from seatwin.assembly.study import ModelSpec, load_study
+from seatwin.calibration.testing import DEFAULTS, toy_outputs
 from seatwin.models.parameters import read_parameter_file
+from seatwin.studies import ModelSpec, load_study
 
 ROOT = Path(__file__).resolve().parents[1]
-FACTORY = "seatwin.assembly.calibration_testing:make_toy"
+FACTORY = "seatwin.calibration.testing:make_toy"
 TRUE = {"toy.a": 2.2, "toy.b": 0.6}
 LOADS = (25, 50, 75, 100)
 

@@ -238,8 +238,10 @@ def test_sensitivity_matches_finite_differences(engine, point75):
 def test_cli_rejects_unknown_parameter_names(capsys):
     from seatwin.cli import main
 
-    with pytest.raises(SystemExit, match="close matches: unit3.ev.leak_lift"):
-        main(["steady", "w8l50df", "--load", "75", "--set", "unit3.ev.leak_lft=1e-4"])
+    # 2: bad input, named with its close match, no traceback
+    assert main(["steady", "w8l50df", "--load", "75", "--set", "unit3.ev.leak_lft=1e-4"]) == 2
+    err = capsys.readouterr().err
+    assert "close matches: unit3.ev.leak_lift" in err and "Traceback" not in err
 
 
 def test_chord_warm_start_agrees_with_full_newton(engine, point75):
@@ -436,7 +438,7 @@ def test_engine_evaluator_rows(engine, point75):
 
 
 def test_validation_table_has_roles_limits_and_status(point75):
-    from seatwin.models.engine_calibration import validation_table
+    from seatwin.engine_commands import validation_table
 
     table, verdict = validation_table([point75], calibration_loads=(100.0, 50.0))
     # six Table 10 parameters at one load, all validation rows (75 % is not a calibration load)

@@ -6,14 +6,14 @@ the reported uncertainty."""
 from __future__ import annotations
 
 import numpy as np
-from seatwin.assembly.calibration import (
+from seatwin.calibration import (
     CalibrationProblem,
     Target,
     TunedParameter,
     calibrate_least_squares,
 )
-from seatwin.models.engine_calibration import engine_spec
 from seatwin.models.engine_model import Engine
+from seatwin.models.engine_study import engine_spec
 
 #: the "true" engine: turbine flow and efficiency scale factors away from the file's 0.41, 1.0
 TRUE = {"turb.flow_scale": 0.395, "turb.eff_scale": 0.965}

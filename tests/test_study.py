@@ -1,4 +1,4 @@
-"""Tests of the batch-study runner (seatwin.assembly.study) on a real Dask cluster on loopback."""
+"""Tests of the batch-study runner (seatwin.studies) on a real Dask cluster on loopback."""
 
 from __future__ import annotations
 
@@ -15,8 +15,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from seatwin.assembly import study_cli
-from seatwin.assembly.study import (
+from seatwin import study_commands as study_cli
+from seatwin.studies import (
     DesignError,
     ModelSpec,
     RunMismatchError,
@@ -32,7 +32,7 @@ from seatwin.assembly.study import (
     sobol_design,
 )
 
-FACTORY = "seatwin.assembly.study_testing:make_evaluator"
+FACTORY = "seatwin.studies.testing:make_evaluator"
 DATA_COLUMNS = ["seed", "x", "y", "load_pct", "f", "g", "noisy", "status", "message"]
 
 
@@ -304,7 +304,7 @@ def _cli(out: Path, *extra: str) -> list[str]:
     args = "--lhs 150 --vary x=0:2 --vary y=-1:1 --load 50 100 --model-arg cost=0.005"
     args += " --chunk-size 10 --seed 5 --workers 2"
     return [
-        *(sys.executable, "-m", "seatwin.assembly.study_cli", "study", FACTORY),
+        *(sys.executable, "-m", "seatwin.study_commands", "study", FACTORY),
         *args.split(),
         *("--model-arg", 'fail_region={"x": [0, 0.2]}', "--out", str(out), *extra),
     ]
@@ -356,7 +356,8 @@ def test_sigkill_whole_run_then_restart_every_point_once(tmp_path):
 
     # 3rd: to the end
     r = subprocess.run(_cli(out), env=env, capture_output=True, text=True, timeout=120)
-    assert r.returncode == 0, r.stderr
+    # 4: the fail_region points did not converge; every row is in the file (below)
+    assert r.returncode == 4, r.stderr
     assert not parts.exists()
     res, meta = load_study(out)
     ref, _ = run_study(
@@ -375,7 +376,7 @@ def test_sigkill_whole_run_then_restart_every_point_once(tmp_path):
     r = subprocess.run(
         _cli(out, "--no-progress"), env=env, capture_output=True, text=True, timeout=60
     )
-    assert r.returncode == 0, r.stderr
+    assert r.returncode == 4, r.stderr
     assert load_study(out)[1] == meta
 
 

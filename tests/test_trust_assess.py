@@ -1,4 +1,4 @@
-"""Tests of the trust-assessment driver (trust/assess.py) and its command (trust/cli.py).
+"""Tests of the trust-assessment driver (trust/assess.py) and its command (cli/trust_commands.py).
 
 End to end on the jacket-water cooling circuit (models/cooling_circuit_trust.toml) and, for
 resumption and the Sobol path, on the toy analytic model of trust/examples.  Every asserted
@@ -21,15 +21,15 @@ from seatwin.models.cooling_circuit import CP_SEA_WATER, analytic_steady_state
 from seatwin.models.registry import model_spec
 from seatwin.trust import SpecError, load_spec, parse_spec
 from seatwin.trust.assess import AssessError, assess, step_file
-from seatwin.trust.cli import (
+from seatwin.trust.examples import EXAMPLES
+from seatwin.trust.examples.counting import counted
+from seatwin.trust_commands import (
     MODELS_DIR,
     TRUST_MODELS,
     add_trust_parser,
     cmd_trust,
     resolve_trust_model,
 )
-from seatwin.trust.examples import EXAMPLES
-from seatwin.trust.examples.counting import counted
 
 STUDY = MODELS_DIR / "cooling_circuit_trust.toml"
 M_SEA = 30.0  # sea-water flow of build_cooling_circuit [kg/s]
@@ -196,7 +196,7 @@ def _toy_points() -> int:
 
 
 def test_interrupted_assessment_resumes_without_recomputing(tmp_path):
-    from seatwin.assembly.study import ModelSpec
+    from seatwin.studies import ModelSpec
 
     log = tmp_path / "count.log"
     model = ModelSpec("seatwin.trust.examples.counting:make_evaluator", {"log": str(log)})
@@ -312,12 +312,12 @@ def _cli(argv: list[str], registry=None) -> int:
 
 
 def test_cli_unknown_model_lists_known_ones(capsys):
-    assert _cli(["no_such_model"]) == 1
+    assert _cli(["no_such_model"]) == 2  # bad input
     err = capsys.readouterr().err
     assert "unknown model 'no_such_model'" in err and "cooling_circuit" in err
     assert "w8l50df" in err  # registry models without a study file are listed too
     reg = {"toy": ("seatwin.trust.examples.analytic:make_evaluator", TOY)}
-    assert _cli(["nope"], registry=reg) == 1
+    assert _cli(["nope"], registry=reg) == 2
     assert "models with a study file: toy" in capsys.readouterr().err
     assert resolve_trust_model("toy", reg)[1] == TOY
     assert "cooling_circuit" in TRUST_MODELS
@@ -326,7 +326,7 @@ def test_cli_unknown_model_lists_known_ones(capsys):
 def test_cli_malformed_study_and_json(cooling, tmp_path, capsys):
     bad = tmp_path / "bad.toml"
     bad.write_text(STUDY.read_text().replace("nominal = 298.15", "nominal = '25 degC'"))
-    assert _cli(["cooling_circuit", "--study", str(bad)]) == 1
+    assert _cli(["cooling_circuit", "--study", str(bad)]) == 2
     err = capsys.readouterr().err
     n = 1 + STUDY.read_text().splitlines().index(
         "nominal = 298.15                     # 25 degC (ISO 3046-1 reference coolant temperature)"
@@ -359,7 +359,7 @@ def test_a_one_chunk_step_runs_in_process_beside_workers(tmp_path):
     # numerical verification runs each resolution level (one chunk) in the calling process,
     # where the models of all levels meet (grid-to-grid warm starts); no cluster is started
     # for it even with workers, and the results are those of the runner
-    from seatwin.assembly.study import ModelSpec
+    from seatwin.studies import ModelSpec
     from seatwin.trust.assess import _Runner
 
     log = tmp_path / "count.log"

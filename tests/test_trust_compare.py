@@ -15,12 +15,11 @@ import json
 import re
 
 import pytest
-from seatwin.assembly.study import ModelSpec
 from seatwin.models.cooling_circuit import CP_WATER, analytic_steady_state
 from seatwin.models.registry import model_spec
+from seatwin.studies import ModelSpec
 from seatwin.trust import parse_spec
 from seatwin.trust.assess import assess
-from seatwin.trust.cli import MODELS_DIR, add_trust_parser
 from seatwin.trust.compare import (
     AssessmentFileError,
     compare_files,
@@ -28,6 +27,7 @@ from seatwin.trust.compare import (
     non_regression,
 )
 from seatwin.trust.examples import EXAMPLES
+from seatwin.trust_commands import MODELS_DIR, add_trust_parser
 
 STUDY = MODELS_DIR / "cooling_circuit_trust.toml"
 M_PUMP_NEW = 15.0  # [kg/s], the modified pump flow (build default 20 kg/s)
@@ -154,7 +154,7 @@ def test_cli_text_json_and_exit_codes(saved, capsys):
     assert d["change"] == "modification" and d["change_inferred"] is False
     assert d["old"]["verdict"] == "trustworthy" and d["new"]["verdict_after_rule"] == "partial"
     assert sum(d["counts"].values()) == len(d["checks"])
-    assert _cli(["trust-compare", old, new, "--fail-on-regression"]) == 2
+    assert _cli(["trust-compare", old, new, "--fail-on-regression"]) == 1  # check failed
     capsys.readouterr()
     assert _cli(["trust-compare", old, old, "--fail-on-regression"]) == 0  # nothing regressed
     assert "**Non-regression: pass**" in capsys.readouterr().out
@@ -165,7 +165,7 @@ def test_malformed_and_mismatched_files_name_file_and_field(saved, tmp_path, cap
     d = json.loads(files["old"].read_text())
     bad = tmp_path / "broken.json"
     bad.write_text("{ not json")
-    assert _cli(["trust-compare", str(files["old"]), str(bad)]) == 1
+    assert _cli(["trust-compare", str(files["old"]), str(bad)]) == 2  # bad input
     err = capsys.readouterr().err
     assert f"seatwin trust-compare: error: {bad}: not JSON" in err
 

@@ -17,11 +17,11 @@ import pandas as pd
 import pytest
 from seatwin.trust import SpecError, load_spec, parse_spec
 from seatwin.trust.assess import AssessError, _production_level, assess, numerical_file
-from seatwin.trust.cli import MODELS_DIR
 from seatwin.trust.examples import EXAMPLES
 from seatwin.trust.examples.counting import counted
 from seatwin.trust.numerical import conservation_check, grid_checks, numerical_verdict
 from seatwin.trust.verification import grid_convergence
+from seatwin.trust_commands import MODELS_DIR
 
 # The differences eps between levels are 1e-3..1e-4 of the values, so about 4 of the 16 digits
 # of a double cancel: 1e-9 relative is far above that rounding and far below any real error.

@@ -28,9 +28,9 @@ Modules
     The driver: :func:`~seatwin.trust.assess.assess` runs validation, verification, robustness
     and the trust table of any model from a study file, every evaluation through the batch
     runner (parallel, resumable); not imported here (it needs :mod:`seatwin.assembly`).
-:mod:`seatwin.trust.cli`
-    The ``seatwin trust MODEL`` and ``seatwin trust-compare OLD NEW`` commands
-    (``add_trust_parser``, ``cmd_trust``, ``cmd_trust_compare``, ``TRUST_MODELS``).
+
+The ``seatwin trust MODEL`` and ``seatwin trust-compare OLD NEW`` commands are in the command
+line's package (``cli/trust_commands.py``, module ``seatwin.trust_commands``).
 
 Nothing here knows about a particular model: results come in as DataFrames of inputs and
 outputs (from any batch runner) and go out as DataFrames and tables.  See ``docs/trust.md``.

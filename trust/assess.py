@@ -1,7 +1,7 @@
 """The trust-assessment driver: the whole framework of the paper for any model, from a study file.
 
 :func:`assess` reads a :class:`~seatwin.trust.spec.StudySpec` (TOML, see
-:mod:`seatwin.trust.spec`) and a model (a :class:`~seatwin.assembly.study.ModelSpec`: an
+:mod:`seatwin.trust.spec`) and a model (a :class:`~seatwin.studies.ModelSpec`: an
 importable factory returning an evaluator of the batch runner) and runs the three steps of
 Jeon & Theotokatos (2024, Section 4.1, Fig. 3, Table 5):
 
@@ -41,7 +41,7 @@ collects the results of the cases of that scope, with a reason and the validated
 of its cases (:func:`~seatwin.trust.table.envelope_status`); overall verdict ``"trustworthy"``,
 ``"partial"`` or ``"not trustworthy"`` (:meth:`~seatwin.trust.table.TrustTable.verdict`).
 
-Every model evaluation goes through :func:`seatwin.assembly.study.run_study`: in this process
+Every model evaluation goes through :func:`seatwin.studies.run_study`: in this process
 (``workers=0``) or on one local Dask cluster shared by all steps (``workers=N``), with a
 progress line, and resumable: each step writes one Parquet file in ``out_dir``
 (``numerical_<keyword>_<level>.parquet`` or ``numerical.parquet``, ``validation.parquet``,
@@ -70,7 +70,7 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-from seatwin.assembly.study import (
+from seatwin.studies import (
     ModelSpec,
     RunMismatchError,
     StudyError,
@@ -166,7 +166,7 @@ class SensitivityEvaluator:
     of :class:`seatwin.assembly.evaluation.ModelEvaluator` returns the derivative columns
     ``d(OUT)/d(PARAM)`` beside the outputs.  This wrapper (built by
     :func:`sensitivity_evaluator` in every worker) names them as outputs so that they go
-    through :func:`~seatwin.assembly.study.run_study` (parallel, resumable).  A derivative the
+    through :func:`~seatwin.studies.run_study` (parallel, resumable).  A derivative the
     inner evaluator does not return is NaN.
     """
 
@@ -535,7 +535,7 @@ class _Runner:
         if self.workers == 0 or (path.exists() and not fresh):
             return {"workers": 0}
         if self.client is None:
-            from seatwin.assembly.study import local_cluster
+            from seatwin.studies import local_cluster
 
             n = self.workers or os.cpu_count() or 1
             self.note(f"starting a local Dask cluster of {n} worker process(es)")

@@ -1,6 +1,6 @@
-"""A small nonlinear model for testing and demonstrating :mod:`seatwin.assembly.calibration`.
+"""A small nonlinear model for testing and demonstrating :mod:`seatwin.calibration`.
 
-It follows the study runner's Evaluator protocol (:mod:`seatwin.assembly.study`) like the engine
+It follows the study runner's Evaluator protocol (:mod:`seatwin.studies`) like the engine
 evaluator does: design columns are operating conditions (``load_pct`` [%], ``amb.T`` [K]) and
 parameters by dotted name (``toy.a``, ``toy.b``, ``toy.c``, ``toy.d``, dimensionless), and
 ``kind="sensitivity"`` adds the exact derivative columns ``d(OUT)/d(PARAM)`` for every design
@@ -89,7 +89,7 @@ class ToyEvaluator:
         )
 
     def evaluate_chunk(self, inputs: pd.DataFrame, kind: str, outputs, seeds) -> pd.DataFrame:
-        """Evaluate rows of ``inputs`` (see :class:`seatwin.assembly.study.Evaluator`)."""
+        """Evaluate rows of ``inputs`` (see :class:`seatwin.studies.Evaluator`)."""
         outputs = list(outputs)
         wrt = [c for c in inputs.columns if c in PARAMS]
         cols = list(outputs)
@@ -120,5 +120,5 @@ class ToyEvaluator:
 
 
 def make_toy(sensitivities: bool = True, fail_region: dict | None = None) -> ToyEvaluator:
-    """Factory for ``ModelSpec("seatwin.assembly.calibration_testing:make_toy", {...})``."""
+    """Factory for ``ModelSpec("seatwin.calibration.testing:make_toy", {...})``."""
     return ToyEvaluator(sensitivities=sensitivities, fail_region=fail_region)

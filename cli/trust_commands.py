@@ -5,14 +5,14 @@
     seatwin trust MODEL [--study FILE] [--json] [--report DIR] [--workers N] [--out DIR]
                         [--reference FILE.csv] [--overwrite] [--no-progress]
 
-``MODEL`` is looked up in :data:`TRUST_MODELS` (name -> model and default study file; add
-models with :func:`register_trust_model`), then in :data:`seatwin.models.registry.MODELS`
-(then ``--study`` is required), or is a factory ``"package.module:callable"``.  The assessment
+``MODEL`` is a name of the model registry (:data:`seatwin.models.registry.MODELS`; a model
+with a study file there is assessed with it, any other needs ``--study``), or a factory
+``"package.module:callable"``.  The assessment
 is :func:`seatwin.trust.assess.assess`; step results go to ``--out`` (default
 ``out/trust/<MODEL>``), so an interrupted run started again resumes.  ``--json`` prints the
 summary (:meth:`~seatwin.trust.assess.TrustAssessment.to_json_dict`) on stdout, otherwise the
 trust table is printed; progress and errors go to stderr.  Exit code 0 when the assessment ran
-(whatever the verdict), 1 on an error (unknown model, malformed study file, model failure),
+(whatever the verdict), 2 on an error (unknown model, malformed study file, model failure),
 130 when interrupted.
 
 ``seatwin trust-compare OLD.json NEW.json``: non-regression between two saved assessments
@@ -24,12 +24,13 @@ trust table is printed; progress and errors go to stderr.  Exit code 0 when the 
 prints what changed in every check and the verdict of the paper's non-regression rule
 (:func:`seatwin.trust.compare.non_regression`); ``--json`` prints
 :meth:`~seatwin.trust.compare.NonRegression.to_json_dict` (schema
-``seatwin.trust.compare/1``).  Exit code 0 when the comparison ran (whatever the verdict; 2
-with ``--fail-on-regression`` when it is "fail"), 1 on an error (a malformed or mismatched
+``seatwin.trust.compare/1``).  Exit code 0 when the comparison ran (whatever the verdict; 1
+with ``--fail-on-regression`` when it is "fail"), 2 on an error (a malformed or mismatched
 file: the message names the file and the field).
 
-Wiring into ``seatwin``: ``add_trust_parser(sub)`` on the sub-parsers object adds both
-commands; their ``func`` defaults are :func:`cmd_trust` and :func:`cmd_trust_compare`.
+Wiring into ``seatwin``: :func:`register` (the line ``"seatwin.trust_commands"`` of
+``seatwin.cli.COMMAND_MODULES``) adds both commands; their ``func`` defaults are
+:func:`cmd_trust` and :func:`cmd_trust_compare`.
 """
 
 from __future__ import annotations
@@ -43,12 +44,12 @@ import sys
 from collections.abc import Mapping
 from pathlib import Path
 
-import seatwin.models as _models
-from seatwin.assembly.study import ModelSpec, StudyError
-from seatwin.models.registry import MODELS, model_spec
+from seatwin.models import registry as model_registry
+from seatwin.studies import ModelSpec, StudyError
+from seatwin.trust.compare import AssessmentFileError, compare_files
+from seatwin.trust.spec import SpecError
 
-from .compare import AssessmentFileError, compare_files
-from .spec import SpecError
+from ._common import EXIT_BAD_INPUT, EXIT_FAILED
 
 __all__ = [
     "TRUST_MODELS",
@@ -57,21 +58,41 @@ __all__ = [
     "cmd_trust",
     "cmd_trust_compare",
     "main",
+    "register",
     "register_trust_model",
     "resolve_trust_model",
 ]
 
 #: Folder of the built-in models and their study files.
-MODELS_DIR = Path(_models.__file__).resolve().parent
+MODELS_DIR = model_registry.HERE
+
+
+class _TrustModels(Mapping):
+    """model name -> (model to evaluate, default study file): the registered models with a
+    study file (a view of :data:`seatwin.models.registry.MODELS`)."""
+
+    def _table(self) -> dict[str, tuple[ModelSpec, Path]]:
+        return {n: (e.trust_spec(), e.study) for n, e in model_registry.MODELS.items() if e.study}
+
+    def __getitem__(self, name: str) -> tuple[ModelSpec, Path]:
+        return self._table()[name]
+
+    def __iter__(self):
+        return iter(self._table())
+
+    def __len__(self) -> int:
+        return len(self._table())
+
 
 #: model name -> (model to evaluate, default study file or folder); see register_trust_model.
-TRUST_MODELS: dict[str, tuple[ModelSpec, Path]] = {}
+TRUST_MODELS: Mapping[str, tuple[ModelSpec, Path]] = _TrustModels()
 
 
 def register_trust_model(
     name: str, model: ModelSpec | str, study: str | os.PathLike, *, replace: bool = True
 ) -> None:
-    """Make ``seatwin trust NAME`` assess ``model`` with the default study file ``study``.
+    """Make ``seatwin trust NAME`` assess ``model`` with the default study file ``study`` (an
+    entry of the model registry without a system builder).
 
     Parameters
     ----------
@@ -84,24 +105,15 @@ def register_trust_model(
     replace:
         Replace an existing entry (else ``ValueError``).
     """
-    if not replace and name in TRUST_MODELS:
-        raise ValueError(f"trust model {name!r} is already registered")
     spec = model if isinstance(model, ModelSpec) else ModelSpec(str(model), {})
-    TRUST_MODELS[name] = (spec, Path(study))
-
-
-def _register_builtin() -> None:
-    register_trust_model(
-        "cooling_circuit", model_spec("cooling_circuit"), MODELS_DIR / "cooling_circuit_trust.toml"
+    entry = model_registry.ModelEntry(
+        name,
+        "",
+        None,
+        evaluator=(spec.factory, dict(spec.kwargs)),
+        study=Path(study),
     )
-    register_trust_model(
-        "w8l50df",
-        ModelSpec("seatwin.models.engine_study:engine_evaluator", {"parameter_file": "calibrated"}),
-        MODELS_DIR / "w8l50df" / "trust.toml",
-    )
-
-
-_register_builtin()
+    model_registry.register(entry, replace=replace)
 
 
 def _study_file(path: Path) -> Path:
@@ -127,9 +139,9 @@ def resolve_trust_model(
         model, study = reg[name]
         spec = model if isinstance(model, ModelSpec) else ModelSpec(str(model), {})
         return spec, _study_file(Path(study))
-    other = MODELS
+    other = model_registry.MODELS
     if name in other:
-        return model_spec(name), None
+        return model_registry.model_spec(name), None
     if ":" in name:
         return ModelSpec(name, {}), None
     known = sorted(reg)
@@ -172,9 +184,10 @@ def add_trust_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument(
         "--workers",
         type=int,
-        default=0,
+        default=None,
         metavar="N",
-        help="0: evaluate in this process (default); N: local Dask cluster of N processes",
+        help="0: evaluate in this process; N: local Dask cluster of N processes "
+        "(default: one per core)",
     )
     p.add_argument("--out", metavar="DIR", help="step results (default: out/trust/MODEL)")
     p.add_argument(
@@ -187,6 +200,11 @@ def add_trust_parser(subparsers) -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_trust)
     add_trust_compare_parser(subparsers)
     return p
+
+
+def register(subparsers) -> None:
+    """Add ``trust`` and ``trust-compare`` to the ``seatwin`` sub-parsers ``subparsers``."""
+    add_trust_parser(subparsers)
 
 
 def add_trust_compare_parser(subparsers) -> argparse.ArgumentParser:
@@ -219,7 +237,7 @@ def add_trust_compare_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument(
         "--fail-on-regression",
         action="store_true",
-        help="exit code 2 when the non-regression verdict is fail",
+        help="exit code 1 when the non-regression verdict is fail",
     )
     p.set_defaults(func=cmd_trust_compare)
     return p
@@ -235,12 +253,12 @@ def cmd_trust_compare(args: argparse.Namespace) -> int:
         print(json.dumps(res.to_json_dict(), indent=1))
     else:
         print(res.to_markdown(all_checks=args.all))
-    return 2 if args.fail_on_regression and res.verdict == "fail" else 0
+    return EXIT_FAILED if args.fail_on_regression and res.verdict == "fail" else 0
 
 
 def _err(text: str, command: str = "trust") -> int:
     print(f"seatwin {command}: error: {text}", file=sys.stderr)
-    return 1
+    return EXIT_BAD_INPUT
 
 
 def cmd_trust(
@@ -248,7 +266,7 @@ def cmd_trust(
     registry: Mapping[str, tuple[ModelSpec | str, str | os.PathLike]] | None = None,
 ) -> int:
     """Run ``seatwin trust``; returns the exit code (see the module docstring)."""
-    from .assess import assess
+    from seatwin.trust.assess import assess
 
     try:
         model, default_study = resolve_trust_model(args.model, registry)
@@ -294,7 +312,7 @@ def cmd_trust(
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Standalone entry point: ``python -m seatwin.trust.cli trust MODEL ...`` (or
+    """Standalone entry point: ``python -m seatwin.trust_commands trust MODEL ...`` (or
     ``trust-compare OLD.json NEW.json``)."""
     parser = argparse.ArgumentParser(prog="seatwin")
     add_trust_parser(parser.add_subparsers(dest="command", required=True))

@@ -1,11 +1,11 @@
 """Model-agnostic calibration of parameters against reference measurements.
 
-Any model exposed to the batch-study runner (:mod:`seatwin.assembly.study`, a
-:class:`~seatwin.assembly.study.ModelSpec` whose evaluator takes parameters by dotted name as
+Any model exposed to the batch-study runner (:mod:`seatwin.studies`, a
+:class:`~seatwin.studies.ModelSpec` whose evaluator takes parameters by dotted name as
 design columns) can be calibrated.  A :class:`CalibrationProblem` names the tuned parameters
 (:class:`TunedParameter`, with bounds) and the reference measurements (:class:`Target`: one
 output at one operating point, with its standard uncertainty).  Every evaluation is one
-:func:`~seatwin.assembly.study.run_study` call over the design *parameter vectors x distinct
+:func:`~seatwin.studies.run_study` call over the design *parameter vectors x distinct
 operating points*, so it runs in this process or on Dask and resumes after an interruption.
 
 With predictions ``y_i(theta)``, reference values ``m_i`` and standard uncertainties ``u_i`` of
@@ -56,12 +56,11 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-
-from .study import (
+from seatwin.assembly.evaluation import canonical_json
+from seatwin.studies.runner import (
     EvaluatorContractError,
     ModelSpec,
-    _as_spec,
-    _canonical_json,
+    as_spec,
     get_evaluator,
     lhs_design,
     point_seeds,
@@ -333,7 +332,7 @@ class CalibrationProblem:
     Parameters
     ----------
     spec:
-        The model, as for :func:`~seatwin.assembly.study.run_study`.
+        The model, as for :func:`~seatwin.studies.run_study`.
     parameters:
         The tuned parameters (design columns of the model).
     targets:
@@ -360,7 +359,7 @@ class CalibrationProblem:
         *,
         kind: str = "steady",
     ):
-        self.spec = _as_spec(spec)
+        self.spec = as_spec(spec)
         self.parameters = list(parameters)
         self.targets = list(targets)
         self.fixed = dict(fixed or {})
@@ -430,7 +429,7 @@ class CalibrationProblem:
                     "other targets set; give them in its conditions or in fixed"
                 )
             point = {c: t.conditions.get(c, self.fixed.get(c)) for c in cond_cols}
-            key = _canonical_json(  # 75 and 75.0 are the same operating point
+            key = canonical_json(  # 75 and 75.0 are the same operating point
                 {
                     c: float(v) if isinstance(v, int | float | np.number) else v
                     for c, v in point.items()
@@ -517,7 +516,7 @@ class CalibrationProblem:
 
     def key(self, **settings) -> str:
         """Short hash of the problem and ``settings`` (names the result files of a run)."""
-        text = _canonical_json({"problem": self.to_dict(), "settings": settings})
+        text = canonical_json({"problem": self.to_dict(), "settings": settings})
         return hashlib.sha256(text.encode()).hexdigest()[:10]
 
     def design(self, X: np.ndarray) -> pd.DataFrame:
@@ -585,7 +584,7 @@ class CalibrationProblem:
         label:
             File name stem of the batch.
         workers, scheduler, chunk_size, progress:
-            Passed to :func:`~seatwin.assembly.study.run_study`.
+            Passed to :func:`~seatwin.studies.run_study`.
         require_success:
             Raise :class:`CalibrationError` (naming the failed points and their messages) when
             no vector has every target evaluated.
@@ -746,7 +745,7 @@ class SensitivityColumns:
         self._derivs = {_derivative_name(o, p): o for o in base for p in self.wrt}
         self.output_names = base + list(self._derivs)
         inner_hash = getattr(self.inner, "model_hash", None)
-        text = _canonical_json(
+        text = canonical_json(
             {
                 "inner": self.spec.version_hash(None if inner_hash is None else str(inner_hash)),
                 "wrt": self.wrt,
@@ -771,15 +770,15 @@ class SensitivityColumns:
 
 
 def sensitivity_evaluator(model: dict, wrt: Sequence[str]) -> SensitivityColumns:
-    """Study factory of :class:`SensitivityColumns` (``"seatwin.assembly.calibration:..."``)."""
+    """Study factory of :class:`SensitivityColumns` (``"seatwin.calibration:..."``)."""
     return SensitivityColumns(model, wrt)
 
 
 def sensitivity_spec(spec: ModelSpec, wrt: Sequence[str]) -> ModelSpec:
-    """The :class:`~seatwin.assembly.study.ModelSpec` of ``spec`` wrapped by
+    """The :class:`~seatwin.studies.ModelSpec` of ``spec`` wrapped by
     :class:`SensitivityColumns` for the parameters ``wrt``."""
     return ModelSpec(
-        "seatwin.assembly.calibration:sensitivity_evaluator",
+        "seatwin.calibration:sensitivity_evaluator",
         {"model": spec.to_dict(), "wrt": list(wrt)},
     )
 
@@ -792,7 +791,7 @@ def _executor(workers: int | None, scheduler):
         return
     if not isinstance(workers, int) or workers < 0:
         raise CalibrationError(f"workers must be an integer >= 0, got {workers!r}")
-    from .study import local_cluster
+    from seatwin.studies.runner import local_cluster
 
     cluster, client = local_cluster(workers)
     try:
@@ -1097,7 +1096,7 @@ def calibrate_least_squares(
         started again with the same problem and settings reads the finished batches back and
         resumes the interrupted one.  ``None``: a temporary directory.
     workers, scheduler, chunk_size:
-        How batches run (see :func:`~seatwin.assembly.study.run_study`); ``workers > 0`` starts
+        How batches run (see :func:`~seatwin.studies.run_study`); ``workers > 0`` starts
         one local Dask cluster for the whole calibration.
     progress:
         One line per model evaluation on stderr (and the study runner's progress).
@@ -1356,7 +1355,7 @@ def calibrate_nsga3(
 
     Objective of group ``g``: ``f_g = sqrt(mean_{i in g} r_i**2)``, the normalised absolute
     error (``|r_i| = |y_i - m_i| / u_i`` for single-target groups).  Each generation is one
-    batch (one :func:`~seatwin.assembly.study.run_study` over ``pop_size`` vectors x operating
+    batch (one :func:`~seatwin.studies.run_study` over ``pop_size`` vectors x operating
     points).  Vectors whose model fails get objectives ``1e12``.  The compromise solution is
     the member of the final non-dominated set with the smallest weighted SSE ``S``.
 
@@ -1383,7 +1382,7 @@ def calibrate_nsga3(
         ``None``: one objective per target; ``"output"``: one per output name; or one label per
         target.
     workers, scheduler, chunk_size:
-        How generations run (see :func:`~seatwin.assembly.study.run_study`).
+        How generations run (see :func:`~seatwin.studies.run_study`).
     """
     from pymoo.algorithms.moo.nsga3 import NSGA3
     from pymoo.core.problem import Problem

@@ -1,6 +1,6 @@
 """A small analytic model for the study runner: tests, benchmarks and examples.
 
-It follows the :class:`seatwin.assembly.study.Evaluator` protocol without any solver, so it is
+It follows the :class:`seatwin.studies.Evaluator` protocol without any solver, so it is
 importable in every Dask worker and cheap to build.  Outputs (``x``, ``y`` required, ``load_pct``
 optional, default 100)::
 
@@ -74,6 +74,8 @@ class AnalyticEvaluator:
     required_inputs = ["x", "y"]
     output_names = ["f", "g", "noisy"]
     kinds = ("steady", "transient", "sensitivity")
+    text_inputs = ()  # every input is a number
+    input_bounds = {"load_pct": (0.0, 110.0)}  # [%]: the design check refuses other loads
 
     def __init__(
         self,
@@ -143,7 +145,7 @@ class AnalyticEvaluator:
     def evaluate_chunk(
         self, inputs: pd.DataFrame, kind: str, outputs: list[str], seeds: np.ndarray
     ) -> pd.DataFrame:
-        """Evaluate the rows of ``inputs`` in order (see ``seatwin.assembly.study.Evaluator``)."""
+        """Evaluate the rows of ``inputs`` in order (see ``seatwin.studies.Evaluator``)."""
         rows = inputs.to_dict("records")
         if self.exit_region and any(_in_region(r, self.exit_region) for r in rows):
             os._exit(70)

@@ -8,7 +8,7 @@
 
 ``MODEL`` is a name known to :func:`seatwin.models.registry.model_spec` or directly a factory
 ``"package.module:callable"`` (keyword arguments with ``--model-arg KEY=VALUE``).  The CLI is
-wired into ``seatwin`` by :func:`register`; ``python -m seatwin.assembly.study_cli study ...``
+wired into ``seatwin`` by :func:`register`; ``python -m seatwin.study_commands study ...``
 runs it standalone.
 """
 
@@ -19,7 +19,7 @@ import json
 import sys
 import time
 
-from seatwin.assembly.study import (
+from seatwin.studies import (
     KINDS,
     ModelSpec,
     StudyError,
@@ -30,7 +30,12 @@ from seatwin.assembly.study import (
     sobol_design,
 )
 
+from ._common import EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_OK, EXIT_PARTIAL
+
 __all__ = ["main", "register", "resolve_model"]
+
+#: failed points whose reasons are printed
+FIRST_REASONS = 3
 
 
 def resolve_model(name: str) -> ModelSpec:
@@ -207,7 +212,9 @@ def build_design(args: argparse.Namespace):
 
 
 def run_cli(args: argparse.Namespace) -> int:
-    """Run the ``study`` sub-command; returns the exit code (0 also when some points failed)."""
+    """Run the ``study`` sub-command; returns the exit code: 0 every point converged, 2 bad
+    arguments or design (nothing run), 4 some points failed or stopped (their count and first
+    reasons on stderr; every row is in the result file), 130 interrupted."""
     try:
         spec = resolve_model(args.model)
         extra = _parse_model_args(args.model_arg)
@@ -231,23 +238,34 @@ def run_cli(args: argparse.Namespace) -> int:
         )
     except StudyError as exc:
         print(f"seatwin study: error: {exc}", file=sys.stderr)
-        return 2
+        return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print(
             "seatwin study: interrupted; finished chunks are kept, run the same command to resume",
             file=sys.stderr,
         )
-        return 130
+        return EXIT_INTERRUPTED
     c = meta["counts"]
     print(
         f"{args.out}: {meta['n_points']} points, {c['converged']} converged, {c['failed']} failed, "
         f"{c['stopped']} stopped ({time.monotonic() - t0:.1f} s)"
     )
-    return 0
+    bad = df[df["status"] != "converged"]
+    if len(bad) == 0:
+        return EXIT_OK
+    print(
+        f"seatwin study: {len(bad)} of {meta['n_points']} points did not converge (status and "
+        f"message in {args.out}; the converged rows are kept); first reasons:",
+        file=sys.stderr,
+    )
+    for point, row in bad.head(FIRST_REASONS).iterrows():
+        reason = str(row["message"]).strip().splitlines()[0] if row["message"] else row["status"]
+        print(f"  point {point}: {reason[:300]}", file=sys.stderr)
+    return EXIT_PARTIAL
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Standalone entry point: ``python -m seatwin.assembly.study_cli study ...``."""
+    """Standalone entry point: ``python -m seatwin.study_commands study ...``."""
     parser = argparse.ArgumentParser(prog="seatwin")
     register(parser.add_subparsers(dest="command", required=True))
     args = parser.parse_args(argv)

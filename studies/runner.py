@@ -17,14 +17,13 @@ results do not depend on the number of workers or the chunk size.
 
 The model side is a small protocol (:class:`Evaluator`) so the runner knows nothing about the
 acausal core: a factory ``"package.module:callable"`` returns an object with ``input_names``,
-``output_names`` and ``evaluate_chunk``.  :mod:`seatwin.assembly.study_testing` has an analytic
+``output_names`` and ``evaluate_chunk``.  :mod:`seatwin.studies.testing` has an analytic
 example.
 """
 
 from __future__ import annotations
 
 import csv
-import functools
 import hashlib
 import importlib
 import importlib.metadata
@@ -37,18 +36,19 @@ import threading
 import time
 import uuid
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from itertools import product
 from pathlib import Path
-from typing import Any, Protocol, runtime_checkable
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
+from seatwin.assembly.evaluation import ModelSpec, StudyError, canonical_json
 
 __all__ = [
+    "as_spec",
     "KINDS",
     "STATUSES",
     "DesignError",
@@ -91,8 +91,8 @@ RUN_FILE = "run.json"
 # --------------------------------------------------------------------------------------------
 
 
-class StudyError(ValueError):
-    """A study cannot run as asked (bad arguments, model that cannot be built, ...)."""
+# StudyError and ModelSpec are defined with the evaluation contract (seatwin.assembly.evaluation)
+# so that models can describe themselves for batch runs; they are part of this module's API.
 
 
 class DesignError(StudyError):
@@ -112,129 +112,6 @@ class EvaluatorContractError(RuntimeError):
 # --------------------------------------------------------------------------------------------
 
 
-def _json_default(obj: Any) -> Any:
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    raise TypeError(f"{type(obj).__name__} is not JSON-serialisable")
-
-
-def _canonical_json(obj: Any) -> str:
-    return json.dumps(
-        obj, sort_keys=True, separators=(",", ":"), allow_nan=False, default=_json_default
-    )
-
-
-@dataclass(frozen=True)
-class ModelSpec:
-    """How to build a model in any process: an importable factory and its keyword arguments.
-
-    Parameters
-    ----------
-    factory:
-        ``"package.module:callable"`` (the callable may be a dotted attribute path, e.g.
-        ``"pkg.mod:Class.build"``).  It is imported and called once per worker process (per
-        worker thread when a worker runs several threads) and must return an :class:`Evaluator`.
-    kwargs:
-        JSON-serialisable keyword arguments for the factory.
-    model_hash:
-        Optional extra hash provided by whoever makes the spec (e.g. a hash of data files the
-        model reads), included in :meth:`version_hash`.
-    """
-
-    factory: str
-    kwargs: dict = field(default_factory=dict)
-    model_hash: str | None = None
-
-    def __post_init__(self):
-        if not isinstance(self.factory, str) or ":" not in self.factory:
-            raise StudyError(
-                f"model factory must be a string 'package.module:callable', got {self.factory!r}"
-            )
-        module, _, attr = self.factory.partition(":")
-        if not module or not attr:
-            raise StudyError(
-                f"model factory {self.factory!r} must name a module and a callable, "
-                "as 'package.module:callable'"
-            )
-        if not isinstance(self.kwargs, Mapping):
-            raise StudyError(f"model kwargs must be a dict, got {type(self.kwargs).__name__}")
-        try:
-            # normalised to their JSON form, so this process and the workers (which rebuild
-            # the spec from JSON) call the factory with identical arguments
-            kwargs = json.loads(_canonical_json(dict(self.kwargs)))
-        except (TypeError, ValueError) as exc:
-            raise StudyError(
-                f"model kwargs for {self.factory!r} must be JSON-serialisable "
-                f"(numbers, strings, lists, dicts; no NaN): {exc}"
-            ) from None
-        object.__setattr__(self, "kwargs", kwargs)
-
-    def __hash__(self) -> int:  # kwargs is a dict: hash the canonical form instead
-        return hash(self.cache_key())
-
-    def cache_key(self) -> str:
-        """Canonical JSON of factory, kwargs and model_hash (key of the per-process cache)."""
-        return _canonical_json(
-            {"factory": self.factory, "kwargs": dict(self.kwargs), "model_hash": self.model_hash}
-        )
-
-    @classmethod
-    def from_key(cls, key: str) -> ModelSpec:
-        """Inverse of :meth:`cache_key`."""
-        d = json.loads(key)
-        return cls(d["factory"], d["kwargs"], d.get("model_hash"))
-
-    def versions(self) -> dict[str, str]:
-        """Installed versions of ``seatwin`` and of the top-level package of the factory."""
-        out = {"seatwin": _dist_version("seatwin")}
-        top = self.factory.partition(":")[0].split(".")[0]
-        if top != "seatwin":
-            out[top] = _dist_version(top)
-        return out
-
-    def version_hash(self, model_hash: str | None = None) -> str:
-        """Hash identifying the model build: factory, kwargs, package versions and model hashes.
-
-        Parameters
-        ----------
-        model_hash:
-            Optional hash reported by the built evaluator (its ``model_hash`` attribute, e.g. a
-            hash of its equations); combined with the spec's own ``model_hash``.
-
-        Returns
-        -------
-        str
-            16 hexadecimal characters.
-        """
-        payload = {
-            "factory": self.factory,
-            "kwargs": dict(self.kwargs),
-            "versions": self.versions(),
-            "spec_model_hash": self.model_hash,
-            "evaluator_model_hash": model_hash,
-        }
-        return hashlib.sha256(_canonical_json(payload).encode()).hexdigest()[:16]
-
-    def to_dict(self) -> dict:
-        """JSON-serialisable description (for metadata)."""
-        return {"factory": self.factory, "kwargs": dict(self.kwargs), "model_hash": self.model_hash}
-
-
-@functools.cache
-def _dist_version(name: str) -> str:
-    """Version of the installed distribution ``name``, else the module's ``__version__``."""
-    try:
-        return importlib.metadata.version(name)
-    except importlib.metadata.PackageNotFoundError:
-        pass
-    try:
-        return str(getattr(importlib.import_module(name), "__version__", "unknown"))
-    except Exception:
-        return "unknown"
-
-
 @runtime_checkable
 class Evaluator(Protocol):
     """What a :class:`ModelSpec` factory returns.
@@ -242,8 +119,11 @@ class Evaluator(Protocol):
     Required attributes: ``input_names`` (the design columns it accepts: parameters by dotted
     name, operating conditions) and ``output_names``.  Optional attributes, used when present:
     ``required_inputs`` (columns a design must have), ``kinds`` (supported kinds, subset of
-    :data:`KINDS`) and ``model_hash`` (a string identifying the built model, recorded in the
-    metadata and checked to be the same on every worker).
+    :data:`KINDS`), ``model_hash`` (a string identifying the built model, recorded in the
+    metadata and checked to be the same on every worker), ``text_inputs`` (the inputs that may
+    hold text; when given, every other input must be a number) and ``input_bounds``
+    (``{input: (lower, upper)}``, admissible closed ranges in the input's unit, ``None`` for an
+    open side). The runner checks the design against them before any point is evaluated.
     """
 
     input_names: list[str]
@@ -336,12 +216,13 @@ def _build_evaluator(spec: ModelSpec):
     if missing:
         raise StudyError(
             f"model factory {spec.factory!r} returned a {type(ev).__name__} without "
-            f"{', '.join(missing)}; it must return an Evaluator (see seatwin.assembly.study)"
+            f"{', '.join(missing)}; it must return an Evaluator (see seatwin.studies)"
         )
     return ev
 
 
-def _as_spec(spec: ModelSpec | str) -> ModelSpec:
+def as_spec(spec: ModelSpec | str) -> ModelSpec:
+    """``spec`` as a :class:`ModelSpec` (a ``"package.module:callable"`` string has no kwargs)."""
     if isinstance(spec, ModelSpec):
         return spec
     if isinstance(spec, str):
@@ -684,6 +565,8 @@ def validate_design(
     input_names: Sequence[str] | None = None,
     required: Sequence[str] = (),
     model: str = "the model",
+    text_inputs: Sequence[str] | None = None,
+    bounds: Mapping[str, tuple[float | None, float | None]] | None = None,
 ) -> pd.DataFrame:
     """Check a design table and return it with an ``int64`` index named ``point``.
 
@@ -697,6 +580,12 @@ def validate_design(
         Columns the design must have.
     model:
         Model name for messages.
+    text_inputs:
+        Columns that may hold text (modes, labels); when given, every other column must be
+        numeric (a word such as ``warm`` in a load column is refused).  ``None``: any type.
+    bounds:
+        ``{column: (lower, upper)}`` admissible closed ranges (``None``: open side); a value
+        outside is refused naming the column, the points, the value and the range.
 
     Returns
     -------
@@ -768,14 +657,55 @@ def validate_design(
                 f"design column {c!r} has dtype {s.dtype} with mixed values; design columns "
                 "must be numbers, booleans or text"
             )
+    if text_inputs is not None:
+        allowed = set(text_inputs)
+        for c in cols:
+            s = design[c]
+            if c in allowed or pd.api.types.is_numeric_dtype(s) or pd.api.types.is_bool_dtype(s):
+                continue
+            bad = [(p, v) for p, v in zip(idx, s, strict=True) if not _is_number(v)][:3]
+            said = ", ".join(f"{v!r} at point {p}" for p, v in bad)
+            raise DesignError(
+                f"design column {c!r} of {model} must hold numbers, got {said}; give the "
+                "value in the input's SI unit"
+            )
+    for c, (lo, hi) in (bounds or {}).items():
+        if c not in cols:
+            continue
+        v = pd.to_numeric(design[c], errors="coerce").to_numpy(np.float64)
+        mask = np.zeros(len(v), bool)
+        if lo is not None:
+            mask |= v < lo
+        if hi is not None:
+            mask |= v > hi
+        if mask.any():
+            k = np.flatnonzero(mask)
+            rng = f"[{'-inf' if lo is None else f'{lo:g}'}, {'inf' if hi is None else f'{hi:g}'}]"
+            said = ", ".join(f"{v[i]:g} at point {idx[i]}" for i in k[:3])
+            raise DesignError(
+                f"design column {c!r}: {said} outside its admissible range {rng} "
+                f"({len(k)} point(s) in all) of {model}"
+            )
     out = design.copy()
     out.index = pd.Index(idx.to_numpy(np.int64), name="point")
     return out
 
 
+def _is_number(v) -> bool:
+    if isinstance(v, bool):
+        return False
+    if isinstance(v, int | float | np.integer | np.floating):
+        return True
+    try:
+        float(v)
+    except (TypeError, ValueError):
+        return False
+    return True
+
+
 def _design_hash(design: pd.DataFrame) -> str:
     h = hashlib.sha256()
-    h.update(_canonical_json([[c, str(design[c].dtype)] for c in design.columns]).encode())
+    h.update(canonical_json([[c, str(design[c].dtype)] for c in design.columns]).encode())
     h.update(np.ascontiguousarray(design.index.to_numpy(np.int64)).tobytes())
     for c in design.columns:
         s = design[c]
@@ -936,7 +866,7 @@ def _atomic_write_text(text: str, path: Path) -> None:
 def _write_part(parts: Path, k: int, result: dict, outputs: list[str], info: dict) -> None:
     schema = _part_schema(outputs)
     table = pa.table({f.name: result[f.name] for f in schema}, schema=schema)
-    table = table.replace_schema_metadata({CHUNK_META_KEY: _canonical_json(info).encode()})
+    table = table.replace_schema_metadata({CHUNK_META_KEY: canonical_json(info).encode()})
     _atomic_write_table(table, _chunk_path(parts, k))
 
 
@@ -1326,7 +1256,7 @@ def run_study(
         Other invalid arguments, a model that cannot be built, a lost scheduler.
     """
     t_start = time.monotonic()
-    spec = _as_spec(spec)
+    spec = as_spec(spec)
     if kind not in KINDS:
         raise StudyError(f"kind must be one of {list(KINDS)}, got {kind!r}")
     if workers is not None and scheduler is not None:
@@ -1352,7 +1282,12 @@ def run_study(
             f"model {model_name!r} does not support kind {kind!r}; it supports {kinds}"
         )
     design = validate_design(
-        design, input_names, list(getattr(ev, "required_inputs", ()) or ()), model_name
+        design,
+        input_names,
+        list(getattr(ev, "required_inputs", ()) or ()),
+        model_name,
+        text_inputs=getattr(ev, "text_inputs", None),
+        bounds=getattr(ev, "input_bounds", None),
     )
     if outputs is None:
         outputs = output_names

@@ -1,0 +1,238 @@
+"""Bad inputs end at the command line's error boundary (issue 24): each case is a command a user
+could type, and each must exit with its documented status (docs/cli.md: 2 bad input, 3 did
+not converge, 4 partly failed study), print no traceback, and name the culprit (the
+parameter, column, value, file or model) in its message.
+
+Each case runs ``seatwin.cli.main`` in this process (the boundary is the same code the
+``seatwin`` script runs; one case runs the real command in a subprocess). Cases that need the
+engine stop at an input check before any solve; other command modules add their cases below
+their section, one ``Case`` each.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+from seatwin.cli import main
+
+FACTORY = "seatwin.studies.testing:make_evaluator"  # analytic model: inputs x, y, load_pct
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@dataclass
+class Case:
+    """``argv`` (``{tmp}`` is the test's folder) must exit ``status`` naming ``culprit``."""
+
+    id: str
+    argv: list[str]
+    status: int
+    culprit: str
+    files: dict[str, str] | None = None  # file name (in {tmp}) -> text, written first
+
+
+def _study(design: str, *extra: str) -> list[str]:
+    return ["study", FACTORY, "--design", design, "--workers", "0", "--no-progress", *extra]
+
+
+CASES = [
+    # ---------------------------------------------------------------- models and parameters
+    Case("unknown model", ["steady", "two_mases"], 2, "two_mases"),
+    Case("unknown model, parameters", ["parameters", "nosuch"], 2, "nosuch"),
+    Case("unknown model, describe", ["describe", "nosuch"], 2, "nosuch"),
+    Case("unknown parameter", ["steady", "two_masses", "--set", "mass1.CC=1"], 2, "mass1.CC"),
+    # a heat capacity is positive (HeatCapacitor: C in [0, inf))
+    Case("parameter out of bounds", ["steady", "two_masses", "--set", "mass1.C=-1"], 2, "mass1.C"),
+    Case("parameter not a number", ["steady", "two_masses", "--set", "mass1.C=big"], 2, "big"),
+    Case("--set without =", ["steady", "two_masses", "--set", "mass1.C"], 2, "mass1.C"),
+    Case(
+        "--load-step on a system",
+        ["simulate", "two_masses", "--load-step", "50:60@1"],
+        2,
+        "--load-step",
+    ),
+    # ---------------------------------------------------------------- engine commands
+    Case("malformed load step", ["simulate", "w8l50df", "--load-step", "50-75"], 2, "50-75"),
+    Case(
+        "load steps that do not join",
+        ["simulate", "w8l50df", "--load-step", "50:75@2", "60:80@5"],
+        2,
+        "60:80@5",
+    ),
+    Case("calibrate an unknown engine", ["calibrate", "w9", "--out", "{tmp}/c.csv"], 2, "'w9'"),
+    Case(
+        "calibrate: missing parameter file",
+        ["calibrate", "w8l50df", "--params", "{tmp}/none.csv", "--out", "{tmp}/c.csv"],
+        2,
+        "none.csv",
+    ),
+    Case(
+        "calibrate: parameter file that is not one",
+        ["calibrate", "w8l50df", "--params", "{tmp}/bad.csv", "--out", "{tmp}/c.csv"],
+        2,
+        "bad.csv",
+        {"bad.csv": "this is not,a parameter file\n1,2\n"},
+    ),
+    Case(
+        "calibrate: loads without shop-trial values",
+        ["calibrate", "w8l50df", "--loads", "33", "--out", "{tmp}/c.csv"],
+        2,
+        "targets",
+    ),
+    Case("validate an unknown engine", ["validate", "two_masses"], 2, "'two_masses'"),
+    # ---------------------------------------------------------------- study designs
+    Case(
+        "design: text in a numeric column",
+        _study("{tmp}/d.csv", "--out", "{tmp}/s.parquet"),
+        2,
+        "'warm'",
+        {"d.csv": "x,y\nwarm,0.1\nwarm,0.2\n"},
+    ),
+    Case(
+        "design: value outside the admissible range",
+        _study("{tmp}/d.csv", "--out", "{tmp}/s.parquet"),
+        2,
+        "load_pct",
+        {"d.csv": "x,y,load_pct\n0.5,0.1,75\n0.5,0.2,500\n"},
+    ),
+    Case(
+        "design: unknown column",
+        _study("{tmp}/d.csv", "--out", "{tmp}/s.parquet"),
+        2,
+        "'z'",
+        {"d.csv": "x,y,z\n0.5,0.1,1\n"},
+    ),
+    Case(
+        "design: missing required column",
+        _study("{tmp}/d.csv", "--out", "{tmp}/s.parquet"),
+        2,
+        "'y'",
+        {"d.csv": "x\n0.5\n"},
+    ),
+    Case(
+        "design: empty cell",
+        _study("{tmp}/d.csv", "--out", "{tmp}/s.parquet"),
+        2,
+        "line(s) [3]",
+        {"d.csv": "x,y\n0.5,0.1\n0.7,\n"},
+    ),
+    Case(
+        "design: file missing", _study("{tmp}/nope.csv", "--out", "{tmp}/s.parquet"), 2, "nope.csv"
+    ),
+    Case(
+        "design: empty file",
+        _study("{tmp}/d.csv", "--out", "{tmp}/s.parquet"),
+        2,
+        "d.csv",
+        {"d.csv": ""},
+    ),
+    Case(
+        "study: --out under a file",
+        _study("{tmp}/d.csv", "--out", "{tmp}/d.csv/s.parquet"),
+        2,
+        "d.csv",
+        {"d.csv": "x,y\n0.5,0.1\n"},
+    ),
+    Case(
+        "study: malformed --vary",
+        ["study", FACTORY, "--lhs", "4", "--vary", "x=1", "--out", "{tmp}/s.parquet"],
+        2,
+        "x=1",
+    ),
+    Case(
+        "study: unknown model",
+        ["study", "nosuch", "--lhs", "4", "--vary", "x=0:1", "--out", "{tmp}/s.parquet"],
+        2,
+        "nosuch",
+    ),
+    # points inside the toy's fail_region (x <= 0.2) fail, the other converge: exit 4 with
+    # the count and the first reasons
+    Case(
+        "study: some points failed",
+        [
+            *_study("{tmp}/d.csv", "--out", "{tmp}/s.parquet"),
+            "--model-arg",
+            'fail_region={"x": [0, 0.2]}',
+        ],
+        4,
+        "2 of 3 points",
+        {"d.csv": "x,y\n0.1,0.1\n0.15,0.2\n1.0,0.3\n"},
+    ),
+    # ---------------------------------------------------------------- trust
+    Case("trust: unknown model", ["trust", "nosuch", "--workers", "0"], 2, "nosuch"),
+    Case(
+        "trust: missing study file",
+        ["trust", "cooling_circuit", "--study", "{tmp}/none.toml", "--workers", "0"],
+        2,
+        "none.toml",
+    ),
+    Case("trust: negative workers", ["trust", "cooling_circuit", "--workers", "-1"], 2, "-1"),
+    Case(
+        "trust-compare: missing file",
+        ["trust-compare", "{tmp}/a.json", "{tmp}/b.json"],
+        2,
+        "a.json",
+    ),
+]
+
+
+def _run(case: Case, tmp_path: Path, capsys) -> tuple[int, str, str]:
+    for name, text in (case.files or {}).items():
+        (tmp_path / name).write_text(text)
+    argv = [a.replace("{tmp}", str(tmp_path)) for a in case.argv]
+    status = main(argv)
+    out, err = capsys.readouterr()
+    return status, out, err
+
+
+@pytest.mark.parametrize("case", CASES, ids=[c.id for c in CASES])
+def test_bad_input_exits_with_a_message_naming_the_culprit(case, tmp_path, capsys, monkeypatch):
+    monkeypatch.delenv("SEATWIN_DEBUG", raising=False)
+    monkeypatch.chdir(tmp_path)  # default output folders stay in the test's folder
+    status, _, err = _run(case, tmp_path, capsys)
+    assert status == case.status, err
+    assert "Traceback" not in err, err
+    assert case.culprit in err, err
+    # a few lines a user reads, not a dump
+    assert 1 <= len(err.strip().splitlines()) <= 8, err
+
+
+def test_bad_input_debug_shows_the_traceback(tmp_path, capsys, monkeypatch):
+    case = Case("x", ["steady", "two_masses", "--set", "mass1.C=-1"], 2, "mass1.C")
+    monkeypatch.delenv("SEATWIN_DEBUG", raising=False)
+    status, _, err = _run(Case(case.id, [*case.argv, "--debug"], 2, ""), tmp_path, capsys)
+    assert status == 2 and "Traceback" in err and "ParameterError" in err
+    monkeypatch.setenv("SEATWIN_DEBUG", "1")
+    status, _, err = _run(case, tmp_path, capsys)
+    assert status == 2 and "Traceback" in err
+
+
+def test_the_seatwin_command_exits_with_the_status(tmp_path):
+    # the real process: exit status 2, one line on stderr, no traceback
+    env = {k: v for k, v in os.environ.items() if k != "SEATWIN_DEBUG"}
+    r = subprocess.run(
+        [sys.executable, "-m", "seatwin", "steady", "nosuch"],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=tmp_path,
+        timeout=120,
+    )
+    assert r.returncode == 2, r.stderr
+    assert "Traceback" not in r.stderr and "unknown model 'nosuch'" in r.stderr
+
+
+def test_a_partly_failed_study_keeps_every_converged_row(tmp_path, capsys):
+    from seatwin.studies import load_study
+
+    case = next(c for c in CASES if c.id == "study: some points failed")
+    status, _, _ = _run(case, tmp_path, capsys)
+    assert status == 4
+    res, _ = load_study(tmp_path / "s.parquet")
+    # 3 rows: 2 failed (x in the fail region), 1 converged with its outputs
+    assert res["status"].tolist() == ["failed", "failed", "converged"]
+    assert res.loc[res.status == "converged", "f"].notna().all()
