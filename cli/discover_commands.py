@@ -24,6 +24,21 @@ def cmd_discover(args) -> int:
         log=log,
     )
     save(result, args.out, args.params)
+    study = None if args.no_trust else _trust_study(args.model)
+    if study is not None and result.get("version") and result["verdict"] != "sensor fault":
+        from seatwin.discovery.trust_check import holdout_reference, trust_nonregression
+
+        if log:
+            log(f"trust non-regression on {study} (original and discovered version)")
+        ref = None
+        if result.get("holdout_ids"):
+            held = rec.subset([i for i in rec.ids if str(i) in set(result["holdout_ids"])])
+            ref = holdout_reference(study, setup, held)
+        trust = trust_nonregression(study, f"{args.out}/version.json", args.out, ref)
+        result["nonregression"] = {**(result.get("nonregression") or {}), "trust": trust}
+        if trust["verdict"] != "pass":
+            result["nonregression"]["verdict"] = "fail"
+        save(result, args.out, args.params)
     write_report(result, args.out)
     keys = ("detected", "chi2", "dof", "verdict", "ranking", "adopted", "nonregression")
     short = {k: result.get(k) for k in keys}
@@ -61,6 +76,16 @@ def cmd_discover(args) -> int:
     return 0
 
 
+def _trust_study(model: str):
+    """The registered model's trust study file, or None."""
+    if ":" in model:
+        return None
+    from seatwin.models.registry import MODELS
+
+    entry = MODELS.get(model)
+    return getattr(entry, "study", None) if entry is not None else None
+
+
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "discover",
@@ -75,4 +100,9 @@ def register(subparsers) -> None:
     p.add_argument("--alpha", type=float, default=0.01, help="false-alarm level of the tests")
     p.add_argument("--out", required=True, help="output directory (JSON, HTML report, version)")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.add_argument(
+        "--no-trust",
+        action="store_true",
+        help="skip the trust non-regression (run when the model has a trust study)",
+    )
     p.set_defaults(func=cmd_discover)

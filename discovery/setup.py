@@ -234,7 +234,9 @@ def setup_for(model: str) -> Path:
                 f"unknown model {model!r}: give a registered name ({', '.join(sorted(MODELS))}) "
                 "or a builder 'module:callable'"
             )
-        builder = MODELS[model][0]
+        builder = MODELS[model].builder
+        if builder is None:
+            raise SetupError(f"model {model!r} has no builder of a System to edit")
     module = builder.split(":", 1)[0]
     spec = importlib.util.find_spec(module)
     if spec is None or spec.origin is None:
