@@ -427,6 +427,12 @@ def discover(
             adopted_fit.uncertainties,
             note=f"seatwin discover: {result['verdict']}",
         )
+    if "version" in result:
+        units = {}
+        for k in result["version"]["parameters"]:
+            # a sensor strength is not a model parameter: its unit is its hypothesis'
+            units[k] = aug.model.unit(k) or next((h.unit for h in adopted_h if h.strength == k), "")
+        result["version"]["units"] = units
     result["seconds"] = time.perf_counter() - t0
     result["n_solves"] = aug.n_solves
     return result
@@ -482,10 +488,10 @@ def save(result: dict, out: str | Path, parameter_file=None) -> Path:
             else:
                 status = "calibrated"
                 src = f"seatwin discover refit with prior, u = {u:.3g}"
-            unit = version["edits"][0]["unit"] if k in strengths and version["edits"] else ""
+            unit = version.get("units", {}).get(k) or _unit_of(k, version)
             if k in by_name:
                 unit = by_name[k].unit
-            by_name[k] = ParameterRow(k, float(v), unit or _unit_of(k, version), status, src, 0)
+            by_name[k] = ParameterRow(k, float(v), unit, status, src, 0)
         write_parameter_file(
             out / "parameters.csv",
             list(by_name.values()),

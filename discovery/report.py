@@ -23,9 +23,8 @@ def _plt():
     return plt
 
 
-def _heat(ax, table, title):
+def _heat(ax, table, title, lim):
     r = np.asarray(table["residuals"], float)
-    lim = max(3.0, float(np.nanmax(np.abs(r))) if r.size else 3.0)
     im = ax.imshow(r.T, cmap="RdBu_r", vmin=-lim, vmax=lim, aspect="auto")
     ax.set_yticks(range(len(table["channels"])), table["channels"], fontsize=7)
     ax.set_xticks(range(len(table["ids"])), table["ids"], fontsize=7, rotation=90)
@@ -42,8 +41,10 @@ def write_report(result: dict, out: str | Path) -> Path:
     ho = result.get("holdout")
     if ho:
         fig, axes = plt.subplots(1, 2, figsize=(10, 3.2), constrained_layout=True)
-        im = _heat(axes[0], ho["before"], "held out, before")
-        _heat(axes[1], ho["after"], "held out, after")
+        both = np.abs(np.concatenate([np.ravel(ho[k]["residuals"]) for k in ("before", "after")]))
+        lim = max(3.0, float(np.nanmax(both)) if both.size else 3.0)  # one scale for both
+        im = _heat(axes[0], ho["before"], "held out, before", lim)
+        _heat(axes[1], ho["after"], "held out, after", lim)
         fig.colorbar(im, ax=axes, label="(measured - predicted) / sigma")
         fig.savefig(out / "residuals.png", dpi=110)
         plt.close(fig)
