@@ -179,6 +179,7 @@ def run_case(setup, name, seed, cases=None, levels=None):
         "rms_after": ho.get("rms_after"),
         "n_holdout": ho.get("n"),
         "closure": (res.get("closure") or {}).get("form"),
+        "closure_explained": (res.get("closure") or {}).get("explained"),
         "seconds": secs,
         "n_points": len(rec),
     }

@@ -148,11 +148,17 @@ class SteadyEvaluator:
         phys = [w for w in wrt if not is_sensor(w)]
         Y = np.empty((len(conditions), len(channels)))
         D = np.zeros((len(conditions), len(channels), len(wrt)))
-        for i, (key, row) in enumerate(conditions.iterrows()):
-            op = self.solve(key, row.to_dict(), params)
-            Y[i] = op.values(variables).to_numpy()
+        done: dict = {}  # repeated recordings of one operating point are solved once
+        for i, (_, row) in enumerate(conditions.iterrows()):
+            key = tuple(round(float(row[c]), 9) for c in self.setup.condition_names)
+            if key not in done:
+                op = self.solve(key, row.to_dict(), params)
+                y = op.values(variables).to_numpy()
+                S = op.sensitivity(variables, phys).to_numpy() if phys else None
+                done[key] = (y, S)
+            y, S = done[key]
+            Y[i] = y
             if phys:
-                S = op.sensitivity(variables, phys).to_numpy()
                 for j, w in enumerate(wrt):
                     if not is_sensor(w):
                         D[i, :, j] = S[:, phys.index(w)]

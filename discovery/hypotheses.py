@@ -411,3 +411,46 @@ def _connected(system: System, comp: Component, port: str) -> bool:
     path = system._path_to(comp)
     ref = (path, port)
     return any(ref in pair for pair in system._connections)
+
+
+#: closure features that can be written with a component's own mass flow m_flow [kg/s]
+FLOW_FEATURES = {"1": 0, "m^": 1, "m^^2": 2}
+
+
+def closure_insertable(hyp: Hypothesis, features) -> bool:
+    """Whether a closure of ``hyp``'s strength in ``features`` can be written into the model:
+    a parameter modification on a component with its own ``m_flow``, features of m only."""
+    return hyp.edit[:1] == ("modify",) and set(features) <= set(FLOW_FEATURES)
+
+
+def apply_closure(system: System, hyp: Hypothesis, coefficients: dict, m_ref: float) -> list[str]:
+    """Insert ``hyp`` with its strength replaced by the closure
+    ``s = sum_k xi_k (m_flow / m_ref)^p_k`` (features of :data:`FLOW_FEATURES`), in the named
+    component's own equations; the coefficients become parameters ``disc_closure_<p>``
+    (status discovered). Returns their dotted names."""
+    apply(system, hyp, 0.0)
+    _, cname, _, _, new = hyp.edit
+    comp = _component(system, cname)
+    if "m_flow" not in comp._variables:
+        raise ValueError(f"closure at {cname}: the component has no own m_flow variable")
+    s_sym = comp._parameters[PREFIX + new].sym
+    m = comp._variables["m_flow"].sym
+    expr = 0.0
+    names = []
+    for feat, xi in coefficients.items():
+        if xi == 0.0:
+            continue
+        p = FLOW_FEATURES[feat]
+        unit = hyp.unit
+        sym = comp.parameter(
+            f"{PREFIX}closure_{p}",
+            xi,
+            unit,
+            f"closure coefficient of (m_flow / {m_ref:.6g} kg/s)^{p} (discovered)",
+            provenance="discovered",
+        )
+        expr = expr + sym * (m / m_ref) ** p
+        names.append(f"{cname}.{PREFIX}closure_{p}")
+    for eq in comp._equations:
+        eq.residual = ca.substitute(eq.residual, s_sym, ca.SX(expr))
+    return names

@@ -38,7 +38,7 @@ from scipy import stats
 
 from .evaluate import SteadyEvaluator, is_sensor
 from .fit import fit
-from .hypotheses import library
+from .hypotheses import apply_closure, closure_insertable, library
 from .locate import discriminating_point, score_tests
 from .version import base_system, edited_system, version_dict
 
@@ -212,6 +212,7 @@ def discover(
         ],
     }
     new_values: dict = {}
+    closure_version = None
     adopted_h = []
     adopted_fit = None
 
@@ -377,11 +378,61 @@ def discover(
                     )
                 except Exception as err:  # reported, the adopted version stands
                     result["closure"] = {"location": h.location, "error": str(err)}
+                cl = result["closure"]
+                used = {f: v for f, v in (cl.get("coefficients") or {}).items() if v != 0.0}
+                if used and closure_insertable(h, used):
+                    # the closure written into the model: the new version to show on held-out
+                    sysc = base_system(setup, parameter_file)
+                    names = apply_closure(sysc, h, used, cl["m_ref"])
+                    evc = SteadyEvaluator(sysc, setup, {}, reference=base)
+                    # refit the closure's coefficients (free) with the existing parameters
+                    # (priors) by least squares; start: the sparse regression's values
+                    pars = _prior_params(setup, evc, fr.values) + [
+                        {
+                            "name": nm,
+                            "start": xi,
+                            "lower": None,
+                            "upper": None,
+                            "prior": None,
+                            "scale": max(abs(xi), 1e-3),
+                        }
+                        for nm, xi in zip(names, used.values(), strict=True)
+                    ]
+                    frc = fit(evc, train, pars)
+                    vals = dict(frc.values)
+                    used = {f: vals[nm] for f, nm in zip(used, names, strict=True)}
+                    cl["refit"] = frc.as_dict()
+                    rc = whitened(train, evc.predict(train.conditions, channels, vals))
+                    thr_c = float(stats.chi2.ppf(1.0 - alpha, n - len(used)))
+                    cl.update(
+                        inserted=True,
+                        parameters=names,
+                        chi2_train=float(np.sum(rc**2)),
+                        threshold=thr_c,
+                        explained=bool(np.sum(rc**2) <= thr_c),
+                    )
+                    cl["form_regression"] = cl["form"]
+                    cl["form"] = f"{h.strength} = " + " + ".join(
+                        f"{v:.4g}" + ("" if f == "1" else f" {f}") for f, v in used.items()
+                    )
+                    result["adopted"].update(
+                        closure=cl["form"],
+                        explained=cl["explained"],
+                        chi2=cl["chi2_train"],
+                        threshold=thr_c,
+                        parameters=vals,
+                        parameter_uncertainties=frc.uncertainties,
+                    )
+                    closure_version = (evc, vals, names, used)
+                    say(f"closure inserted: train chi2 {cl['chi2_train']:.1f} (limit {thr_c:.1f})")
     result["adopted_parameters"] = new_values
     # 6. held-out comparison
     if hold is not None and len(hold):
         before = aug.predict(hold.conditions, channels, {})
-        if adopted_h or new_values:
+        if closure_version is not None:
+            evc, vals, _, _ = closure_version
+            after = evc.predict(hold.conditions, channels, vals)
+        elif adopted_h or new_values:
             if adopted_h and not adopted_h[0].is_sensor:
                 vs_sys, vs_links = edited_system(
                     setup, adopted_h, parameter_file, _typical_flow(setup)
@@ -427,6 +478,22 @@ def discover(
             adopted_fit.uncertainties,
             note=f"seatwin discover: {result['verdict']}",
         )
+    if closure_version is not None and "version" in result:
+        _, vals, names, used = closure_version
+        h = adopted_h[0]
+        v = result["version"]
+        v["edits"] = []  # the closure replaces the constant strength
+        v["closures"] = [
+            {
+                "hypothesis": version_dict(setup, None, [h], {}, {})["edits"][0],
+                "coefficients": used,
+                "m_ref": result["closure"]["m_ref"],
+                "parameters": names,
+            }
+        ]
+        v["parameters"] = dict(vals)
+        v["uncertainties"] = dict(result["closure"]["refit"]["uncertainties"])
+        v["discovered"] = names
     if "version" in result:
         units = {}
         for k in result["version"]["parameters"]:
@@ -474,16 +541,22 @@ def save(result: dict, out: str | Path, parameter_file=None) -> Path:
         (out / "version.json").write_text(json.dumps(version, indent=1, default=_json))
         rows = list(read_parameter_file(parameter_file)) if parameter_file else []
         by_name = {r.name: r for r in rows}
-        strengths = {e["strength"] for e in version["edits"]}
+        strengths = {e["strength"] for e in version["edits"]} | set(version.get("discovered", []))
         for k, v in version["parameters"].items():
             u = version["uncertainties"].get(k, float("nan"))
             if k in strengths:
                 status = "discovered"
+                what = next(
+                    (
+                        f"{e['kind']} at {e['location']}"
+                        for e in version["edits"]
+                        if e["strength"] == k
+                    ),
+                    f"sparse closure at {(result.get('closure') or {}).get('location')}",
+                )
                 src = (
-                    f"seatwin discover ({result['verdict']}): "
-                    f"{next(e['kind'] for e in version['edits'] if e['strength'] == k)} at "
-                    f"{next(e['location'] for e in version['edits'] if e['strength'] == k)}, "
-                    f"least squares on {len(result['train_ids'])} points, u = {u:.3g}"
+                    f"seatwin discover ({result['verdict']}): {what}, least squares on "
+                    f"{len(result['train_ids'])} points, u = {u:.3g}"
                 )
             else:
                 status = "calibrated"

@@ -16,7 +16,7 @@ from pathlib import Path
 from seatwin.assembly.evaluation import resolve
 from seatwin.models.parameters import apply_parameters, read_parameter_file
 
-from .hypotheses import Hypothesis, apply
+from .hypotheses import Hypothesis, apply, apply_closure
 
 SCHEMA = "seatwin.discovery.version/1"
 
@@ -96,6 +96,9 @@ def build_version(version: str | Path, **_ignored):
         apply_parameters(system, read_parameter_file(f), f)
     for h in hypotheses_of(data):
         apply(system, h, 0.0)
+    for c in data.get("closures", []):
+        h = hypotheses_of({"edits": [c["hypothesis"]]})[0]
+        apply_closure(system, h, c["coefficients"], c["m_ref"])
     from seatwin.models.parameters import system_parameters
 
     params = system_parameters(system)
