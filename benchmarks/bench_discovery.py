@@ -10,6 +10,7 @@ and the held-out chi-square and RMS (whitened) before and after.
     python benchmarks/bench_discovery.py                 # the small gas system (air_line)
     python benchmarks/bench_discovery.py --cases "cooler fouling" clean --json out.json
     python benchmarks/bench_discovery.py --model cooling_circuit   # the cooling circuit
+    python benchmarks/bench_discovery.py --cases "cooler fouling" --repeats 4   # 48 recordings
 
 Targets of issue 23: location top-1 >= 90 %, named >= 80 %, no discovery on the clean case,
 the sensor bias called a sensor fault, held-out RMS after <= 1.2 (noise level), coefficient
@@ -22,6 +23,7 @@ import argparse
 import json
 import time
 
+import pandas as pd
 from seatwin.components.fluid import Ambient, Restriction
 from seatwin.components.thermal import FixedTemperature, ThermalConductor
 from seatwin.discovery import discover, grid, make_recordings, read_setup, setup_for
@@ -129,10 +131,11 @@ MODELS = {
 }
 
 
-def run_case(setup, name, seed, cases=None, levels=None):
+def run_case(setup, name, seed, cases=None, levels=None, repeats=1):
     cases, levels = cases or CASES, levels or LEVELS
     conceal, (kind, loc, coef, verdict), kw = cases[name]
     cond = grid(setup, levels)
+    cond = pd.concat([cond] * repeats, ignore_index=True)  # repeated recordings of each point
     rec = make_recordings(setup, cond, conceal, seed=seed, case=name, **kw)
     t0 = time.perf_counter()
     res = discover(setup, rec, holdout=0.25, seed=0)
@@ -198,12 +201,14 @@ def main(argv=None):
     ap.add_argument("--model", default="seatwin.models.air_line:build_air_line")
     ap.add_argument("--cases", nargs="*", help="case names (default: all of the model's)")
     ap.add_argument("--json")
+    ap.add_argument("--repeats", type=int, default=1, help="recordings per operating point")
     args = ap.parse_args(argv)
     setup = read_setup(setup_for(args.model))
     cases, levels = MODELS[args.model]
     rows = []
     for name in args.cases or list(cases):
-        rows.append(run_case(setup, name, 100 + list(cases).index(name), cases, levels))
+        seed = 100 + list(cases).index(name)
+        rows.append(run_case(setup, name, seed, cases, levels, args.repeats))
         r = rows[-1]
         print(
             f"{r['case']:32s} verdict={r['verdict']:16s} top={r['top']:45s} "
