@@ -209,3 +209,38 @@ def test_cli_discover_json(setup, tmp_path, capsys):
         "nonregression",
     }
     assert (tmp_path / "o" / "index.html").exists()
+
+
+def test_a_constant_closure_is_the_constant_hypothesis(setup):
+    # s = xi_0 (m/m_ref)^0 written into the cooler's equations equals the UA loss xi_0 itself
+    from seatwin.discovery.hypotheses import apply_closure
+
+    cond = pd.DataFrame({"p_supply": [1.6e5], "T_coolant": [305.0]})
+    base = SteadyEvaluator(base_system(setup), setup)
+    h = next(
+        x for x in library(base.system, setup, setup.channel_names) if x.kind == "fouling: UA loss"
+    )
+    s1, links = edited_system(setup, [h])
+    y1 = SteadyEvaluator(s1, setup, links, reference=base).predict(
+        cond, setup.channel_names, {h.strength: 0.1}
+    )
+    s2 = base_system(setup)
+    names = apply_closure(s2, h, {"1": 0.1, "m^": 0.0}, m_ref=0.3)
+    assert names == ["cooler.disc_closure_0"]  # a zero coefficient adds no parameter
+    y2 = SteadyEvaluator(s2, setup, {}, reference=base).predict(cond, setup.channel_names)
+    assert np.allclose(y1.to_numpy(), y2.to_numpy(), rtol=1e-12, atol=0.0)
+
+
+def test_holdout_recordings_as_trust_reference():
+    # the cooling circuit's channels and conditions map onto its trust study's outputs and
+    # inputs by model variable names
+    from seatwin.discovery.trust_check import holdout_reference
+    from seatwin.models.registry import MODELS
+
+    cs = read_setup(setup_for("cooling_circuit"))
+    cond = pd.DataFrame({"Q_load": [6.0e5], "T_sea": [293.15]})
+    rec = make_recordings(cs, cond, noise=False)
+    ref = holdout_reference(MODELS["cooling_circuit"].study, cs, rec)
+    assert set(ref["output"]) == {"x_valve", "T_cooler_out", "T_jw_in", "T_sw_out"}
+    assert set(ref["condition"]) == {"Q_load=600000,T_sea=293.15"}
+    assert set(ref["status"]) == {"synthetic"}  # generated recordings carry their truth
