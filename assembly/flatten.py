@@ -55,6 +55,7 @@ class FlatSystem:
     equations: list[FlatEquation] = field(default_factory=list)
     der: dict[str, ca.SX] = field(default_factory=dict)  # state name -> derivative symbol
     time: ca.SX = TIME
+    signal_ports: set[str] = field(default_factory=set)  # variables of RealInput/RealOutput ports
 
 
 def _walk(comp: Component, prefix: str, out: list[tuple[str, Component]]) -> None:
@@ -117,6 +118,8 @@ def flatten(system: Component, check_only: bool = False) -> FlatSystem:
                     v.nominal,
                     port.symbols[v.name],
                 )
+                if port.connector.domain == "signal":
+                    flat.signal_ports.add(fname)
                 pkey = port.symbols[v.name].element_hash()
                 if pkey in comp._der:
                     flat.der[fname] = comp._der[pkey]

@@ -151,6 +151,9 @@ class Model:
             return self.flat.parameters[name].sym
         if name in self.flat.variables and self.flat.variables[name].kind == "input":
             return self.flat.variables[name].sym
+        signal = self._signal_name(name)
+        if signal is not None:  # a signal port by its own name: governor.y for governor.y.y
+            return self.expr(signal)
         if name.startswith("der(") and name.endswith(")"):
             inner = name[4:-1]
             if inner in st.alias:  # derivative of an alias of a state
@@ -163,7 +166,21 @@ class Model:
             + (f"; did you mean {', '.join(close)}?" if close else "")
         )
 
+    def _signal_name(self, name: str) -> str | None:
+        """``port.y`` (``port.u``) when ``name`` is a RealOutput (RealInput) port, else None.
+
+        A signal port carries one variable, so users write the port (``governor.y``) for it.
+        """
+        for v in ("y", "u"):
+            full = f"{name}.{v}"
+            if full in self.flat.variables and full in self.flat.signal_ports:
+                return full
+        return None
+
     def unit(self, name: str) -> str:
+        signal = self._signal_name(name)
+        if signal is not None:
+            name = signal
         if name in self.flat.variables:
             return self.flat.variables[name].unit
         if name in self.flat.parameters:

@@ -206,10 +206,19 @@ def _init_solver(model):
     rows = rows_of(eqs) + rows_of(conds)
     extra = []
     if n_free > 0:
-        # fix further states at their start values where the equations leave them free
+        # fix further states at their start values where the equations leave them free. The
+        # start values a user wrote come first: declared states with a nonzero start (an
+        # inertia's w_start), then other declared states, then the derivatives index reduction
+        # turned into states (der(phi) of a geared inertia, whose start is only 0)
+        def preference(c):
+            v = model.flat.variables.get(model.x_names[c])
+            if v is None:
+                return (2, c)
+            return (0 if v.start != 0.0 else 1, c)
+
         for _ in range(n_free):
             _, over, under, _, _ = dulmage_mendelsohn(rows, n_x + n_z)
-            cand = [c for c in under if c < n_x]
+            cand = sorted((c for c in under if c < n_x), key=preference)
             if not cand:
                 break
             c = cand[0]
@@ -266,22 +275,104 @@ def initialize(model, t0=0.0, params=None, inputs=None, guess=None, homotopy=Tru
 
 
 # ---------------------------------------------------------------------- steady state
-def _steady_solver(model, hold: tuple[int, ...]):
-    key = ("steady", hold)
+def _invariant_states(model) -> list[list[int]]:
+    """For each invariant of index reduction, the states it involves (indices into x)."""
+    if "inv_states" not in model._cache:
+        hx = {model.x[i].element_hash(): i for i in range(model.n_states)}
+        model._cache["inv_states"] = [
+            sorted({hx[s.element_hash()] for s in ca.symvar(e) if s.element_hash() in hx})
+            for e in model.structure.invariants
+        ]
+    return model._cache["inv_states"]
+
+
+def _match_invariants(model, user_hold: set[int]) -> tuple[list[int], list[int]]:
+    """Assign each invariant a state it determines at a steady state (augmenting paths).
+
+    An index-reduced model keeps every state of the original equations (an angle and a speed of
+    each of two geared inertias) tied by the invariants (the gear's angle and speed relations and
+    ``der(phi) = w``); the states move on the manifold the invariants define. At a steady state
+    the invariants are imposed, each solved for one state matched to it, and ``der(x) = 0`` is
+    written for the other states only: the invariants' time derivatives are among the algebraic
+    equations, so the derivatives of the matched states vanish with the others. States nothing
+    depends on (a free angle) are preferred as matches, so that an angle follows its gear
+    partner instead of being held. Returns (matched state of each invariant, unmatched rows).
+    """
+    inv_states = _invariant_states(model)
+    dead = set(model.dead_states)
+    order = {i: (0 if i in dead else 1, i) for i in range(model.n_states)}
+    cols = [sorted((c for c in row if c not in user_hold), key=order.get) for row in inv_states]
+    match_col: dict[int, int] = {}
+
+    def augment(r, seen):
+        for c in cols[r]:
+            if c in seen:
+                continue
+            seen.add(c)
+            if c not in match_col or augment(match_col[c], seen):
+                match_col[c] = r
+                return True
+        return False
+
+    unmatched = [r for r in range(len(cols)) if not augment(r, set())]
+    matched = [-1] * len(cols)
+    for c, r in match_col.items():
+        matched[r] = c
+    return matched, unmatched
+
+
+def _steady_solver(model, hold: tuple[int, ...], dummy: tuple[int, ...] = ()):
+    """Newton system of a steady state.
+
+    Unknowns: the states not held and the algebraic unknowns. Equations: ``der(x_i) = 0`` for
+    the free states not matched to an invariant, the algebraic equations, and the invariants of
+    index reduction (each matched to one of the ``dummy`` states, see :func:`_match_invariants`).
+    """
+    key = ("steady", hold, dummy)
     if key in model._cache:
         return model._cache[key]
     n_x = model.n_states
-    free = [i for i in range(n_x) if i not in hold]
+    hold_set, dummy_set = set(hold), set(dummy)
+    free = [i for i in range(n_x) if i not in hold_set]
     xs = [model.x[i] for i in free]
     w = ca.vertcat(*xs, model.z)
     held = ca.vertcat(*[model.x[i] for i in hold]) if hold else ca.SX(0, 1)
-    G = ca.vertcat(*[model.xdot[i] for i in free], model.alg)
-    labels = [f"der({model.x_names[i]}) = 0" for i in free] + list(model.structure.alg_labels)
+    st = model.structure
+    still = [i for i in free if i not in dummy_set]
+    inv = list(st.invariants) if dummy else []
+    G = ca.vertcat(*[model.xdot[i] for i in still], model.alg, *inv)
+    labels = (
+        [f"der({model.x_names[i]}) = 0" for i in still]
+        + list(st.alg_labels)
+        + ([f"invariant: {lbl}" for lbl in st.invariant_labels] if dummy else [])
+    )
     names = [model.x_names[i] for i in free] + model.z_names
     q = ca.vertcat(model.t, model.u, model.p, held)
     xn, zn = model.nominal_values()
     solver = _RootSolver(w, q, G, labels, names, np.concatenate([xn[free], zn]))
     model._cache[key] = (solver, free, w, q, G)
+    return model._cache[key]
+
+
+def _steady_plan(model, user_hold: set[int]) -> tuple[tuple[int, ...], tuple[int, ...]]:
+    """(held states, states matched to invariants) of a steady state with ``user_hold`` held."""
+    key = ("steady_plan", tuple(sorted(user_hold)))
+    if key in model._cache:
+        return model._cache[key]
+    matched, unmatched = _match_invariants(model, user_hold)
+    if unmatched:
+        labels = model.structure.invariant_labels
+        raise SolverError(
+            f"steady state of model {model.name!r}: the invariants of index reduction "
+            + _fmt_list([labels[r] for r in unmatched])
+            + " involve only held states: hold fewer of the states "
+            + _fmt_list(
+                sorted({model.x_names[c] for r in unmatched for c in _invariant_states(model)[r]})
+            )
+        )
+    dummy = tuple(sorted(matched))
+    held = set(user_hold) | (set(model.dead_states) - set(dummy))
+    model._cache[key] = (tuple(sorted(held)), dummy)
     return model._cache[key]
 
 
@@ -299,18 +390,23 @@ def steady_state(
     ``hold`` maps state names to values kept fixed (their derivative equation is dropped), for
     states that cannot be steady (e.g. the angle of a shaft turning at constant speed).
     ``guess`` (a previous :class:`OperatingPoint`) warm-starts the solve.
+
+    States that nothing depends on (a free angle) are held at their guess (or start) value. The
+    invariants of index reduction hold at the result: each is solved for one state (a geared
+    angle follows its partner, a speed duplicated by index reduction equals the other), see
+    :func:`_match_invariants`.
     """
     hold = dict(hold or {})
-    x_start, _ = model.start_values()
-    for i in model.dead_states:  # states nothing depends on: held at their guess or start
-        n = model.x_names[i]
-        hold.setdefault(n, float(guess.x[i]) if guess is not None else float(x_start[i]))
     idx = {n: i for i, n in enumerate(model.x_names)}
     for n in hold:
         if n not in idx:
             raise KeyError(f"hold: {n!r} is not a state of model {model.name!r}")
-    hold_idx = tuple(sorted(idx[n] for n in hold))
-    solver, free, *_ = _steady_solver(model, hold_idx)
+    x_start, _ = model.start_values()
+    hold_idx, dummy = _steady_plan(model, {idx[n] for n in hold})
+    for i in hold_idx:  # states nothing depends on: held at their guess or start
+        n = model.x_names[i]
+        hold.setdefault(n, float(guess.x[i]) if guess is not None else float(x_start[i]))
+    solver, free, *_ = _steady_solver(model, hold_idx, dummy)
     p = model.parameter_vector(params)
     u = model.input_vector(inputs)
     if guess is None:
@@ -327,6 +423,7 @@ def steady_state(
         x[list(hold_idx)] = x_hold
     op = OperatingPoint(model, float(t), x, w[len(free) :], u, p, "steady", it)
     op._hold = hold_idx
+    op._dummy = dummy
     return op
 
 
@@ -334,9 +431,10 @@ def steady_state_sensitivity(op: OperatingPoint, outputs: list[str], wrt: list[s
     """Exact d outputs / d parameters at a steady state, by the implicit function theorem."""
     model = op.model
     hold = getattr(op, "_hold", ())
-    key = ("steady_sens", hold, tuple(outputs), tuple(wrt))
+    dummy = getattr(op, "_dummy", ())
+    key = ("steady_sens", hold, dummy, tuple(outputs), tuple(wrt))
     if key not in model._cache:
-        _, free, w, q, G = _steady_solver(model, hold)
+        _, free, w, q, G = _steady_solver(model, hold, dummy)
         pidx = [model._pindex[n] if n in model._pindex else _bad_param(model, n) for n in wrt]
         pw = ca.vertcat(*[model.p[i] for i in pidx])
         y = model.function(outputs)(model.t, model.x, model.z, model.u, model.p)
@@ -394,6 +492,10 @@ def _integrator(model, grid_rel: tuple[float, ...], rtol, atol, max_step, init_x
         "calc_ic": True,
         "suppress_algebraic": True,
         "max_num_steps": 100000,
+        # forward sensitivities (simulate_sensitivity) under the same error control as the
+        # states: without it their error is not bounded by rtol (4e-6 of the scale seen on the
+        # shaft line at rtol 1e-10)
+        "fsens_err_con": True,
     }
     if max_step:
         opts["max_step_size"] = max_step
@@ -402,7 +504,7 @@ def _integrator(model, grid_rel: tuple[float, ...], rtol, atol, max_step, init_x
         opts["init_xdot"] = [float(v) for v in init_xdot]
     if model.n_unknowns == 0:
         del dae["z"], dae["alg"]
-        opts = {"abstol": atol, "reltol": rtol, "max_num_steps": 100000}
+        opts = {"abstol": atol, "reltol": rtol, "max_num_steps": 100000, "fsens_err_con": True}
         plugin = "cvodes"
     else:
         plugin = "idas"
@@ -515,6 +617,17 @@ def _frame(model, names, t, rows) -> pd.DataFrame:
     return df
 
 
+def _alg_solver(model) -> _RootSolver:
+    """Newton on ``alg(t, x, z, u, p) = 0`` for z at given states (consistent unknowns)."""
+    if "alg_solver" not in model._cache:
+        q = ca.vertcat(model.t, model.x, model.u, model.p)
+        _, zn = model.nominal_values()
+        model._cache["alg_solver"] = _RootSolver(
+            model.z, q, model.alg, list(model.structure.alg_labels), model.z_names, zn
+        )
+    return model._cache["alg_solver"]
+
+
 def simulate_sensitivity(
     model,
     t,
@@ -524,18 +637,41 @@ def simulate_sensitivity(
     inputs=None,
     rtol=1e-10,
     atol=1e-12,
+    initial: OperatingPoint | None = None,
 ):
     """Outputs on the grid ``t`` and their exact derivatives with respect to parameters ``wrt``.
 
-    Forward AD through IDAS (the initial state's dependence on the parameters is included through
-    the implicit function theorem of the initialisation). Returns ``(values, jac)`` with
+    Forward AD through IDAS. The initial state's dependence on the parameters is included
+    through the implicit function theorem:
+
+    - ``initial=None``: the run starts from :func:`initialize` (start values, invariants);
+    - ``initial`` a steady :class:`OperatingPoint` (from :func:`steady_state`): the run starts
+      at the steady state *of the perturbed parameters* (its held states stay at their values),
+      so the derivatives are those of ``simulate(t, initial=steady_state(p))``;
+    - any other :class:`OperatingPoint` (a transient's end): its states are the initial
+      condition, independent of the parameters; the algebraic unknowns follow them.
+
+    ``params`` default to those of ``initial`` when it is given. Returns ``(values, jac)`` with
     ``values[k, i]`` output i at t[k] and ``jac[k, i, j]`` its derivative with respect to wrt[j].
     """
     t = np.asarray(t, float)
-    p0 = model.parameter_vector(params)
-    u = model.input_vector(inputs)
+    if initial is not None and params is None:
+        p0 = np.asarray(initial.p, float)
+    else:
+        p0 = model.parameter_vector(params)
+    if initial is not None and inputs is None:
+        u = np.asarray(initial.u, float)
+    else:
+        u = model.input_vector(inputs)
     pidx = [model._pindex[n] if n in model._pindex else _bad_param(model, n) for n in wrt]
-    key = ("simsens", tuple(t), tuple(outputs), tuple(pidx), rtol, atol)
+    n = model.n_states
+    if initial is None:
+        mode = ("init",)
+    elif initial.kind == "steady":
+        mode = ("steady", getattr(initial, "_hold", ()), getattr(initial, "_dummy", ()))
+    else:
+        mode = ("given",)
+    key = ("simsens", tuple(t), tuple(outputs), tuple(pidx), rtol, atol, mode)
     if key not in model._cache:
         P = ca.MX.sym("P", len(pidx))
         pbase = ca.MX.sym("pbase", model.p.numel())
@@ -545,29 +681,57 @@ def simulate_sensitivity(
         for j, i in enumerate(pidx):
             sel[i, j] = 1.0
         pfull = pbase * (1 - mask) + ca.mtimes(ca.DM(sel), P)
-        solver, starts, extra = _init_solver(model)
-        w0g = ca.MX.sym("w0", model.n_states + model.n_unknowns)
-        s = ca.MX.sym("s", len(starts) + len(extra))
-        q = ca.vertcat(t[0], ca.DM(u), pfull, s)
-        w0 = solver.rootfinder()(w0g, q)
-        n = model.n_states
+        w0g = ca.MX.sym("w0", n + model.n_unknowns)
+        if mode[0] == "init":
+            solver, starts, extra = _init_solver(model)
+            s = ca.MX.sym("s", len(starts) + len(extra))
+            w0 = solver.rootfinder()(w0g, ca.vertcat(t[0], ca.DM(u), pfull, s))
+            x0, z0 = w0[:n], w0[n:]
+        elif mode[0] == "steady":
+            hold, dummy = mode[1], mode[2]
+            solver, free, *_ = _steady_solver(model, hold, dummy)
+            s = ca.MX.sym("s", 1 + len(hold))  # steady time, held values
+            ws = solver.rootfinder()(
+                ca.vertcat(w0g[list(free)], w0g[n:]), ca.vertcat(s[0], ca.DM(u), pfull, s[1:])
+            )
+            parts = [None] * n
+            for k, i in enumerate(free):
+                parts[i] = ws[k]
+            for k, i in enumerate(hold):
+                parts[i] = s[1 + k]
+            x0, z0 = ca.vertcat(*parts), ws[len(free) :]
+        else:
+            s = ca.MX.sym("s", 0)
+            x0 = w0g[:n]
+            z0 = (
+                _alg_solver(model).rootfinder()(w0g[n:], ca.vertcat(t[0], x0, ca.DM(u), pfull))
+                if model.n_unknowns
+                else ca.MX(0, 1)
+            )
         integ = _integrator(model, tuple(t[1:] - t[0]), rtol, atol, None)
-        args = {"x0": w0[:n], "p": ca.vertcat(pfull, ca.DM(u), t[0])}
+        args = {"x0": x0, "p": ca.vertcat(pfull, ca.DM(u), t[0])}
         if model.n_unknowns:
-            args["z0"] = w0[n:]
+            args["z0"] = z0
         res = integ(**args)
         fy = model.function(outputs)
-        ys = [fy(t[0], w0[:n], w0[n:], ca.DM(u), pfull)]
+        ys = [fy(t[0], x0, z0, ca.DM(u), pfull)]
         for k in range(len(t) - 1):
             zk = res["zf"][:, k] if model.n_unknowns else ca.MX(0, 1)
             ys.append(fy(t[k + 1], res["xf"][:, k], zk, ca.DM(u), pfull))
         Y = ca.vertcat(*ys)
         model._cache[key] = ca.Function("simsens", [P, pbase, w0g, s], [Y, ca.jacobian(Y, P)])
     f = model._cache[key]
-    _, starts, extra = _init_solver(model)
-    x0, z0 = model.start_values()
-    w0 = np.concatenate([x0, z0])
-    s = np.concatenate([starts, w0[extra]]) if extra else starts
+    if mode[0] == "init":
+        _, starts, extra = _init_solver(model)
+        x0, z0 = model.start_values()
+        w0 = np.concatenate([x0, z0])
+        s = np.concatenate([starts, w0[extra]]) if extra else starts
+    elif mode[0] == "steady":
+        w0 = np.concatenate([initial.x, initial.z])
+        s = np.concatenate([[initial.t], initial.x[list(mode[1])]])
+    else:
+        w0 = np.concatenate([initial.x, initial.z])
+        s = np.zeros(0)
     Y, J = f(p0[pidx], p0, w0, s)
     ny = len(outputs)
     return np.asarray(Y).reshape(len(t), ny), np.asarray(J).reshape(len(t), ny, len(pidx))

@@ -6,8 +6,12 @@ Angles in rad, speeds in rad/s, torques in N m; positions in m, forces in N.
 
 from __future__ import annotations
 
+import math
+
+import casadi as ca
+
 from .base import Component
-from .connectors import Flange, RealInput, TranslationalFlange
+from .connectors import Flange, RealInput, RealOutput, TranslationalFlange
 
 
 class Fixed(Component):
@@ -169,3 +173,191 @@ class Force(Component):
         self.f = self.add_port("f", RealInput)
         self.flange = self.add_port("flange", TranslationalFlange, required=True)
         self.equation(self.flange.f, -self.f.u, "flange.f = -f")
+
+
+# ---------------------------------------------------------------------- shaft-line parts
+def smooth_abs(x, eps):
+    """C-infinity |x| [unit of x]: sqrt(x^2 + eps^2) - eps, exact to eps at |x| >> eps."""
+    return ca.sqrt(x * x + eps * eps) - eps
+
+
+def signed_square(w, w_small):
+    """w |w| regularised as w sqrt(w^2 + w_small^2) [unit of w squared]: odd, C-infinity, and
+    within (w_small/w)^2 / 2 relative of w |w| (a propeller load that reverses with the speed)."""
+    return w * ca.sqrt(w * w + w_small * w_small)
+
+
+class QuadraticSpeedDependentTorque(Component):
+    """Load torque growing with the square of the speed: Q = k w |w| against the rotation [N m].
+
+    Modelica.Mechanics.Rotational.Sources.QuadraticSpeedDependentTorque with the load acting
+    against the motion in both directions; the propeller law of a fixed-pitch propeller at a
+    constant advance ratio (Carlton, *Marine Propellers and Propulsion*, 4th ed. 2019, §6.2:
+    Q = K_Q rho n^2 D^5, so k = K_Q rho D^5 / (2 pi)^2 with n = w / 2 pi). The product w |w| is
+    regularised as w sqrt(w^2 + w_small^2) (smooth through standstill); the support is fixed.
+
+        flange.tau = k w sqrt(w^2 + w_small^2),   w = d flange.phi / dt
+    """
+
+    def __init__(self, name, k=1.0, w_small=1e-3):
+        super().__init__(name)
+        k_ = self.parameter("k", k, "N.m.s2/rad2", "torque coefficient Q / w^2", (0.0, None))
+        ws = self.parameter("w_small", w_small, "rad/s", "regularisation speed", (1e-12, None))
+        self.flange = self.add_port("flange", Flange, required=True)
+        w = self.algebraic("w", "rad/s", "speed of the flange")
+        self.equation(w, self.der(self.flange.phi), "w = dphi/dt")
+        tau = self.output("tau", "N.m", "load torque against the rotation")
+        self.equation(tau, k_ * signed_square(w, ws), "tau = k w |w|")
+        self.equation(self.flange.tau, tau, "flange.tau = tau (the load brakes the shaft)")
+
+
+#: Wageningen B-series open-water polynomials are written K = sum c J^s (P/D)^t (Ae/A0)^u Z^v
+#: (Oosterveld & van Oossanen, *Further computer-analyzed data of the Wageningen B-screw series*,
+#: International Shipbuilding Progress 22(251), 1975); :class:`OpenWaterPropeller` takes the
+#: coefficient rows (c, s, t, u, v) of a chosen series as data.
+
+
+def open_water_coefficient(rows, J, P_D, Ae_A0, Z):
+    """K = sum over rows (c, s, t, u, v) of c J^s (P/D)^t (Ae/A0)^u Z^v [-] (Kt or Kq)."""
+    out = 0.0
+    for c, s, t, u, v in rows:
+        out = out + c * J**s * P_D**t * Ae_A0**u * Z**v
+    return out
+
+
+class OpenWaterPropeller(Component):
+    """Propeller in open water: thrust and torque from Kt(J) and Kq(J) polynomials.
+
+        J = V_a / (n D),   n = w / 2 pi  [rev/s],   V_a = (1 - w_t) V_ship
+        T = Kt(J) rho n^2 D^4,   Q = Kq(J) rho n^2 D^5 / eta_R
+        K(J) = sum c J^s (P/D)^t (Ae/A0)^u Z^v
+
+    The form of the Wageningen B-series regression (Oosterveld & van Oossanen 1975; Carlton,
+    *Marine Propellers and Propulsion*, 4th ed. 2019, §6.4 and Table 6.3 for the coefficients);
+    ``kt_rows`` and ``kq_rows`` are its (c, s, t, u, v) coefficient rows, given as data by the
+    caller (a series, or a fit to a model-basin test). n^2 is regularised as n sqrt(n^2 + n_s^2)
+    and J = V_a n / (n^2 + n_s^2) (finite at standstill). Ports: ``flange`` (the shaft; the
+    torque brakes it), ``ship_speed`` (RealInput, m/s). Outputs ``thrust`` [N], ``tau`` [N m],
+    ``J`` [-], ``KT``, ``KQ`` [-], ``n`` [rev/s].
+    """
+
+    def __init__(
+        self,
+        name,
+        kt_rows,
+        kq_rows,
+        D=5.0,
+        P_D=1.0,
+        Ae_A0=0.55,
+        Z=4,
+        rho=1025.0,
+        wake_fraction=0.2,
+        eta_R=1.0,
+        n_small=1e-2,
+    ):
+        super().__init__(name)
+        D_ = self.parameter("D", D, "m", "propeller diameter", (1e-6, None))
+        P_D_ = self.parameter("P_D", P_D, "1", "pitch ratio P/D", (0.0, None))
+        A_ = self.parameter("Ae_A0", Ae_A0, "1", "expanded blade area ratio", (0.0, None))
+        Z_ = self.parameter("Z", Z, "1", "number of blades", (1.0, None))
+        rho_ = self.parameter("rho", rho, "kg/m3", "sea-water density", (0.0, None))
+        wt = self.parameter("wake_fraction", wake_fraction, "1", "Taylor wake fraction", (0, 1))
+        eR = self.parameter("eta_R", eta_R, "1", "relative rotative efficiency", (1e-6, None))
+        ns = self.parameter("n_small", n_small, "1/s", "regularisation speed", (1e-12, None))
+        self.flange = self.add_port("flange", Flange, required=True)
+        self.ship_speed = self.add_port("ship_speed", RealInput)
+        w = self.algebraic("w", "rad/s", "shaft speed")
+        self.equation(w, self.der(self.flange.phi), "w = dphi/dt")
+        n = self.output("n", "1/s", "propeller speed in revolutions per second")
+        self.equation(n, w / (2 * math.pi), "n = w / 2 pi")
+        Va = (1 - wt) * self.ship_speed.u
+        J = self.output("J", "1", "advance ratio V_a / (n D)")
+        self.equation(J, Va * n / ((n * n + ns * ns) * D_), "J = V_a / (n D), regularised")
+        KT = self.output("KT", "1", "thrust coefficient")
+        KQ = self.output("KQ", "1", "torque coefficient")
+        self.equation(KT, open_water_coefficient(kt_rows, J, P_D_, A_, Z_), "Kt(J) polynomial")
+        self.equation(KQ, open_water_coefficient(kq_rows, J, P_D_, A_, Z_), "Kq(J) polynomial")
+        n2 = n * ca.sqrt(n * n + ns * ns)
+        T = self.output("thrust", "N", "propeller thrust")
+        self.equation(T, KT * rho_ * n2 * D_**4, "T = Kt rho n^2 D^4")
+        tau = self.output("tau", "N.m", "propeller torque against the rotation")
+        self.equation(tau, KQ * rho_ * n2 * D_**5 / eR, "Q = Kq rho n^2 D^5 / eta_R")
+        self.equation(self.flange.tau, tau, "flange.tau = Q (the propeller brakes the shaft)")
+
+
+class BearingFriction(Component):
+    """Shaft bearing friction to the fixed housing: Coulomb plus viscous [N m].
+
+        tau = (tau_coulomb tanh(w / w_s) + d w),   w = d flange.phi / dt
+
+    The Coulomb part is regularised by tanh over w_s (Modelica's Rotational.Components.
+    BearingFriction without stiction; a smooth Stribeck-free law, Armstrong-Hélouvry, Dupont &
+    Canudas de Wit, Automatica 30(7), 1994). The torque brakes the flange.
+    """
+
+    def __init__(self, name, tau_coulomb=0.0, d=0.0, w_s=0.1):
+        super().__init__(name)
+        tc = self.parameter("tau_coulomb", tau_coulomb, "N.m", "Coulomb torque", (0.0, None))
+        d_ = self.parameter("d", d, "N.m.s/rad", "viscous coefficient", (0.0, None))
+        ws = self.parameter("w_s", w_s, "rad/s", "Coulomb regularisation speed", (1e-12, None))
+        self.flange = self.add_port("flange", Flange, required=True)
+        w = self.algebraic("w", "rad/s", "speed of the flange")
+        self.equation(w, self.der(self.flange.phi), "w = dphi/dt")
+        tau = self.output("tau", "N.m", "friction torque against the rotation")
+        self.equation(tau, tc * ca.tanh(w / ws) + d_ * w, "tau = tau_c tanh(w/w_s) + d w")
+        self.equation(self.flange.tau, tau, "flange.tau = tau")
+
+
+class Clutch(Component):
+    """Friction clutch driven by an engagement signal f in [0, 1]:
+
+        tau = f tau_max tanh(w_rel / w_s),   w_rel = d(phi_b - phi_a)/dt
+
+    (Modelica.Mechanics.Rotational.Components.Clutch with the friction law regularised: the
+    locked phase is approximated by a slip speed of order w_s tau / tau_max, no state events).
+    ``flange_b.tau = tau``, ``flange_a.tau = -tau``; ``phi_rel`` is a state as in the MSL.
+    """
+
+    def __init__(self, name, tau_max=1.0, w_s=1e-2, phi_rel_start=0.0):
+        super().__init__(name)
+        tm = self.parameter("tau_max", tau_max, "N.m", "torque at full engagement", (0.0, None))
+        ws = self.parameter("w_s", w_s, "rad/s", "slip regularisation speed", (1e-12, None))
+        self.flange_a = self.add_port("flange_a", Flange)
+        self.flange_b = self.add_port("flange_b", Flange)
+        self.engagement = self.add_port("engagement", RealInput)
+        phi_rel = self.state("phi_rel", phi_rel_start, "rad", "relative angle", fixed=False)
+        self.equation(phi_rel, self.flange_b.phi - self.flange_a.phi, "phi_rel definition")
+        w_rel = self.output("w_rel", "rad/s", "slip speed")
+        self.equation(w_rel, self.der(phi_rel), "w_rel = dphi_rel/dt")
+        f = ca.fmin(ca.fmax(self.engagement.u, 0.0), 1.0)
+        tau = self.output("tau", "N.m", "clutch torque")
+        self.equation(tau, f * tm * ca.tanh(w_rel / ws), "tau = f tau_max tanh(w_rel/w_s)")
+        self.equation(self.flange_b.tau, tau, "flange_b.tau = tau")
+        self.equation(self.flange_a.tau, -tau, "flange_a.tau = -tau")
+
+
+class SpeedSensor(Component):
+    """Ideal speed sensor: w = d flange.phi / dt [rad/s] on a RealOutput; no torque."""
+
+    def __init__(self, name):
+        super().__init__(name)
+        self.flange = self.add_port("flange", Flange, required=True)
+        self.w = self.add_port("w", RealOutput)
+        self.equation(self.w.y, self.der(self.flange.phi), "w = dphi/dt")
+        self.equation(self.flange.tau, 0.0, "no torque through the sensor")
+
+
+class TorqueSensor(Component):
+    """Ideal torque sensor between two flanges (rigid): tau = flange_a.tau [N m] on a RealOutput.
+
+    phi_a = phi_b, flange_a.tau + flange_b.tau = 0 (Modelica's Rotational.Sensors.TorqueSensor).
+    """
+
+    def __init__(self, name):
+        super().__init__(name)
+        self.flange_a = self.add_port("flange_a", Flange, required=True)
+        self.flange_b = self.add_port("flange_b", Flange, required=True)
+        self.tau = self.add_port("tau", RealOutput)
+        self.equation(self.flange_a.phi, self.flange_b.phi, "rigid: phi_a = phi_b")
+        self.equation(self.flange_a.tau + self.flange_b.tau, 0.0, "no inertia")
+        self.equation(self.tau.y, self.flange_a.tau, "tau = flange_a.tau")
