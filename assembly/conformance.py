@@ -47,7 +47,7 @@ def read_reference(path: Path) -> pd.DataFrame:
 class ColumnComparison:
     column: str
     max_error: float  # largest |sim - ref| in the column's unit
-    scale: float  # largest |ref| of the column
+    scale: float  # range (max - min) of the reference column
     relative: float  # max_error / scale
     worst_time: float
 
@@ -56,18 +56,22 @@ class ColumnComparison:
         return self.relative <= MSL_RELATIVE_TOLERANCE
 
 
-def compare(sim: pd.DataFrame, ref: pd.DataFrame, columns: list[str]) -> list[ColumnComparison]:
+def compare(sim: pd.DataFrame, ref: pd.DataFrame, columns) -> list[ColumnComparison]:
     """Compare ``sim`` (interpolated onto the reference times) with ``ref`` column by column.
 
-    The error of each column is taken relative to the column's largest magnitude: these signals
-    cross zero, where a pointwise relative error is undefined.
+    The error of each column is taken relative to the column's range (max - min), the half-height
+    of the Association's csv-compare tube: a temperature that moves by millikelvin around 293 K
+    is judged on its millikelvin. (A column that does not move is judged on its magnitude.)
+    ``columns`` are reference columns, or a mapping of reference column to the variable of
+    ``sim`` that reproduces it.
     """
+    mapping = dict(columns) if isinstance(columns, dict) else {c: c for c in columns}
     out = []
-    for c in columns:
-        s = np.interp(ref["time"].to_numpy(), sim["time"].to_numpy(), sim[c].to_numpy())
+    for c, v in mapping.items():
+        s = np.interp(ref["time"].to_numpy(), sim["time"].to_numpy(), sim[v].to_numpy())
         r = ref[c].to_numpy()
         err = np.abs(s - r)
-        scale = float(np.max(np.abs(r))) or 1.0
+        scale = float(np.max(r) - np.min(r)) or float(np.max(np.abs(r))) or 1.0
         k = int(np.argmax(err))
         out.append(
             ColumnComparison(

@@ -156,14 +156,12 @@ def cmd_simulate(args) -> int:
 
 
 def run_conformance() -> list[dict]:
-    from seatwin.assembly.conformance import compare, read_reference, shared_dir
-    from seatwin.models.examples import MSL_CASES
+    from seatwin.models.examples import MSL_CASES, run_msl_case
 
     rows = []
-    for case, (builder, columns) in sorted(MSL_CASES.items()):
-        ref = read_reference(shared_dir() / "conformance" / "msl" / f"{case}.csv")
-        sim = builder().build().simulate(ref["time"].to_numpy(), variables=columns)
-        for r in compare(sim, ref, columns):
+    for case in sorted(MSL_CASES):
+        results, seconds = run_msl_case(case)
+        for r in results:
             rows.append(
                 {
                     "case": case,
@@ -172,6 +170,7 @@ def run_conformance() -> list[dict]:
                     "relative": r.relative,
                     "worst_time": r.worst_time,
                     "pass": r.passed,
+                    "seconds": seconds,
                 }
             )
     return rows

@@ -361,3 +361,21 @@ class TorqueSensor(Component):
         self.equation(self.flange_a.phi, self.flange_b.phi, "rigid: phi_a = phi_b")
         self.equation(self.flange_a.tau + self.flange_b.tau, 0.0, "no inertia")
         self.equation(self.tau.y, self.flange_a.tau, "tau = flange_a.tau")
+
+
+class Speed(Component):
+    """Speed source (Modelica.Mechanics.Rotational.Sources.Speed with exact = true), support
+    fixed: the flange turns at the speed of the signal ``w_ref`` [rad/s]:
+
+        d phi / dt = w_ref,   flange.phi = phi,   phi(0) = phi_start (fixed)
+    """
+
+    def __init__(self, name, phi_start=0.0):
+        super().__init__(name)
+        self.w_ref = self.add_port("w_ref", RealInput)
+        self.flange = self.add_port("flange", Flange, required=True)
+        phi = self.state("phi", phi_start, "rad", "angle of the flange")
+        self.equation(self.der(phi), self.w_ref.u, "dphi/dt = w_ref")
+        self.equation(self.flange.phi, phi, "flange.phi = phi")
+        w = self.output("w", "rad/s", "speed of the flange")
+        self.equation(w, self.w_ref.u, "w = w_ref")

@@ -81,3 +81,19 @@ class PrescribedTemperature(Component):
         self.T = self.add_port("T", RealInput)
         self.port = self.add_port("port", HeatPort, required=True)
         self.equation(self.port.T, self.T.u, "port.T = T")
+
+
+class Convection(Component):
+    """Convective heat transfer with the conductance from a signal (Modelica.Thermal.
+    HeatTransfer.Components.Convection): Q_flow = Gc (solid.T - fluid.T) [W], from ``solid`` to
+    ``fluid``; ``Gc`` [W/K] a RealInput."""
+
+    def __init__(self, name):
+        super().__init__(name)
+        self.Gc = self.add_port("Gc", RealInput)
+        self.solid = self.add_port("solid", HeatPort, required=True)
+        self.fluid = self.add_port("fluid", HeatPort, required=True)
+        Q = self.algebraic("Q_flow", "W", "heat flow from solid to fluid")
+        self.equation(Q, self.Gc.u * (self.solid.T - self.fluid.T), "Q_flow = Gc dT")
+        self.equation(self.solid.Q_flow, Q, "solid.Q_flow = Q_flow")
+        self.equation(self.fluid.Q_flow, -Q, "fluid.Q_flow = -Q_flow")

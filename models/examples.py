@@ -11,6 +11,8 @@ from seatwin.components.mechanics import Damper, Fixed, IdealGear, Inertia, Spri
 from seatwin.components.signals import Sine
 from seatwin.components.thermal import HeatCapacitor, TemperatureSensor, ThermalConductor
 
+from .msl_liquid import MSL_LIQUID_CASES
+
 
 def build_first() -> System:
     """Modelica.Mechanics.Rotational.Examples.First: a driven drive train with an ideal gear.
@@ -60,7 +62,8 @@ def build_two_masses() -> System:
     return s
 
 
-#: conformance cases: builder, reference file, compared columns
+#: conformance cases: name (the reference file shared/conformance/msl/<name>.csv) -> builder and
+#: compared columns (reference column names, or a mapping reference column -> model variable)
 MSL_CASES = {
     "Modelica.Mechanics.Rotational.Examples.First": (
         build_first,
@@ -71,3 +74,26 @@ MSL_CASES = {
         ["mass1.T", "mass2.T"],
     ),
 }
+
+MSL_CASES.update(MSL_LIQUID_CASES)
+
+
+def run_msl_case(case: str, **simulate_options):
+    """Simulate one conformance case on its reference's time grid and compare it.
+
+    Returns ``(comparisons, seconds)``: one
+    :class:`~seatwin.assembly.conformance.ColumnComparison` per compared column (error relative
+    to the reference column's range, the MSL tolerance 2e-3) and the wall time of build and run.
+    """
+    import time
+
+    from seatwin.assembly.conformance import compare, read_reference, shared_dir
+
+    builder, columns = MSL_CASES[case]
+    t0 = time.perf_counter()
+    ref = read_reference(shared_dir() / "conformance" / "msl" / f"{case}.csv")
+    variables = list(columns.values()) if isinstance(columns, dict) else list(columns)
+    sim = (
+        builder().build().simulate(ref["time"].to_numpy(), variables=variables, **simulate_options)
+    )
+    return compare(sim, ref, columns), time.perf_counter() - t0

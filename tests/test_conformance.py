@@ -1,27 +1,18 @@
 """Modelica conformance: MSL examples built from seatwin components match the MA reference results.
 
 Criterion: the Modelica Association's relative tolerance 2e-3 on every compared column, the error
-taken relative to the column's largest magnitude (the signals cross zero).
+taken relative to the column's range (the half-height of the csv-compare tube).
 """
 
 import numpy as np
 import pytest
-from seatwin.assembly.conformance import (
-    MSL_RELATIVE_TOLERANCE,
-    compare,
-    read_reference,
-    shared_dir,
-)
-from seatwin.models.examples import MSL_CASES
+from seatwin.assembly.conformance import MSL_RELATIVE_TOLERANCE
+from seatwin.models.examples import MSL_CASES, run_msl_case
 
 
 @pytest.mark.parametrize("case", sorted(MSL_CASES))
 def test_msl_reference(case):
-    builder, columns = MSL_CASES[case]
-    ref = read_reference(shared_dir() / "conformance" / "msl" / f"{case}.csv")
-    model = builder().build()
-    sim = model.simulate(ref["time"].to_numpy(), variables=columns)
-    results = compare(sim, ref, columns)
+    results, _ = run_msl_case(case)
     worst = max(results, key=lambda r: r.relative)
     assert worst.passed, (
         f"{case}: worst column {worst.column} at t = {worst.worst_time:g} s, error "
