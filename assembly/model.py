@@ -225,16 +225,41 @@ class Model:
         return u
 
     def start_values(self) -> tuple[np.ndarray, np.ndarray]:
-        """Start values of x and guesses of z from the declarations (0 for derivatives)."""
+        """Start values of x and guesses of z from the declarations (0 for derivatives).
+
+        An unknown kept for a set of aliases (a pipe's ``m_flow``, its port's ``m_flow`` and the
+        next component's) takes the guess of whichever member declares a nonzero one, so a guess
+        written on a component is used whichever member the alias elimination kept.
+        """
 
         def start(name):
             v = self.flat.variables.get(name)
             return v.start if v is not None else 0.0
 
-        return (
-            np.array([start(n) for n in self.x_names], dtype=float),
-            np.array([start(n) for n in self.z_names], dtype=float),
-        )
+        z = np.array([start(n) for n in self.z_names], dtype=float)
+        for i, value in self._alias_guesses().items():
+            if z[i] == 0.0:
+                z[i] = value
+        return np.array([start(n) for n in self.x_names], dtype=float), z
+
+    def _alias_guesses(self) -> dict[int, float]:
+        """Index in z -> nonzero start value of an alias ``a = k z_i`` (first declared)."""
+        if "alias_guesses" not in self._cache:
+            zpos = {self.z[i].element_hash(): i for i in range(self.n_unknowns)}
+            out: dict[int, float] = {}
+            for name, e in self.structure.alias.items():
+                v = self.flat.variables.get(name)
+                if v is None or v.start == 0.0 or e.numel() != 1:
+                    continue
+                sign, root = 1.0, e
+                if root.is_op(ca.OP_NEG):
+                    sign, root = -1.0, root.dep(0)
+                elif root.is_op(ca.OP_MUL) and root.dep(0).is_constant():
+                    sign, root = float(root.dep(0)), root.dep(1)
+                if root.is_symbolic() and root.element_hash() in zpos and sign != 0.0:
+                    out.setdefault(zpos[root.element_hash()], v.start / sign)
+            self._cache["alias_guesses"] = out
+        return self._cache["alias_guesses"]
 
     def nominal_values(self) -> tuple[np.ndarray, np.ndarray]:
         def nom(name):

@@ -132,13 +132,29 @@ class TwoPort(PartialLiquid):
       M cv(T) dT/dt = H_a + H_b + Q, both ports leave at h(T) (T is also the outlet temperature).
     """
 
-    def __init__(self, name, medium, m_flow_small=M_FLOW_SMALL, T_start=293.15):
+    def __init__(
+        self,
+        name,
+        medium,
+        m_flow_small=M_FLOW_SMALL,
+        T_start=293.15,
+        m_flow_start=0.0,
+        dp_start=0.0,
+    ):
         super().__init__(name, medium, m_flow_small)
         self.T_start = T_start
         self.port_a = self.add_port("port_a", LiquidPort, required=True)
         self.port_b = self.add_port("port_b", LiquidPort, required=True)
-        self.m_flow = self.algebraic("m_flow", "kg/s", "mass flow from port_a to port_b")
-        self.dp = self.algebraic("dp", "Pa", "pressure difference port_a.p - port_b.p")
+        self.m_flow = self.algebraic(
+            "m_flow",
+            "kg/s",
+            "mass flow from port_a to port_b",
+            m_flow_start,
+            abs(m_flow_start) or 1,
+        )
+        self.dp = self.algebraic(
+            "dp", "Pa", "pressure difference port_a.p - port_b.p", dp_start, abs(dp_start) or 1e5
+        )
         self.equation(self.m_flow, self.port_a.m_flow, "m_flow = port_a.m_flow")
         self.equation(self.port_a.m_flow + self.port_b.m_flow, 0.0, "mass balance (no storage)")
         self.equation(self.dp, self.port_a.p - self.port_b.p, "dp = p_a - p_b")
@@ -484,8 +500,9 @@ class Pipe(TwoPort):
         T_fixed=True,
         m_flow_small=M_FLOW_SMALL,
         dp_small=1.0,
+        m_flow_start=0.0,
     ):
-        super().__init__(name, medium, m_flow_small, T_start)
+        super().__init__(name, medium, m_flow_small, T_start, m_flow_start)
         mass = float(M) if M is not None else float(medium.density(T_start)) * V
         hg = self.parameter("h_g", h_g, "m", "height of port_b above port_a")
         g_ = self.parameter("g", g, "m/s2", "gravity", (0.0, None))
@@ -541,8 +558,9 @@ class Valve(TwoPort):
         characteristic="linear",
         m_flow_small=M_FLOW_SMALL,
         T_start=293.15,
+        m_flow_start=0.0,
     ):
-        super().__init__(name, medium, m_flow_small, T_start)
+        super().__init__(name, medium, m_flow_small, T_start, m_flow_start)
         if characteristic not in ("linear", "exponential"):
             raise ValueError(f"Valve {name!r}: characteristic must be 'linear' or 'exponential'")
         rho_n = float(medium.density(T_start)) if rho_nominal is None else rho_nominal
@@ -729,8 +747,9 @@ class Pump(TwoPort):
         r_small=1e-6,
         m_flow_small=M_FLOW_SMALL,
         T_start=293.15,
+        m_flow_start=0.0,
     ):
-        super().__init__(name, medium, m_flow_small, T_start)
+        super().__init__(name, medium, m_flow_small, T_start, m_flow_start)
         c0_ = self.parameter("c0", c0, "Pa", "shut-off pressure rise at nominal speed")
         c1_ = self.parameter("c1", c1, "Pa.s/m3", "linear coefficient of the curve")
         c2_ = self.parameter("c2", c2, "Pa.s2/m6", "quadratic coefficient of the curve")
@@ -866,7 +885,12 @@ class HeatExchanger(PartialLiquid):
             ),
             start=1,
         ):
-            m = self.algebraic(f"m_flow_{i}", "kg/s", f"stream {i} flow from a to b")
+            m = self.algebraic(
+                f"m_flow_{i}",
+                "kg/s",
+                f"stream {i} flow from a to b",
+                (m_flow_nominal_1, m_flow_nominal_2)[i - 1],
+            )
             self.equation(m, a.m_flow, f"m_flow_{i} = port_a{i}.m_flow")
             self.equation(a.m_flow + b.m_flow, 0.0, f"stream {i} mass balance")
             self.equation(
@@ -881,7 +905,7 @@ class HeatExchanger(PartialLiquid):
         (a1, b1, m1, T1, C1, _), (a2, b2, m2, T2, C2, _) = streams
         r1 = ca.sqrt(m1 * m1 + ms * ms) / mn1
         r2 = ca.sqrt(m2 * m2 + ms * ms) / mn2
-        UA_eff = UA * 2.0 / (r1 ** (-n) + r2 ** (-n))
+        UA_eff = UA * 2.0 / (ca.exp(-n * ca.log(r1)) + ca.exp(-n * ca.log(r2)))
         rate = counterflow_heat_rate(UA_eff, C1, C2)
         self.equation(Q, rate * (T1 - T2), "Q = eps C_min (T_1,in - T_2,in)")
         self.equation(eff, rate / ca.fmin(C1, C2), "effectiveness")
