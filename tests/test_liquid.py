@@ -277,13 +277,17 @@ def test_closed_loop_with_thermostatic_valve():
     line = s.add(
         Pipe("line", w, V=0.1, dp_nominal=5e4, V_flow_nominal=0.02, T_start=320, m_flow_start=20)
     )
-    cooler = s.add(HeatExchanger("cooler", w, UA_nominal=4e4, m_flow_nominal_1=10.0,
-                                 m_flow_nominal_2=20.0, T_start_1=320.0, T_start_2=290.0))  # fmt: skip
+    cooler = s.add(
+        HeatExchanger("cooler", w, UA_nominal=4e4, m_flow_nominal_1=10.0, m_flow_nominal_2=20.0,
+                      T_start_1=320.0, T_start_2=290.0)
+    )  # fmt: skip
     bypass = s.add(
         Pipe("bypass", w, V=0.05, dp_nominal=5e4, V_flow_nominal=0.01, T_start=320, m_flow_start=10)
     )
-    valve = s.add(ThermostaticValve("valve", w, T_low=305.0, T_high=315.0, tau=5.0, Kv1=0.02,
-                                    dp_nominal=5e4, T_start=310.0))  # fmt: skip
+    valve = s.add(
+        ThermostaticValve("valve", w, T_low=305.0, T_high=315.0, tau=5.0, Kv1=0.02,
+                          dp_nominal=5e4, T_start=310.0)
+    )  # fmt: skip
     tank = s.add(PressureReference("tank", w, p=2e5))
     sea = s.add(Boundary("sea", w, p=2e5, T=290.0))
     sea_out = s.add(Boundary("sea_out", w, p=1e5, T=290.0))
