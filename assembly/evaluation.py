@@ -178,7 +178,8 @@ class ModelEvaluator:
     """Evaluates a built model over design rows (see the study runner's Evaluator protocol).
 
     Parameters: ``model`` a built :class:`~seatwin.assembly.model.Model`; ``outputs`` the
-    variables offered as outputs (default: every declared output and state); ``duration`` [s] of
+    variables offered as outputs (default: every declared output and state, and every signal
+    output by its port name); ``duration`` [s] of
     a transient evaluation; ``hold`` states held fixed in steady solves.
     """
 
@@ -190,6 +191,8 @@ class ModelEvaluator:
         if outputs is None:
             outputs = [n for n, v in model.flat.variables.items() if v.kind == "output"]
             outputs += [n for n in model.x_names if not n.startswith("der")]
+            # signal outputs (RealOutput ports) by their port names: governor.y for governor.y.y
+            outputs += sorted(n[:-2] for n in model.flat.signal_ports if n.endswith(".y"))
         self.output_names = list(outputs)
         self.duration = float(duration)
         self.hold = dict(hold or {})

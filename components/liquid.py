@@ -101,9 +101,13 @@ class PartialLiquid(Component):
             "m_flow_small", m_flow_small, "kg/s", "regularisation of flow reversal", (1e-300, None)
         )
 
-    def _temperature_of(self, name, h, T_start, description):
-        """Algebraic temperature [K] defined by medium.h(T) = h (explicit for cp constant)."""
-        T = self.algebraic(name, "K", description, T_start, 300.0)
+    def _temperature_of(self, name, h, T_start, description, output=False):
+        """Temperature [K] defined by medium.h(T) = h (explicit for cp constant); an algebraic
+        variable, or a reported output with ``output=True``."""
+        if output:
+            T = self.output(name, "K", description, T_start, 300.0)
+        else:
+            T = self.algebraic(name, "K", description, T_start, 300.0)
         self.equation(self.medium.h(T), h, f"h({name}) = h")
         return T
 
@@ -652,7 +656,9 @@ class ThreeWayValve(PartialLiquid):
             self.equation(out.h_outflow, mix / sum(w), f"{out.name}.h_outflow = mixing")
         wall = [pos(p.m_flow, ms) for p in ports]
         h_mix = sum(wi * p.in_stream("h_outflow") for wi, p in zip(wall, ports, strict=True))
-        self.T = self._temperature_of("T", h_mix / sum(wall), T_start, "temperature of the mixture")
+        self.T = self._temperature_of(
+            "T", h_mix / sum(wall), T_start, "temperature of the mixture", output=True
+        )
         if opening_input:
             self.opening = self.add_port("opening", RealInput)
             self._paths(self.opening.u)

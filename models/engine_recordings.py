@@ -69,7 +69,11 @@ def engine_recording_schema(folder: str | Path) -> RecordingSchema:
         else:
             sigma = float(src)
         lo, hi = float(row.plausible_low), float(row.plausible_high)
-        names = [f"{row.channel}{k}" for k in range(1, n + 1)] if row.channel.endswith("_cyl") else [row.channel]
+        names = (
+            [f"{row.channel}{k}" for k in range(1, n + 1)]
+            if row.channel.endswith("_cyl")
+            else [row.channel]
+        )
         for ch in names:
             channels.append(
                 Channel(ch, row.unit, sigma, (lo, hi), description=row.source, status=row.status)

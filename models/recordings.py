@@ -223,9 +223,7 @@ def recordings_from_frame(
         )
     present = [c for c in channel_names if c in cols]
     if not present:
-        raise RecordingsError(
-            f"{source}: no output channel; give at least one of {channel_names}"
-        )
+        raise RecordingsError(f"{source}: no output channel; give at least one of {channel_names}")
     # row labels
     if "id" in cols:
         ids = df["id"]
@@ -234,7 +232,9 @@ def recordings_from_frame(
             raise RecordingsError(f"{source}: column 'id' is empty in row {row + 1}")
         dup = ids[ids.duplicated()]
         if len(dup):
-            raise RecordingsError(f"{source}: column 'id' repeats {dup.iloc[0]!r}; ids must be unique")
+            raise RecordingsError(
+                f"{source}: column 'id' repeats {dup.iloc[0]!r}; ids must be unique"
+            )
         index = pd.Index(ids.to_numpy(), name="id")
     else:
         index = pd.RangeIndex(len(df), name="id")
@@ -335,7 +335,9 @@ def read_recordings(path: str | os.PathLike, schema: RecordingSchema) -> Recordi
         try:
             df = pd.read_parquet(p)
         except Exception as exc:
-            raise RecordingsError(f"recordings file {str(p)!r} is not valid Parquet: {exc}") from None
+            raise RecordingsError(
+                f"recordings file {str(p)!r} is not valid Parquet: {exc}"
+            ) from None
     else:
         raise RecordingsError(
             f"recordings file {str(p)!r}: unknown format {p.suffix!r}; use .csv or .parquet"
