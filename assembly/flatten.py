@@ -79,10 +79,7 @@ def flatten(system: Component, check_only: bool = False) -> FlatSystem:
         for pname, par in comp._parameters.items():
             fname = prefix + pname
             if not par.in_bounds(par.value):
-                problems.append(
-                    f"parameter {fname} = {par.value:g} {par.unit} is outside its bounds "
-                    f"{_fmt_bounds(par.bounds)}: change the value or the bounds"
-                )
+                problems.append(par.range_error(fname, par.value))
             flat.parameters[fname] = par
         for vname, var in comp._variables.items():
             fname = prefix + vname
@@ -178,11 +175,6 @@ def flatten(system: Component, check_only: bool = False) -> FlatSystem:
     if not flat.equations:
         raise AssemblyError(f"system {system.name!r}", ["it has no equations"])
     return flat
-
-
-def _fmt_bounds(b) -> str:
-    lo, hi = b
-    return f"[{'-inf' if lo is None else f'{lo:g}'}, {'inf' if hi is None else f'{hi:g}'}]"
 
 
 def _connection_equations(members, flat: FlatSystem, problems: list[str], full_name) -> None:

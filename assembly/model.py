@@ -91,7 +91,8 @@ class Model:
         return self.z.numel()
 
     def parameters(self) -> pd.DataFrame:
-        """Every parameter: value, unit, bounds, description and provenance."""
+        """Every parameter: value, unit, bounds and admissible range (``range``, e.g. ``(0, inf)``),
+        description and provenance."""
         rows = []
         for n in self.param_names:
             p = self.flat.parameters[n]
@@ -102,6 +103,7 @@ class Model:
                     "unit": p.unit,
                     "lower": p.bounds[0],
                     "upper": p.bounds[1],
+                    "range": p.range_text,
                     "description": p.description,
                     "provenance": p.provenance,
                 }
@@ -184,13 +186,14 @@ class Model:
                     + " (seatwin parameters MODEL lists them all)"
                 )
             par = self.flat.parameters[name]
-            v = float(value)
-            if not np.isfinite(v) or not par.in_bounds(v):
-                lo, hi = par.bounds
+            try:
+                v = float(value)
+            except (TypeError, ValueError):
                 raise ParameterError(
-                    f"parameter {name} = {v:g} {par.unit} is outside its bounds "
-                    f"[{lo if lo is not None else '-inf'}, {hi if hi is not None else 'inf'}]"
-                )
+                    f"parameter {name} of model {self.name!r}: {value!r} is not a number"
+                ) from None
+            if not par.in_bounds(v):
+                raise ParameterError(par.range_error(name, v, f"model {self.name!r}: "))
             p[self._pindex[name]] = v
         return p
 

@@ -53,13 +53,67 @@ def check_name(name: str, what: str, where: str = "") -> str:
     return name
 
 
+def parse_bounds(bounds, where: str = "") -> tuple[float | None, float | None, bool, bool]:
+    """``(lower, upper, lower_open, upper_open)`` of an admissible range.
+
+    ``bounds`` is a pair ``(lower, upper)`` of a closed interval (``None``: unbounded), or an
+    interval in mathematical notation, ``"(0, inf)"``, ``"[0, 1]"``, ``"(0, 1]"``, ``"[-inf, 5)"``
+    (a bracket includes its end, a parenthesis excludes it; an infinite end is always open:
+    every parameter value must be finite).
+    """
+    where = f" of {where}" if where else ""
+    if isinstance(bounds, str):
+        text = bounds.strip()
+        m = re.fullmatch(r"([\[(])\s*([^,]+?)\s*,\s*([^,]+?)\s*([\])])", text)
+        if not m:
+            raise ModelDefinitionError(
+                f"bounds{where} {bounds!r}: write an interval such as '(0, inf)' or '[0, 1]'"
+            )
+        try:
+            lo, hi = float(m.group(2)), float(m.group(3))
+        except ValueError:
+            raise ModelDefinitionError(
+                f"bounds{where} {bounds!r}: the ends must be numbers"
+            ) from None
+        lo_open, hi_open = m.group(1) == "(", m.group(4) == ")"
+    else:
+        try:
+            lo, hi = bounds
+        except (TypeError, ValueError):
+            raise ModelDefinitionError(
+                f"bounds{where} {bounds!r}: give (lower, upper) or an interval such as '(0, inf)'"
+            ) from None
+        lo = -math.inf if lo is None else float(lo)
+        hi = math.inf if hi is None else float(hi)
+        lo_open = hi_open = False
+    if math.isnan(lo) or math.isnan(hi) or lo == math.inf or hi == -math.inf:
+        raise ModelDefinitionError(f"bounds{where} {bounds!r}: not an interval of real numbers")
+    if lo > hi or (lo == hi and (lo_open or hi_open)):
+        raise ModelDefinitionError(f"bounds{where} {bounds!r}: the interval is empty")
+    return (
+        None if lo == -math.inf else lo,
+        None if hi == math.inf else hi,
+        lo_open or lo == -math.inf,
+        hi_open or hi == math.inf,
+    )
+
+
+def format_range(lo, hi, lo_open, hi_open) -> str:
+    """The interval in mathematical notation, e.g. ``(0, inf)``, ``[0, 1]``."""
+    a = "-inf" if lo is None else f"{lo:g}"
+    b = "inf" if hi is None else f"{hi:g}"
+    return f"{'(' if lo_open or lo is None else '['}{a}, {b}{')' if hi_open or hi is None else ']'}"
+
+
 @dataclass
 class Parameter:
     """A real, symbolic model parameter.
 
     Attributes: ``name`` local name; ``value`` default value in SI units; ``unit``; ``description``;
-    ``bounds`` (lower, upper), ``None`` meaning unbounded; ``provenance`` where the value comes from
-    (e.g. "estimated: typical medium-speed engine"); ``sym`` its CasADi symbol.
+    ``bounds`` (lower, upper), ``None`` meaning unbounded, with ``open_bounds`` (lower open,
+    upper open) saying whether each end is excluded (the admissible range, :attr:`range_text`);
+    ``provenance`` where the value comes from (e.g. "estimated: typical medium-speed engine");
+    ``sym`` its CasADi symbol. Every admissible value is finite.
     """
 
     name: str
@@ -70,11 +124,38 @@ class Parameter:
     provenance: str = ""
     sym: ca.SX = field(default=None, repr=False)
     owner: Component | None = field(default=None, repr=False)
+    open_bounds: tuple[bool, bool] = (True, True)
 
     def in_bounds(self, value: float) -> bool:
-        """True when ``value`` lies inside the closed interval of the bounds."""
+        """True when ``value`` is finite and lies inside the admissible range."""
+        try:
+            value = float(value)
+        except (TypeError, ValueError):
+            return False
+        if not math.isfinite(value):
+            return False
         lo, hi = self.bounds
-        return (lo is None or value >= lo) and (hi is None or value <= hi)
+        lo_open, hi_open = self.open_bounds
+        if lo is not None and (value < lo or (lo_open and value == lo)):
+            return False
+        return not (hi is not None and (value > hi or (hi_open and value == hi)))
+
+    @property
+    def range_text(self) -> str:
+        """The admissible range in mathematical notation, e.g. ``(0, inf)``."""
+        return format_range(*self.bounds, *self.open_bounds)
+
+    def range_error(self, name: str, value, where: str = "") -> str:
+        """The message for an inadmissible ``value`` of this parameter (full dotted ``name``)."""
+        owner = f" ({type(self.owner).__name__})" if self.owner is not None else ""
+        try:
+            shown = f"{float(value):g}"
+        except (TypeError, ValueError):
+            shown = repr(value)
+        return (
+            f"{where}parameter {name}{owner} = {shown} {self.unit} is outside its admissible "
+            f"range {self.range_text} ({self.description}): give a value in that range"
+        )
 
 
 @dataclass
@@ -125,6 +206,8 @@ class Component:
         self._der: dict[int, ca.SX] = {}  # hash of state symbol -> derivative symbol
         self._children: dict[str, Component] = {}
         self._connections: list[tuple[tuple[str, ...], tuple[str, ...]]] = []
+        self._exposed: dict[str, tuple[tuple[str, ...], str]] = {}  # port -> (child path, port)
+        self.substitutions: list[str] = []  # what :meth:`substitute` changed, for reports
         self.parent: Component | None = None
         self.description: str = (type(self).__doc__ or "").strip().split("\n")[0]
 
@@ -149,12 +232,15 @@ class Component:
         value: float,
         unit: str,
         description: str,
-        bounds: tuple[float | None, float | None] = (None, None),
+        bounds: tuple[float | None, float | None] | str = (None, None),
         provenance: str = "",
     ) -> ca.SX:
         """Declare a real parameter [unit] and return its symbol.
 
-        The value must lie inside ``bounds`` (closed interval, ``None`` = unbounded).
+        ``bounds`` is its admissible range: ``(lower, upper)``, a closed interval with ``None``
+        unbounded, or an interval such as ``"(0, inf)"`` (excluding 0) or ``"[0, 1]"``
+        (:func:`parse_bounds`). Every value must be finite and inside the range; values are
+        checked when the system is assembled and whenever a solve is given new values.
         """
         self._check_new(name, "parameter")
         try:
@@ -163,14 +249,10 @@ class Component:
             raise ModelDefinitionError(
                 f"parameter {self.name}.{name} must be a real number, got {value!r}"
             ) from None
-        lo, hi = bounds
-        if lo is not None and hi is not None and lo > hi:
-            raise ModelDefinitionError(
-                f"parameter {self.name}.{name}: lower bound {lo} exceeds upper bound {hi}"
-            )
+        lo, hi, lo_open, hi_open = parse_bounds(bounds, f"parameter {self.name}.{name}")
         sym = ca.SX.sym(f"{self.name}.{name}")
         self._parameters[name] = Parameter(
-            name, value, unit, description, (lo, hi), provenance, sym, self
+            name, value, unit, description, (lo, hi), provenance, sym, self, (lo_open, hi_open)
         )
         return sym
 
@@ -305,15 +387,120 @@ class Component:
         return component
 
     def expose(self, name: str, inner_port: Port) -> Port:
-        """Make a port of a child component a port of this subsystem, under ``name``."""
+        """Make a port of a child component a port of this subsystem, under ``name``.
+
+        The exposure is kept by name (child path and port name), so when the child is replaced
+        (:meth:`seatwin.assembly.System.replace`) the port follows to the replacement.
+        """
         self._check_new(name, "port")
-        if self._path_to(inner_port.owner) is None:
+        path = self._path_to(inner_port.owner)
+        if path is None:
             raise ModelDefinitionError(
                 f"{self.name}.expose({name!r}): port {inner_port.owner.name}.{inner_port.name} "
                 "does not belong to a child of this subsystem"
             )
+        # the port's name on its owner (an exposed port is itself exposed under its own name)
+        local = next(n for n, q in inner_port.owner._ports.items() if q is inner_port)
         self._ports[name] = inner_port
+        self._exposed[name] = (path, local)
         return inner_port
+
+    def _repoint_exposed(self) -> list[str]:
+        """Point every exposed port at the port its (child path, port name) names now; return
+        the problems (an exposed port the current children do not have)."""
+        problems = []
+        for name, (path, local) in self._exposed.items():
+            comp = self
+            for part in path:
+                comp = comp._children.get(part)
+                if comp is None:
+                    break
+            port = None if comp is None else comp._ports.get(local)
+            if port is None:
+                problems.append(
+                    f"{self.name}: exposed port {name!r} names {'.'.join([*path, local])}, "
+                    "which no longer exists"
+                )
+            else:
+                self._ports[name] = port
+        return problems
+
+    def substitute(self, target, expression, note: str = "") -> None:
+        """Replace a parameter or variable of this component by an expression in every one of
+        its equations: extend a component's physics without editing its class.
+
+        ``target``: a local name (``"UA_nominal"``, ``"eff_scale"``) or the symbol
+        (``comp["UA_nominal"]``) of one of this component's own parameters, algebraic or output
+        variables or port variables. ``expression``: a CasADi expression of this component's
+        own symbols (declare new parameters first with :meth:`parameter`); it may contain the
+        target itself, which then means its original value. Example, a fouling resistance
+        R_f [K/W] in series with a heat exchanger's conductance (1/UA' = 1/UA + R_f)::
+
+            Rf = cac.parameter("fouling_resistance", 0.0, "K/W", "fouling", bounds="[0, inf)")
+            UA = cac["UA_nominal"]
+            cac.substitute(UA, UA / (1 + Rf * UA), "fouling resistance in series")
+
+        The substitution applies to the equations already declared (call it after
+        construction); ``note`` says what it models (kept in :attr:`substitutions`).
+        """
+        own = self._own_symbols()
+        if isinstance(target, str):
+            if target in self._parameters:
+                sym = self._parameters[target].sym
+            elif target in self._variables:
+                sym = self._variables[target].sym
+            else:
+                try:
+                    sym = self[target]
+                except (KeyError, AttributeError):
+                    sym = None
+            label = target
+        else:
+            sym = target
+            label = own.get(_sym_key(sym), "?") if _is_symbol(sym) else "?"
+        if sym is None or not _is_symbol(sym) or _sym_key(sym) not in own:
+            raise ModelDefinitionError(
+                f"{self.name}.substitute({target!r}): not a parameter, variable or port variable "
+                f"of component {self.name!r} ({type(self).__name__}); its parameters are "
+                f"{sorted(self._parameters)}"
+            )
+        key = _sym_key(sym)
+        for var in self._variables.values():
+            if _sym_key(var.sym) == key and (var.kind in ("state", "input") or key in self._der):
+                raise ModelDefinitionError(
+                    f"{self.name}.substitute({label!r}): {var.kind} {label!r} cannot be "
+                    "substituted (its derivative or value is given from outside); substitute "
+                    "a parameter or an algebraic variable"
+                )
+        expr = ca.SX(expression)
+        if expr.numel() != 1:
+            raise ModelDefinitionError(f"{self.name}.substitute({label!r}): expression not scalar")
+        foreign = [str(v) for v in ca.symvar(expr) if _sym_key(v) not in own]
+        if foreign:
+            raise ModelDefinitionError(
+                f"{self.name}.substitute({label!r}): the expression uses {foreign}, which are not "
+                f"symbols of component {self.name!r}: declare them on it first "
+                f"({self.name}.parameter(...))"
+            )
+        for eq in self._equations:
+            eq.residual = ca.substitute(eq.residual, sym, expr)
+        self.substitutions.append(f"{label} -> {expr}" + (f" ({note})" if note else ""))
+
+    def _own_symbols(self) -> dict[int, str]:
+        """Identity keys of this component's own symbols -> local names (time included)."""
+        out = {_sym_key(TIME): "time"}
+        for n, par in self._parameters.items():
+            out[_sym_key(par.sym)] = n
+        for n, var in self._variables.items():
+            out[_sym_key(var.sym)] = n
+        for pname, port in self._ports.items():
+            if port.owner is not self:
+                continue
+            for vname, psym in port.symbols.items():
+                out[_sym_key(psym)] = f"{pname}.{vname}"
+            for vname, psym in port.in_streams.items():
+                out[_sym_key(psym)] = f"inStream({pname}.{vname})"
+        return out
 
     def _path_to(self, comp: Component) -> tuple[str, ...] | None:
         chain = []
@@ -363,6 +550,11 @@ class Component:
 
     def __repr__(self) -> str:
         return f"<{type(self).__name__} {self.name!r}>"
+
+
+def _is_symbol(x) -> bool:
+    """True for a scalar symbolic CasADi SX."""
+    return isinstance(x, ca.SX) and x.numel() == 1 and x.is_symbolic()
 
 
 def _sym_key(sym) -> int:

@@ -26,27 +26,9 @@ Sign conventions (as in :mod:`seatwin.components.mechanics` and the fluid ports)
 and a port's mass flow are positive *into* the component. A cylinder delivers the gas torque
 p dV/dtheta to the crankshaft, so its own flange carries ``flange.tau = -p dV/dtheta``.
 
-Periodic crank angle and smoothness
------------------------------------
-The crank angle theta of a cylinder is a continuous, ever-increasing state. Each periodic event
-(a valve's lift, the combustion, the gas-exchange window of the heat transfer) is evaluated on an
-angle wrapped into one cycle, ``wrap(x, lo) = x - 4 pi floor((x - lo) / (4 pi))`` in
-[lo, lo + 4 pi).
-``floor`` jumps once per cycle, so each event places its jump where the event is inactive: with
-psi = theta - start the angle since the start of an event of duration D, the cut is put in the
-middle of the inactive part, lo = -(2 pi - D/2), i.e. 2 pi - D/2 (at least 180 deg for D < 360 deg)
-away from both ends of the event. There the event's contribution and all its derivatives are
-exactly zero (valve lift, gas-exchange window) or negligible (the Wiebe rate decays like
-exp(-a (psi/D)^(m+1)) and is cut at psi/D = (2 pi + D/2)/D: >= 2.5 for the largest allowed
-duration D = 180 deg, a tail below 1e-16 for a = 6.908 and m >= 0.9; for the 40-90 deg of a
-diesel, psi/D > 4.5 and the tail is below 1e-40), so the equations are smooth in time along any
-trajectory. Only the *reported* cumulative burnt fraction ``burn_fraction`` jumps from 1 to 0
-there, once per cycle, which is its meaning. ``floor`` has a zero derivative, so sensitivities with
-respect to event angles are exact.
-
-Event onsets use the C1 smooth ramp :func:`smooth_max_zero` (exactly 0 below -width, exactly x
-above +width, a quadratic between): the Wiebe angle (theta - SOC), the lash-reduced lift and the
-rack-above-offset of the injection. The cam profile is C1 at its ends (zero value and slope).
+The relations (slider crank, Wiebe, cam lift, Woschni, Chen-Flynn) are the pure functions of
+:mod:`seatwin.components.engine_functions` (re-exported here); the crank angle wrapping and the
+smoothness of every periodic event are described there.
 
 Sources
 -------
@@ -69,29 +51,68 @@ from __future__ import annotations
 import math
 
 import casadi as ca
-import numpy as np
 
 from .base import TIME, Component
 from .connectors import Flange, FluidPort, HeatPort, RealInput, RealOutput
+from .cylinder_physics import (
+    ChenFlynn,
+    Combustion,
+    CylinderGas,
+    DoubleWiebe,
+    Friction,
+    SingleWiebe,
+    WallHeatTransfer,
+    Woschni,
+)
+from .engine_functions import (
+    CYCLE_ANGLE,
+    DEFAULT_CD_TABLE,
+    DEG,
+    cam_events,
+    cam_lift,
+    chen_flynn_fmep,
+    enthalpy_flow,
+    event_angle,
+    gas_exchange_window,
+    lash_event_shift,
+    slider_crank_volume,
+    smooth_max_zero,
+    smooth_max_zero_slope,
+    smooth_table,
+    smoothstep,
+    temperature_from_enthalpy,
+    valve_lift,
+    wiebe_function,
+    woschni_coefficient,
+    wrap_angle,
+)
 from .fluid import DP_LINEAR_DEFAULT, M_FLOW_SMALL, nozzle_mass_flow
-from .media import T_REF, AirBurntGas, ConstantPropertyMedium, Fuel
-from .signals import smoothstep
+from .media import AirBurntGas, Fuel
 
 __all__ = [
     "CYCLE_ANGLE",
     "DEFAULT_CD_TABLE",
+    "DEG",
+    "ChenFlynn",
+    "Combustion",
     "CrankDrive",
     "Crankshaft",
     "Cylinder",
+    "CylinderGas",
+    "DoubleWiebe",
+    "Friction",
     "FuelInjection",
+    "SingleWiebe",
     "Valve",
+    "WallHeatTransfer",
+    "Woschni",
+    "cam_events",
     "cam_lift",
     "chen_flynn_fmep",
     "enthalpy_flow",
     "event_angle",
     "gas_exchange_window",
     "lash_event_shift",
-    "cam_events",
     "slider_crank_volume",
     "smooth_max_zero",
     "smooth_max_zero_slope",
@@ -103,253 +124,6 @@ __all__ = [
     "woschni_coefficient",
     "wrap_angle",
 ]
-
-CYCLE_ANGLE = 4.0 * math.pi
-"""Crank angle of one four-stroke cycle [rad] (720 deg CA)."""
-
-DEG = math.pi / 180.0
-"""One degree of crank angle [rad]."""
-
-DEFAULT_CD_TABLE = (
-    (0.0, 0.05, 0.10, 0.15, 0.20, 0.25, 0.30),
-    (0.70, 0.69, 0.67, 0.64, 0.61, 0.58, 0.55),
-)
-"""Generic discharge coefficient of a poppet valve over lift/diameter L/d [-], based on the
-curtain area pi d L (estimated: trend of Heywood 1988 Fig. 6-4 and SOURCES.md sec. 7, "0.6-0.7 at
-L/d >= 0.2"). A model's parameter file should give its own table."""
-
-
-# ---------------------------------------------------------------------------- smooth helpers
-def smooth_max_zero(x, width):
-    """C1 ramp max(x, 0) [unit of x]: 0 for x <= -width, x for x >= width, (x + width)^2 / (4 width)
-    between (value and slope continuous at +-width). ``width`` > 0 [unit of x]."""
-    quad = (x + width) ** 2 / (4.0 * width)
-    return ca.if_else(x <= -width, 0.0, ca.if_else(x >= width, x, quad))
-
-
-def smooth_max_zero_slope(x, width):
-    """Derivative of :func:`smooth_max_zero` with respect to x [-]."""
-    return ca.if_else(x <= -width, 0.0, ca.if_else(x >= width, 1.0, (x + width) / (2.0 * width)))
-
-
-def wrap_angle(angle, lower):
-    """Angle [rad] wrapped into one cycle [lower, lower + 4 pi): x - 4 pi floor((x - lo) / 4 pi)."""
-    return angle - CYCLE_ANGLE * ca.floor((angle - lower) / CYCLE_ANGLE)
-
-
-def event_angle(theta, start, duration):
-    """Angle since the start of a periodic event [rad], cut mid-way through the inactive part.
-
-    psi = wrap(theta - start, -(2 pi - duration/2)), so psi in [-(2 pi - D/2), 2 pi + D/2): the
-    event occupies [0, D] and the once-per-cycle jump of ``floor`` lies 2 pi - D/2 away from both
-    of its ends (see module doc). ``theta``, ``start``, ``duration`` [rad], 0 < D < 4 pi.
-    """
-    return wrap_angle(theta - start, -(2.0 * math.pi - 0.5 * duration))
-
-
-def smooth_table(x, xs, ys, width_fraction=0.25):
-    """Smooth (C-infinity) piecewise-linear interpolation of the table (xs, ys) at x.
-
-    f(x) = y0 + sum_i (s_i - s_(i-1)) w softplus((x - x_i) / w) over the breakpoints x_i, where s_i
-    is the slope of segment i (s_(-1) = 0 and the slope after the last point is 0: constant
-    extrapolation) and w = ``width_fraction`` times the smallest spacing (the kink rounding
-    width). Deviation from the linear interpolant is at most ln(2) w |slope change| at a
-    breakpoint. ``xs`` strictly increasing floats; works on CasADi expressions.
-    """
-    xs = [float(v) for v in xs]
-    ys = [float(v) for v in ys]
-    if len(xs) != len(ys) or len(xs) < 2 or any(b <= a for a, b in zip(xs, xs[1:], strict=False)):
-        raise ValueError("smooth_table: need >= 2 points with strictly increasing x")
-    w = width_fraction * min(b - a for a, b in zip(xs, xs[1:], strict=False))
-    slopes = [0.0] + [(ys[i + 1] - ys[i]) / (xs[i + 1] - xs[i]) for i in range(len(xs) - 1)] + [0.0]
-    # f = y0 + int_-inf^x of the smoothed slope; the exact piecewise-linear value at x0 is y0
-    out = ys[0]
-    for i, xi in enumerate(xs):
-        dz = (x - xi) / w
-        softplus = ca.fmax(dz, 0.0) + ca.log1p(ca.exp(-ca.fabs(dz)))
-        out = out + (slopes[i + 1] - slopes[i]) * w * softplus
-    return out
-
-
-def enthalpy_flow(m_flow, stream_in, own, eps=M_FLOW_SMALL):
-    """Regularised upwind transport of a stream quantity into a component [unit * kg/s].
-
-    pos(m) stream_in + neg(m) own, pos(m) = (m + sqrt(m^2 + eps^2)) / 2, neg(m) = m - pos(m):
-    the same rule as :class:`seatwin.components.fluid.Volume` (``eps`` = its ``M_FLOW_SMALL``),
-    so a cylinder, its isenthalpic valve and a manifold volume exchange enthalpy and burnt mass
-    conservatively to round-off (the counterpart sees -m and the two values swapped:
-    pos(-m) = -neg(m)). ``m_flow`` [kg/s] into the component, ``eps`` [kg/s]. At zero flow the
-    rule transports eps/2 (stream_in - own) (a few W for eps = 1e-5 kg/s), equal and opposite
-    on the two sides.
-    """
-    pos = 0.5 * (m_flow + ca.sqrt(m_flow * m_flow + eps * eps))
-    return pos * stream_in + (m_flow - pos) * own
-
-
-def temperature_from_enthalpy(medium, h, xb=0.0, iterations=3, T_min=100.0):
-    """Temperature [K] with medium.h(T, xb) = h [J/kg], symbolic (CasADi) or numeric.
-
-    A calorically perfect :class:`~.media.ConstantPropertyMedium` is inverted exactly. Otherwise
-    ``iterations`` explicit Newton steps T <- T - (h(T) - h)/cp(T) from T0 = T_REF + h / cp(700 K)
-    (the NASA h(T) is smooth and nearly linear: three steps reach 1e-12 K over 250-3000 K and
-    xb in [0, 1], checked in the tests), so no extra unknown is needed. Every iterate is kept
-    above ``T_min`` [K] (inactive for physical states; it keeps the unphysical iterates of an
-    outer Newton solve finite instead of NaN in log T).
-    """
-    if isinstance(medium, ConstantPropertyMedium):
-        return medium.T_from_h(h, xb)
-    symbolic = isinstance(h, (ca.SX, ca.MX)) or isinstance(xb, (ca.SX, ca.MX))
-    floor = ca.fmax if symbolic else np.maximum
-    T = floor(T_REF + h / medium.cp(700.0, xb), T_min)
-    for _ in range(iterations):
-        T = floor(T - (medium.h(T, xb) - h) / medium.cp(T, xb), T_min)
-    return T
-
-
-# ---------------------------------------------------------------------------- engine relations
-def slider_crank_volume(theta, bore, stroke, conrod_ratio, compression_ratio):
-    """Cylinder volume V [m3] and dV/dtheta [m3/rad] of a slider-crank (Heywood 1988, eq. 2.4-2.6).
-
-    V = V_c + (V_d / 2) (R + 1 - cos(theta) - sqrt(R^2 - sin^2(theta))),
-    dV/dtheta = (V_d / 2) sin(theta) (1 + cos(theta) / sqrt(R^2 - sin^2(theta))),
-    V_d = pi B^2 S / 4, V_c = V_d / (r_c - 1), R = l / a = 1 / ``conrod_ratio`` (crank radius a =
-    S/2 over conrod length l). theta [rad] from TDC; bore B and stroke S [m]; r_c [-].
-    """
-    Vd = math.pi / 4.0 * bore**2 * stroke
-    Vc = Vd / (compression_ratio - 1.0)
-    R = 1.0 / conrod_ratio
-    root = ca.sqrt(R * R - ca.sin(theta) ** 2)
-    V = Vc + 0.5 * Vd * (R + 1.0 - ca.cos(theta) - root)
-    dV = 0.5 * Vd * ca.sin(theta) * (1.0 + ca.cos(theta) / root)
-    return V, dV
-
-
-def wiebe_function(psi, duration, m, a=6.908, width=0.25 * DEG):
-    """Wiebe burnt fraction x_b [-] and its derivative dx_b/dpsi [1/rad] (Heywood 1988, eq. 9.23).
-
-    x_b = 1 - exp(-a (psi_+ / D)^(m+1)),  psi_+ = smooth_max_zero(psi, width),
-    psi [rad] the angle since the start of combustion, D [rad] the duration, m [-] the shape
-    factor, a [-] the completeness (x_b(D) = 1 - exp(-a): a = 6.908 gives 99.9 %). The rate is
-    the exact derivative (chain rule through the ramp), so the integral of the rate over a
-    cycle is exactly x_b(end) - x_b(start). Branches are evaluated at safe arguments (no NaN in
-    values or derivatives, also with respect to m).
-    """
-    p = smooth_max_zero(psi, width)
-    active = p > 0.0
-    z = ca.if_else(active, p / duration, 1.0)
-    zm = z**m
-    e = ca.exp(-a * zm * z)
-    x = ca.if_else(active, 1.0 - e, 0.0)
-    rate = ca.if_else(active, a * (m + 1.0) / duration * zm * e, 0.0)
-    return x, rate * smooth_max_zero_slope(psi, width)
-
-
-def cam_lift(theta, opening, closing, max_lift, ramp_fraction=0.5, dwell_extension=0.0):
-    """Dwell cam lift [m]: harmonic ramps of fraction r of the event and a flat top between.
-
-        u = clip(psi / D, 0, 1),  v = min(u, 1 - u),  L = L_max sin^2(pi/2 min(v / r, 1))
-
-    with psi = event_angle(theta, opening, D), D = closing - opening and r = ``ramp_fraction``
-    in (0, 0.5]. r = 0.5 is the harmonic cam L_max sin^2(pi u) (no dwell); a smaller r rises
-    over r D, dwells at L_max for (1 - 2 r) D and falls over r D (fullness, the mean lift over
-    L_max, 1 - r). The lift is zero outside [opening, closing] and C1 everywhere (zero slope at
-    both ends and where the ramps meet the dwell). Angles [rad] from the cylinder's firing TDC,
-    ``max_lift`` [m]. Cam form: a cosine-acceleration ramp (Heywood 1988 sec. 6.3; Norton, Cam
-    Design and Manufacturing Handbook, 2009, ch. 3), the simplest C1 dwell profile.
-
-    ``dwell_extension`` e [rad] (a number or a signal, for variable valve closing) lengthens the
-    dwell and moves the closing ramp by e with both ramps unchanged (r D long each):
-    psi = event_angle(theta, opening, D + e), v = clip(min(psi, D + e - psi) / D, 0, 1/2), so
-    the lift is L(psi) on the opening side and L(psi - e) on the closing side. e = 0 is the
-    fixed cam; -(1 - 2 r) D <= e keeps the full lift (a shorter e also shortens the ramps' top).
-    """
-    D = closing - opening
-    De = D + dwell_extension
-    psi = event_angle(theta, opening, De)
-    v = ca.fmin(ca.fmax(ca.fmin(psi, De - psi) / D, 0.0), 0.5)
-    return max_lift * ca.sin(0.5 * math.pi * ca.fmin(v / ramp_fraction, 1.0)) ** 2
-
-
-def valve_lift(
-    theta,
-    opening,
-    closing,
-    max_lift,
-    lash,
-    leak_lift,
-    smoothing=1.0e-5,
-    ramp_fraction=0.5,
-    dwell_extension=0.0,
-):
-    """Effective valve lift [m]: smooth_max_zero(cam_lift - lash, smoothing) + leak_lift.
-
-    Lash [m] lowers the lift everywhere and shortens the event: the valve leaves its seat when
-    the cam lift reaches the lash, :func:`lash_event_shift` after the cam opening, and returns
-    to it as long before the cam closing. The leak lift [m] is a residual seat opening added
-    everywhere (with the valve closed the lift is exactly leak_lift when lash >= smoothing).
-    ``ramp_fraction``, ``dwell_extension``: see :func:`cam_lift`.
-    """
-    cam = cam_lift(theta, opening, closing, max_lift, ramp_fraction, dwell_extension)
-    return smooth_max_zero(cam - lash, smoothing) + leak_lift
-
-
-def lash_event_shift(duration, max_lift, lash, ramp_fraction=0.5):
-    """Delay of the effective opening (and advance of the closing) due to lash [rad].
-
-    (2 r D / pi) arcsin(sqrt(lash / L_max)) for the cam of :func:`cam_lift`, from
-    L_max sin^2(pi psi / (2 r D)) = lash ((D / pi) arcsin(...) for the harmonic r = 0.5);
-    numeric (floats), for documentation, parameter files and tests.
-    """
-    return (
-        2.0 * ramp_fraction * duration / math.pi * math.asin(math.sqrt(min(lash / max_lift, 1.0)))
-    )
-
-
-def cam_events(effective_opening, effective_closing, max_lift, lash, ramp_fraction=0.5):
-    """Cam opening and closing [rad] that give the effective valve events with this lash.
-
-    Inverse of :func:`lash_event_shift`: D_eff = D (1 - 2 k) with k = (2 r / pi)
-    arcsin(sqrt(lash / L_max)), so D = D_eff / (1 - 2 k) and the cam events lie k D outside
-    the effective ones. Angles [rad] from firing TDC; floats.
-    """
-    if not 0.0 <= lash < max_lift or not 0.0 < ramp_fraction <= 0.5:
-        raise ValueError(
-            f"cam_events: lash {lash} m leaves no lift or the ramp fraction {ramp_fraction} is "
-            f"outside (0, 0.5] (max_lift {max_lift} m)"
-        )
-    k = 2.0 * ramp_fraction / math.pi * math.asin(math.sqrt(lash / max_lift))
-    D = (effective_closing - effective_opening) / (1.0 - 2.0 * k)
-    return effective_opening - k * D, effective_closing + k * D
-
-
-def gas_exchange_window(theta, start, end, width):
-    """Smooth window [-], 1 during the gas exchange (start..end) and 0 in the closed part.
-
-    g = smoothstep(psi / w) smoothstep((D - psi) / w), psi = event_angle(theta, start, D),
-    D = end - start; ``theta``, ``start`` (e.g. exhaust valve opening), ``end`` (e.g. intake valve
-    closing) and the transition ``width`` w [rad].
-    """
-    D = end - start
-    psi = event_angle(theta, start, D)
-    return smoothstep(psi / width) * smoothstep((D - psi) / width)
-
-
-def woschni_coefficient(bore, p, T, w, C0=3.26):
-    """Woschni heat transfer coefficient h [W/(m2 K)] (Woschni 1967; Heywood 1988, eq. 12.19).
-
-    h = C0 B^-0.2 (p / 1 kPa)^0.8 T^-0.55 w^0.8 with bore B [m], pressure p [Pa] (converted to kPa,
-    the unit of C0 = 3.26), gas temperature T [K], characteristic gas velocity w [m/s].
-    """
-    return C0 * bore**-0.2 * (p / 1.0e3) ** 0.8 * T**-0.55 * w**0.8
-
-
-def chen_flynn_fmep(p_max, piston_speed, A, B, C, D=0.0):
-    """Chen-Flynn friction mean effective pressure [Pa]: A + B p_max + C c_m + D c_m^2.
-
-    (Chen & Flynn 1965; Heywood 1988 sec. 13.4.) p_max [Pa] peak cylinder pressure, c_m [m/s]
-    mean piston speed; A [Pa], B [-], C [Pa s/m], D [Pa s2/m2].
-    """
-    return A + B * p_max + C * piston_speed + D * piston_speed**2
 
 
 # ---------------------------------------------------------------------------- components
@@ -371,23 +145,105 @@ class CrankDrive(Component):
         self.equation(self.speed.y, w_, "speed signal = w")
 
 
+#: constructor keywords of the default sub-models (before sub-models were objects, the cylinder
+#: took them directly; they still build the default SingleWiebe / DoubleWiebe / Woschni)
+_COMBUSTION_KEYS = {
+    "soc": "soc",
+    "duration": "duration",
+    "wiebe_m": "wiebe_m",
+    "wiebe_a": "wiebe_a",
+    "duration_fuel_exponent": "duration_fuel_exponent",
+    "duration_reference_fuel": "duration_reference_fuel",
+    "premixed_fraction": "premixed_fraction",
+    "premixed_duration": "premixed_duration",
+    "premixed_m": "premixed_m",
+    "diffusion_delay": "diffusion_delay",
+    "diffusion_duration": "diffusion_duration",
+    "diffusion_m": "diffusion_m",
+    "combustion_smoothing": "smoothing",
+}
+_WALL_KEYS = {
+    "woschni_C0": "woschni_C0",
+    "C1_closed": "C1_closed",
+    "C1_gas_exchange": "C1_gas_exchange",
+    "C2": "C2",
+    "heat_transfer_multiplier": "heat_transfer_multiplier",
+    "gas_exchange_start": "gas_exchange_start",
+    "gas_exchange_end": "gas_exchange_end",
+    "T_wall": "T_wall",
+    "wall_heat_port": "wall_port",
+    "woschni_combustion_term": "combustion_term",
+    "window_width": "window_width",
+    "theta_reset": "theta_reset",
+}
+_DOUBLE_ONLY = {"premixed_fraction", "premixed_duration", "premixed_m", "diffusion_delay",
+                "diffusion_duration", "diffusion_m"}  # fmt: skip
+_SINGLE_ONLY = {"duration", "wiebe_m"}
+
+
+def _default_submodels(name: str, wiebe, combustion, wall_heat, options: dict):
+    """The combustion and wall-heat sub-models from the cylinder's keyword options."""
+    comb_kw = {_COMBUSTION_KEYS[k]: v for k, v in options.items() if k in _COMBUSTION_KEYS}
+    wall_kw = {_WALL_KEYS[k]: v for k, v in options.items() if k in _WALL_KEYS}
+    unknown = sorted(set(options) - set(_COMBUSTION_KEYS) - set(_WALL_KEYS))
+    if unknown:
+        raise TypeError(f"Cylinder {name!r}: unexpected keyword argument(s) {unknown}")
+    if combustion is None:
+        if wiebe not in ("single", "double"):
+            raise ValueError(
+                f"Cylinder {name!r}: wiebe must be 'single' or 'double', not {wiebe!r}"
+            )
+        wrong = sorted(set(comb_kw) & (_DOUBLE_ONLY if wiebe == "single" else _SINGLE_ONLY))
+        if wrong:
+            raise TypeError(f"Cylinder {name!r}: {wrong} are not options of a {wiebe} Wiebe")
+        combustion = (SingleWiebe if wiebe == "single" else DoubleWiebe)(**comb_kw)
+    elif comb_kw or wiebe != "single":
+        raise TypeError(
+            f"Cylinder {name!r}: give the combustion options {sorted(comb_kw)} to the "
+            f"combustion sub-model {type(combustion).__name__}, not to the cylinder"
+        )
+    if wall_heat is None:
+        wall_heat = Woschni(**wall_kw)
+    elif wall_kw:
+        raise TypeError(
+            f"Cylinder {name!r}: give the wall heat options {sorted(wall_kw)} to the "
+            f"wall heat sub-model {type(wall_heat).__name__}, not to the cylinder"
+        )
+    for slot, model, base in (
+        ("combustion", combustion, Combustion),
+        ("wall_heat", wall_heat, WallHeatTransfer),
+    ):
+        if not isinstance(model, base):
+            raise TypeError(
+                f"Cylinder {name!r}: {slot} must be a {base.__name__} sub-model "
+                f"(seatwin.components.cylinder_physics), got {model!r}"
+            )
+    return combustion, wall_heat
+
+
 class Cylinder(Component):
-    """Crank-angle resolved single-zone cylinder of a four-stroke engine.
+    """Crank-angle resolved single-zone cylinder of a four-stroke engine, with replaceable
+    combustion and wall heat transfer sub-models (:mod:`seatwin.components.cylinder_physics`).
 
     Ports
         ``flange`` (Flange): crankshaft angle phi [rad] and the torque; ``intake``, ``exhaust``
-        (FluidPort): flows through the valves (m_flow > 0 into the cylinder); ``fuel_mass``
-        (RealInput): fuel injected per cycle [kg/cycle]; ``crank_angle`` (RealOutput): theta [rad],
-        the crank angle since this cylinder's firing TDC (feeds its valves); ``wall`` (HeatPort,
-        only with ``wall_heat_port=True``): wall temperature and the heat flow.
+        (FluidPort): flows through the valves (m_flow > 0 into the cylinder); ``leak``
+        (FluidPort, optional: unconnected = closed): a third flow path for a leakage orifice or
+        blow-by, joined without mixing it into the valves' connections; ``heat_port``
+        (HeatPort, optional: unconnected = adiabatic): heat into the gas at the gas
+        temperature, an extra heat path beside the wall heat transfer; ``fuel_mass``
+        (RealInput): fuel injected per cycle [kg/cycle]; ``crank_angle`` (RealOutput): theta
+        [rad], the crank angle since this cylinder's firing TDC (feeds its valves); ``wall``
+        (HeatPort, only with ``Woschni(wall_port=True)``): wall temperature and heat flow.
 
     States
         theta [rad] (crank angle, tied to the flange: phi = theta + firing_offset, omega =
-        dtheta/dt), m [kg], T [K], xb [kg/kg] (burnt-gas mass fraction); with
-        ``woschni_combustion_term`` the combustion pressure rise dp_comb [Pa]; with
-        ``energy_accounting`` the cumulative indicated work W_ind, wall heat Q_wall_total and
-        fuel energy E_fuel [J], and the net mass [kg] and enthalpy [J] in through each port,
-        M_intake, M_exhaust, H_intake, H_exhaust (per-cycle balances: difference over 4 pi).
+        dtheta/dt), m [kg], T [K], xb [kg/kg] (burnt-gas mass fraction), and those of the
+        sub-models (:class:`~.cylinder_physics.Woschni`: the combustion pressure rise dp_comb
+        [Pa]); with ``energy_accounting`` the cumulative indicated work W_ind, wall heat
+        Q_wall_total and fuel energy E_fuel [J], and the net mass [kg] and enthalpy [J] in
+        through each port, M_intake, M_exhaust, M_leak, H_intake, H_exhaust, H_leak
+        (per-cycle balances: difference over 4 pi).
 
     Equations (per unit time, omega = dtheta/dt)::
 
@@ -395,74 +251,49 @@ class Cylinder(Component):
         p = m R(xb) T / V
         dm/dt              = sum_j m_j + m_fb
         d(m xb)/dt         = sum_j m_j xb_j + (1 + AFR_st) m_fb
-        d(m u(T, xb))/dt   = sum_j m_j h_j + LHV m_fb - p dV/dtheta omega - Q_wall
+        d(m u(T, xb))/dt   = sum_j m_j h_j + LHV m_fb - p dV/dtheta omega - Q_wall + Q_port
         flange.tau         = -p dV/dtheta
+        m_fb = m_f dx_b/dtheta omega,   (x_b, dx_b/dtheta) = combustion.burn(...)
+        (h_wall, Q_wall)   = wall_heat.heat(...)
 
-    where j runs over intake and exhaust, m_j h_j and m_j xb_j are upwind stream transports
-    (:func:`enthalpy_flow`), u = h - R T with the medium's sensible enthalpy (zero at 298.15 K),
-    so the chemical energy enters only as LHV m_fb. The fuel burning rate is m_fb = m_f
-    dx_b/dtheta omega with m_f = ``fuel_mass`` and the Wiebe burnt fraction x_b (single:
-    ``wiebe="single"``, or ``"double"``: x_b = beta x_p(psi) + (1 - beta) x_d(psi - delay),
-    premixed + diffusion). Burning m_fb of fuel turns AFR_st m_fb of air into (1 + AFR_st) m_fb of
-    stoichiometric products (hence the composition source); rich mixtures (xb > 1) are outside the
-    medium's range. The fuel's own sensible enthalpy and evaporation are neglected.
+    where j runs over intake, exhaust and leak, m_j h_j and m_j xb_j are upwind stream
+    transports (:func:`enthalpy_flow`), Q_port = heat_port.Q_flow, u = h - R T with the
+    medium's sensible enthalpy (zero at 298.15 K), so the chemical energy enters only as
+    LHV m_fb. Burning m_fb of fuel turns AFR_st m_fb of air into (1 + AFR_st) m_fb of
+    stoichiometric products (hence the composition source); rich mixtures (xb > 1) are outside
+    the medium's range. The fuel's own sensible enthalpy and evaporation are neglected.
 
-    Combustion duration and load: the (diffusion) duration follows a power law in the fuel mass
-    per cycle, D = duration (m_f / duration_reference_fuel)^duration_fuel_exponent (single Wiebe:
-    D; double: the diffusion duration). Mixing-controlled combustion lasts about as long as the
-    injection, which at a given injection pressure grows with the injected mass; the exponent 0.6
-    is Woschni & Anisits' lambda^-0.6 law (MTZ 35, 1974) at constant trapped air. Exponent 0
-    (the default): a fixed duration.
-
-    Heat transfer (Woschni 1967, Heywood eq. 12.19)::
-
-        Q_wall = h A_wall (T - T_wall),  A_wall = pi B^2 / 2 + 4 V / B  (head + piston + liner)
-        h = k_ht C0 B^-0.2 (p/kPa)^0.8 T^-0.55 w^0.8
-        w = C1 c_m + C2 (1 - g) V_d / (m R) dp_comb,   c_m = S |omega| / pi (mean piston speed)
-        C1 = g C1_gas_exchange + (1 - g) C1_closed
-
-    g is the smooth gas-exchange window (:func:`gas_exchange_window`) from
-    ``gas_exchange_start`` (exhaust opening) to ``gas_exchange_end`` (intake closing). Woschni's
-    combustion term C2 (V_d T_r / (p_r V_r)) (p - p_motored) is evaluated without sampling the
-    state at intake closing: p_r V_r / T_r = m R for the closed cylinder (ideal gas, constant
-    trapped mass), and p - p_motored = dp_comb, the pressure rise due to combustion, from the
-    closed-system relation dp/dt = -gamma p/V dV/dt + (gamma - 1)/V dQ/dt applied to the
-    combustion heat alone::
-
-        d dp_comb/dt = -gamma dp_comb / V dV/dtheta omega + (gamma - 1) Q_comb / V
-                       - g omega dp_comb / theta_reset
-
-    (the last term resets it during the gas exchange, e-folding over ``theta_reset``). With
-    ``woschni_combustion_term=False`` the term and state are omitted (motored Woschni). The wall
-    temperature is the parameter ``T_wall`` or the ``wall`` HeatPort (wall.Q_flow = -Q_wall).
+    Sub-models: ``combustion`` (default :class:`~.cylinder_physics.SingleWiebe`, or
+    :class:`~.cylinder_physics.DoubleWiebe` with ``wiebe="double"``) and ``wall_heat``
+    (default :class:`~.cylinder_physics.Woschni`). Their options may also be given to the
+    cylinder as keywords when the sub-model is the default (``soc``, ``duration``,
+    ``wiebe_m``, ``wiebe_a``, ``duration_fuel_exponent``, ``duration_reference_fuel``, the
+    double-Wiebe ``premixed_*`` and ``diffusion_*``, ``combustion_smoothing``; ``woschni_C0``,
+    ``C1_closed``, ``C1_gas_exchange``, ``C2``, ``heat_transfer_multiplier``,
+    ``gas_exchange_start``, ``gas_exchange_end``, ``T_wall``, ``wall_heat_port``,
+    ``woschni_combustion_term``, ``window_width``, ``theta_reset``). Every sub-model
+    parameter is a parameter of the cylinder (``unit3.cyl.soc``). :meth:`with_submodels`
+    rebuilds the cylinder with other sub-models; ``System.replace("unit3.cyl.combustion",
+    DoubleWiebe())`` does it inside an engine.
 
     ``medium``: an engine-gas medium (default :class:`~.media.AirBurntGas`); a
-    :class:`~.media.ConstantPropertyMedium` makes analytic checks exact. ``p_start``, ``T_start``,
-    ``xb_start``: initial pressure [Pa] (fixed; the mass follows from it), temperature [K], burnt
-    fraction. All angle parameters are crank angles [rad] from this cylinder's firing TDC.
+    :class:`~.media.ConstantPropertyMedium` makes analytic checks exact. ``p_start``,
+    ``T_start``, ``xb_start``: initial pressure [Pa] (fixed; the mass follows from it),
+    temperature [K], burnt fraction. All angle parameters are crank angles [rad] from this
+    cylinder's firing TDC.
 
-    Parameters (symbolic; defaults generic): ``bore``, ``stroke`` [m], ``conrod_ratio``,
-    ``compression_ratio`` [-], ``firing_offset`` [rad], ``lower_heating_value`` [J/kg] and
-    ``stoichiometric_air_fuel_ratio`` [-] (defaults from the medium's fuel), ``soc`` [rad],
-    ``wiebe_a`` [-], ``duration_fuel_exponent`` [-], ``duration_reference_fuel`` [kg]; single
-    Wiebe ``duration`` [rad], ``wiebe_m`` [-]; double Wiebe
-    ``premixed_fraction`` [-], ``premixed_duration`` [rad], ``premixed_m`` [-],
-    ``diffusion_delay``, ``diffusion_duration`` [rad], ``diffusion_m`` [-]; Woschni ``woschni_C0``
-    [W/(m2 K)], ``C1_closed``, ``C1_gas_exchange`` [-], ``C2`` [m/(s K)],
-    ``heat_transfer_multiplier`` [-], ``gas_exchange_start``, ``gas_exchange_end`` [rad],
-    ``T_wall`` [K] (without ``wall_heat_port``).
-
-    Structural constructor options: ``wiebe`` ("single" or "double"), ``wall_heat_port``,
-    ``woschni_combustion_term``, ``energy_accounting`` (flags), ``window_width`` [rad] (width
-    of the gas-exchange window's C1 transitions, 10 deg), ``theta_reset`` [rad] (10 deg),
-    ``flow_eps`` [kg/s] (stream regularisation, the fluid library's ``M_FLOW_SMALL``),
-    ``combustion_smoothing`` [rad] (onset ramp of the Wiebe angle, 0.25 deg: the burnt fraction
-    at SOC is ~1e-5 instead of 0, and exactly 0 before SOC - 0.25 deg).
+    Parameters of the cylinder itself (symbolic; defaults generic): ``bore``, ``stroke`` [m],
+    ``conrod_ratio``, ``compression_ratio`` [-], ``firing_offset`` [rad],
+    ``lower_heating_value`` [J/kg] and ``stoichiometric_air_fuel_ratio`` [-] (defaults from the
+    medium's fuel). Structural options: ``energy_accounting`` (flag), ``flow_eps`` [kg/s]
+    (stream regularisation, the fluid library's ``M_FLOW_SMALL``).
 
     The crank angle theta is a state of the cylinder tied to the flange angle: the structural
     analysis differentiates phi = theta + firing_offset once (omega = der(theta) = der(phi)),
     and theta's value follows at initialisation from the crankshaft's angle.
     """
+
+    submodels = ("combustion", "wall_heat")
 
     def __init__(
         self,
@@ -474,42 +305,32 @@ class Cylinder(Component):
         compression_ratio=14.0,
         firing_offset=0.0,
         wiebe="single",
-        soc=-5.0 * DEG,
-        duration=60.0 * DEG,
-        wiebe_m=1.0,
-        wiebe_a=6.908,
-        duration_fuel_exponent=0.0,
-        duration_reference_fuel=0.01,
-        premixed_fraction=0.1,
-        premixed_duration=12.0 * DEG,
-        premixed_m=2.5,
-        diffusion_delay=0.0,
-        diffusion_duration=60.0 * DEG,
-        diffusion_m=0.9,
         lower_heating_value=None,
         stoichiometric_air_fuel_ratio=None,
-        woschni_C0=3.26,
-        C1_closed=2.28,
-        C1_gas_exchange=6.18,
-        C2=3.24e-3,
-        heat_transfer_multiplier=1.0,
-        gas_exchange_start=140.0 * DEG,
-        gas_exchange_end=560.0 * DEG,
-        T_wall=450.0,
-        wall_heat_port=False,
-        woschni_combustion_term=True,
+        combustion: Combustion | None = None,
+        wall_heat: WallHeatTransfer | None = None,
         energy_accounting=False,
         p_start=1.0e5,
         T_start=300.0,
         xb_start=0.0,
-        window_width=10.0 * DEG,
-        theta_reset=10.0 * DEG,
         flow_eps=M_FLOW_SMALL,
-        combustion_smoothing=0.25 * DEG,
+        **submodel_options,
     ):
         super().__init__(name)
+        combustion, wall_heat = _default_submodels(
+            name, wiebe, combustion, wall_heat, submodel_options
+        )
+        self.combustion, self.wall_heat = combustion, wall_heat
         med = AirBurntGas() if medium is None else medium
         self.medium = med
+        self._arguments = dict(
+            medium=medium, bore=bore, stroke=stroke, conrod_ratio=conrod_ratio,
+            compression_ratio=compression_ratio, firing_offset=firing_offset,
+            lower_heating_value=lower_heating_value,
+            stoichiometric_air_fuel_ratio=stoichiometric_air_fuel_ratio,
+            energy_accounting=energy_accounting, p_start=p_start, T_start=T_start,
+            xb_start=xb_start, flow_eps=flow_eps,
+        )  # fmt: skip
         fuel = getattr(med, "fuel", None) or Fuel()
         if lower_heating_value is None:
             lower_heating_value = fuel.lower_heating_value
@@ -517,7 +338,6 @@ class Cylinder(Component):
             stoichiometric_air_fuel_ratio = getattr(
                 med, "air_fuel_ratio_stoichiometric", fuel.stoichiometric_air_fuel_ratio()
             )
-        pos = (0.0, None)
         # ---- parameters
         B = self.parameter("bore", bore, "m", "cylinder bore", bounds=(1e-3, None))
         S = self.parameter("stroke", stroke, "m", "piston stroke", bounds=(1e-3, None))
@@ -531,102 +351,24 @@ class Cylinder(Component):
             "firing_offset", firing_offset, "rad", "crankshaft angle of this cylinder's firing TDC"
         )
         lhv = self.parameter(
-            "lower_heating_value", lower_heating_value, "J/kg", "fuel lower heating value", pos
-        )
+            "lower_heating_value", lower_heating_value, "J/kg", "fuel lower heating value",
+            "(0, inf)",
+        )  # fmt: skip
         afr = self.parameter(
             "stoichiometric_air_fuel_ratio",
             stoichiometric_air_fuel_ratio,
             "1",
             "stoichiometric air/fuel mass ratio of the fuel",
-            pos,
+            "(0, inf)",
         )
-        soc_ = self.parameter("soc", soc, "rad", "start of combustion (from firing TDC)")
-        a_w = self.parameter("wiebe_a", wiebe_a, "1", "Wiebe completeness a (6.908: 99.9 %)", pos)
         # ---- ports
         self.flange = self.add_port("flange", Flange, required=True)
         self.intake = self.add_port("intake", FluidPort)
         self.exhaust = self.add_port("exhaust", FluidPort)
+        self.leak = self.add_port("leak", FluidPort)
+        self.heat_port = self.add_port("heat_port", HeatPort)
         self.fuel_mass = self.add_port("fuel_mass", RealInput)
         self.crank_angle = self.add_port("crank_angle", RealOutput)
-        k_fuel = self.parameter(
-            "duration_fuel_exponent",
-            duration_fuel_exponent,
-            "1",
-            "exponent of the combustion duration's power law in the fuel mass per cycle",
-        )
-        m_fuel_ref = self.parameter(
-            "duration_reference_fuel",
-            duration_reference_fuel,
-            "kg",
-            "fuel mass per cycle at which the combustion duration has its nominal value",
-            (1e-12, None),
-        )
-        # fuel-mass scaling of the (diffusion) combustion duration, see the class docstring
-        m_fuel_in = self.fuel_mass.u
-        fuel_factor = (ca.fmax(m_fuel_in, 1e-3 * m_fuel_ref) / m_fuel_ref) ** k_fuel
-        if wiebe == "single":
-            D_nom = self.parameter(
-                "duration", duration, "rad", "combustion duration", (1e-3, math.pi)
-            )
-            D = D_nom * fuel_factor
-            m_w = self.parameter("wiebe_m", wiebe_m, "1", "Wiebe shape factor m", pos)
-            span = D
-        elif wiebe == "double":
-            beta = self.parameter(
-                "premixed_fraction", premixed_fraction, "1", "premixed fuel fraction beta", (0, 1)
-            )
-            Dp = self.parameter(
-                "premixed_duration", premixed_duration, "rad", "premixed duration", (1e-3, math.pi)
-            )
-            mp = self.parameter("premixed_m", premixed_m, "1", "premixed Wiebe shape m_p", pos)
-            dly = self.parameter(
-                "diffusion_delay",
-                diffusion_delay,
-                "rad",
-                "diffusion start after SOC",
-                (0, 0.5 * math.pi),
-            )
-            Dd = fuel_factor * self.parameter(
-                "diffusion_duration",
-                diffusion_duration,
-                "rad",
-                "diffusion duration",
-                (1e-3, math.pi),
-            )
-            md = self.parameter("diffusion_m", diffusion_m, "1", "diffusion Wiebe shape m_d", pos)
-            span = ca.fmax(Dp, dly + Dd)
-        else:
-            raise ValueError(
-                f"Cylinder {name!r}: wiebe must be 'single' or 'double', not {wiebe!r}"
-            )
-        C0 = self.parameter(
-            "woschni_C0", woschni_C0, "W/(m2.K)", "Woschni C0 (p in kPa, B in m)", pos
-        )
-        C1c = self.parameter("C1_closed", C1_closed, "1", "Woschni C1, compression/combustion", pos)
-        C1g = self.parameter(
-            "C1_gas_exchange", C1_gas_exchange, "1", "Woschni C1, gas exchange", pos
-        )
-        C2_ = self.parameter("C2", C2, "m/(s.K)", "Woschni C2 (combustion term)", pos)
-        kht = self.parameter(
-            "heat_transfer_multiplier",
-            heat_transfer_multiplier,
-            "1",
-            "Woschni calibration factor",
-            pos,
-        )
-        ge0 = self.parameter(
-            "gas_exchange_start", gas_exchange_start, "rad", "start of gas exchange (EVO)"
-        )
-        ge1 = self.parameter(
-            "gas_exchange_end", gas_exchange_end, "rad", "end of gas exchange (IVC)"
-        )
-        if wall_heat_port:
-            self.wall = self.add_port("wall", HeatPort, required=True)
-            Tw = self.wall.T
-        else:
-            Tw = self.parameter(
-                "T_wall", T_wall, "K", "mean combustion-chamber wall temperature", pos
-            )
         # ---- states and variables
         Vd_num = math.pi / 4 * bore**2 * stroke
         V_guess = Vd_num * (0.5 + 1.0 / (compression_ratio - 1.0))
@@ -637,12 +379,12 @@ class Cylinder(Component):
         xb = self.state("xb", xb_start, "kg/kg", "burnt-gas mass fraction", nominal=1.0)
         p = self.algebraic("p", "Pa", "cylinder pressure", start=p_start, nominal=1e6, fixed=True)
         V = self.output("V", "m3", "cylinder volume", start=V_guess, nominal=V_guess)
-        xcomb = self.output("burn_fraction", "1", "Wiebe burnt fraction of this cycle's fuel")
+        xcomb = self.output("burn_fraction", "1", "burnt fraction of this cycle's fuel")
         Qc = self.output("heat_release_rate", "W", "combustion heat release rate", nominal=1e6)
         fb = self.output(
             "fuel_burn_rate", "kg/s", "fuel burning rate m_f dx_b/dtheta omega", nominal=0.1
         )
-        hw = self.output("h_wall", "W/(m2.K)", "Woschni heat transfer coefficient", nominal=1e3)
+        hw = self.output("h_wall", "W/(m2.K)", "wall heat transfer coefficient", nominal=1e3)
         Qw = self.output("Q_wall", "W", "heat flow from the gas to the walls", nominal=1e5)
         omega = self.der(theta)
         # ---- geometry
@@ -652,52 +394,34 @@ class Cylinder(Component):
         self.equation(self.flange.phi, theta + offset, "phi = theta + firing_offset")
         self.equation(self.flange.tau, -p * dV, "piston torque tau = -p dV/dtheta")
         self.equation(self.crank_angle.y, theta, "crank angle signal")
-        # ---- combustion
-        psi = event_angle(theta, soc_, span)
-        if wiebe == "single":
-            x_b, dx = wiebe_function(psi, D, m_w, a_w, combustion_smoothing)
-        else:
-            xp, dxp = wiebe_function(psi, Dp, mp, a_w, combustion_smoothing)
-            xd, dxd = wiebe_function(psi - dly, Dd, md, a_w, combustion_smoothing)
-            x_b = beta * xp + (1.0 - beta) * xd
-            dx = beta * dxp + (1.0 - beta) * dxd
-        m_fuel = self.fuel_mass.u
-        m_fb = m_fuel * dx * omega  # fuel burning rate [kg/s]
-        self.equation(xcomb, x_b, "Wiebe burnt fraction")
+        R = med.R(xb)
+        gas = CylinderGas(
+            med, theta, omega, m, T, xb, p, V, dV, R, B, S, Vd, self.fuel_mass.u, None
+        )
+        # ---- combustion (sub-model)
+        x_b, dx = combustion.burn(self, gas)
+        m_fb = gas.fuel_mass * dx * omega  # fuel burning rate [kg/s]
+        self.equation(xcomb, x_b, "burnt fraction (combustion sub-model)")
         self.equation(fb, m_fb, "fuel burning rate = m_f dx_b/dtheta omega")
         self.equation(Qc, lhv * fb, "heat release rate = LHV m_fb")
+        gas.heat_release_rate = Qc
         # ---- thermodynamics
-        R = med.R(xb)
         u = med.u(T, xb)
         h = med.h(T, xb)
         cv = med.cv(T, xb)
         u_xb = ca.jacobian(u, xb)
         self.equation(p * V, m * R * T, "ideal gas p V = m R T")
-        # ---- heat transfer
-        g = gas_exchange_window(theta, ge0, ge1, window_width)
-        c_m = S * ca.sqrt(omega * omega + 1e-6) / math.pi
-        w_gas = (g * C1g + (1.0 - g) * C1c) * c_m
-        if woschni_combustion_term:
-            dpc = self.state(
-                "dp_comb", 0.0, "Pa", "pressure rise due to combustion (p - p_motored)", nominal=1e6
-            )
-            gam = med.gamma(T, xb)
-            self.equation(
-                self.der(dpc),
-                -gam * dpc / V * dV * omega + (gam - 1.0) * Qc / V - g * omega * dpc / theta_reset,
-                "combustion pressure rise, reset during gas exchange",
-            )
-            w_gas = w_gas + C2_ * (1.0 - g) * Vd / (m * R) * dpc
-        w_gas = ca.sqrt(w_gas * w_gas + 1e-6)  # > 0, smooth (w^0.8 at w = 0)
-        area = math.pi * B**2 / 2.0 + 4.0 * V / B
-        self.equation(hw, kht * woschni_coefficient(B, p, T, w_gas, C0), "Woschni coefficient")
-        self.equation(Qw, hw * area * (T - Tw), "wall heat flow Q = h A (T - T_wall)")
-        if wall_heat_port:
+        # ---- wall heat transfer (sub-model)
+        h_wall, Q_wall = wall_heat.heat(self, gas)
+        self.equation(hw, h_wall, "wall heat transfer coefficient (wall heat sub-model)")
+        self.equation(Qw, Q_wall, "wall heat flow (wall heat sub-model)")
+        if "wall" in self._ports:
             self.equation(self.wall.Q_flow, -Qw, "wall.Q_flow = -Q_wall")
+        self.equation(self.heat_port.T, T, "heat_port.T = T")
         # ---- ports and balances
         mdot, Hdot, Xdot = 0.0, 0.0, 0.0
         H_port = {}
-        for port in (self.intake, self.exhaust):
+        for port in (self.intake, self.exhaust, self.leak):
             self.equation(port.p, p, f"{port.name}.p = p")
             self.equation(port.h_outflow, h, f"{port.name}.h_outflow = h(T, xb)")
             self.equation(port.xb_outflow, xb, f"{port.name}.xb_outflow = xb")
@@ -710,8 +434,8 @@ class Cylinder(Component):
         self.equation(m * self.der(xb) + xb * dm, Xdot + (1.0 + afr) * m_fb, "burnt-gas balance")
         self.equation(
             m * (cv * self.der(T) + u_xb * self.der(xb)) + u * dm,
-            Hdot + Qc - p * dV * omega - Qw,
-            "energy balance d(m u)/dt = H_in + Q_comb - p dV/dt - Q_wall",
+            Hdot + Qc - p * dV * omega - Qw + self.heat_port.Q_flow,
+            "energy balance d(m u)/dt = H_in + Q_comb - p dV/dt - Q_wall + heat_port.Q_flow",
         )
         if energy_accounting:
             W = self.state("W_ind", 0.0, "J", "cumulative indicated work (integral of p dV)")
@@ -720,7 +444,7 @@ class Cylinder(Component):
             self.equation(self.der(W), p * dV * omega, "dW/dt = p dV/dt")
             self.equation(self.der(Qt), Qw, "dQ/dt = Q_wall")
             self.equation(self.der(Ef), Qc, "dE/dt = Q_comb")
-            for port in (self.intake, self.exhaust):
+            for port in (self.intake, self.exhaust, self.leak):
                 M = self.state(
                     f"M_{port.name}", 0.0, "kg", f"cumulative mass in through {port.name}"
                 )
@@ -729,6 +453,29 @@ class Cylinder(Component):
                 )
                 self.equation(self.der(M), port.m_flow, f"dM/dt = {port.name}.m_flow")
                 self.equation(self.der(H), H_port[port.name], f"dH/dt = {port.name} enthalpy flow")
+
+    def with_submodels(self, **submodels) -> Cylinder:
+        """A new cylinder like this one (same constructor arguments and sub-models) with the
+        given sub-models replaced (``combustion=DoubleWiebe()``, ``wall_heat=Woschni(...)``),
+        and every parameter it shares with this one at this one's value and provenance.
+
+        Within a system use ``System.replace("unit3.cyl.combustion", DoubleWiebe())``, which
+        calls this and puts the new cylinder in place (connections and exposed ports kept).
+        """
+        unknown = sorted(set(submodels) - set(self.submodels))
+        if unknown:
+            raise ValueError(
+                f"cylinder {self.name!r} has no sub-model slot(s) {unknown}; its slots are "
+                f"{list(self.submodels)}"
+            )
+        chosen = {slot: getattr(self, slot) for slot in self.submodels}
+        chosen.update(submodels)
+        new = type(self)(self.name, **self._arguments, **chosen)
+        for pname, par in new._parameters.items():
+            old = self._parameters.get(pname)
+            if old is not None and old.unit == par.unit:
+                par.value, par.provenance = old.value, old.provenance
+        return new
 
 
 class Valve(Component):
@@ -890,20 +637,26 @@ class FuelInjection(Component):
 
 
 class Crankshaft(Component):
-    """Engine crankshaft: inertia, Chen-Flynn friction and the generator load.
+    """Engine crankshaft: inertia, friction (a replaceable sub-model) and the generator load.
 
     J domega/dt = flange.tau + flange_b.tau - tau_friction - tau_load,  dphi/dt = omega
     tau_friction = FMEP V_d n_cyl / (4 pi) tanh(omega / omega_s)  (friction work FMEP V_d n_cyl
     per 720 deg, opposing the rotation, smooth at rest)
-    FMEP = A + B p_max + C c_m + D c_m^2,  c_m = S |omega| / pi   (Chen & Flynn 1965)
+    FMEP = friction.fmep(crank, p_max, c_m),  c_m = S |omega| / pi
+    (default :class:`~.cylinder_physics.ChenFlynn`: A + B p_max + C c_m + D c_m^2, Chen & Flynn
+    1965; its ``fmep_A`` ... ``fmep_D`` may be given to the crankshaft as keywords)
 
     Ports: ``flange`` (to the cylinders: their torques sum in the connection), ``flange_b``
     (optional, e.g. a flexible coupling to a generator inertia), ``speed`` (RealOutput, omega
     [rad/s]); ``load_torque`` (RealInput [N m]) with ``load_input=True``, else the parameter
     ``load_torque``; ``p_max`` (RealInput [Pa]) with ``pmax_input=True``, else the parameter
     ``p_max`` (peak pressure is a per-cycle quantity: feed a measured or previous-cycle value).
-    ``omega_s`` [rad/s]: regularisation speed of the friction sign.
+    ``omega_s`` [rad/s]: regularisation speed of the friction sign. ``friction``: the friction
+    sub-model (:class:`~.cylinder_physics.Friction`); :meth:`with_submodels` rebuilds the
+    crankshaft with another, ``System.replace("crank.friction", ...)`` does it in a system.
     """
+
+    submodels = ("friction",)
 
     def __init__(
         self,
@@ -912,10 +665,10 @@ class Crankshaft(Component):
         n_cylinders=1.0,
         bore=0.5,
         stroke=0.6,
-        fmep_A=0.35e5,
-        fmep_B=0.005,
-        fmep_C=0.04e5,
-        fmep_D=0.0,
+        fmep_A=None,
+        fmep_B=None,
+        fmep_C=None,
+        fmep_D=None,
         p_max=150e5,
         load_torque=0.0,
         load_input=False,
@@ -924,16 +677,34 @@ class Crankshaft(Component):
         phi_start=0.0,
         w_fixed=True,
         omega_s=1.0,
+        friction: Friction | None = None,
     ):
         super().__init__(name)
-        J_ = self.parameter("J", J, "kg.m2", "moment of inertia of the engine", (0.0, None))
+        chen = {
+            k: v
+            for k, v in (("fmep_A", fmep_A), ("fmep_B", fmep_B), ("fmep_C", fmep_C),
+                         ("fmep_D", fmep_D))
+            if v is not None
+        }  # fmt: skip
+        if friction is None:
+            friction = ChenFlynn(**chen)
+        elif chen:
+            raise TypeError(
+                f"Crankshaft {name!r}: give {sorted(chen)} to the friction sub-model "
+                f"{type(friction).__name__}, not to the crankshaft"
+            )
+        if not isinstance(friction, Friction):
+            raise TypeError(f"Crankshaft {name!r}: friction must be a Friction, got {friction!r}")
+        self.friction = friction
+        self._arguments = dict(
+            J=J, n_cylinders=n_cylinders, bore=bore, stroke=stroke, p_max=p_max,
+            load_torque=load_torque, load_input=load_input, pmax_input=pmax_input,
+            w_start=w_start, phi_start=phi_start, w_fixed=w_fixed, omega_s=omega_s,
+        )  # fmt: skip
+        J_ = self.parameter("J", J, "kg.m2", "moment of inertia of the engine", "(0, inf)")
         nc = self.parameter("n_cylinders", n_cylinders, "1", "number of cylinders", (0.0, None))
         B = self.parameter("bore", bore, "m", "cylinder bore", (1e-3, None))
         S = self.parameter("stroke", stroke, "m", "piston stroke", (1e-3, None))
-        A_ = self.parameter("fmep_A", fmep_A, "Pa", "Chen-Flynn constant term A")
-        B_ = self.parameter("fmep_B", fmep_B, "1", "Chen-Flynn peak-pressure factor B")
-        C_ = self.parameter("fmep_C", fmep_C, "Pa.s/m", "Chen-Flynn piston-speed factor C")
-        D_ = self.parameter("fmep_D", fmep_D, "Pa.s2/m2", "Chen-Flynn quadratic factor D")
         self.flange = self.add_port("flange", Flange)
         self.flange_b = self.add_port("flange_b", Flange)
         self.speed = self.add_port("speed", RealOutput)
@@ -954,7 +725,7 @@ class Crankshaft(Component):
         fm = self.output("fmep", "Pa", "friction mean effective pressure", nominal=1e5)
         tf = self.output("tau_friction", "N.m", "friction torque", nominal=1e3)
         c_m = S * ca.sqrt(w * w + 1e-6) / math.pi
-        self.equation(fm, chen_flynn_fmep(pm, c_m, A_, B_, C_, D_), "Chen-Flynn FMEP")
+        self.equation(fm, friction.fmep(self, pm, c_m), "FMEP (friction sub-model)")
         Vd = math.pi / 4.0 * B**2 * S
         self.equation(tf, fm * Vd * nc / CYCLE_ANGLE * ca.tanh(w / omega_s), "friction torque")
         self.equation(self.flange.phi, phi, "flange.phi = phi")
@@ -966,3 +737,13 @@ class Crankshaft(Component):
             "J dw/dt = sum of torques",
         )
         self.equation(self.speed.y, w, "speed signal")
+
+    def with_submodels(self, friction: Friction) -> Crankshaft:
+        """A new crankshaft like this one with another friction sub-model; parameters it shares
+        with this one keep this one's values and provenance."""
+        new = type(self)(self.name, **self._arguments, friction=friction)
+        for pname, par in new._parameters.items():
+            old = self._parameters.get(pname)
+            if old is not None and old.unit == par.unit:
+                par.value, par.provenance = old.value, old.provenance
+        return new

@@ -483,8 +483,8 @@ class Ambient(_FluidComponent):
     ):
         super().__init__(name)
         self.medium = medium
-        p_ = self._signal_or_parameter("p", use_p_in, p, "Pa", "pressure", (0.0, None))
-        T_ = self._signal_or_parameter("T", use_T_in, T, "K", "temperature", (0.0, None))
+        p_ = self._signal_or_parameter("p", use_p_in, p, "Pa", "pressure", "(0, inf)")
+        T_ = self._signal_or_parameter("T", use_T_in, T, "K", "temperature", "(0, inf)")
         xb_ = self._signal_or_parameter("xb", use_xb_in, xb, "kg/kg", "burnt-gas fraction", (0, 1))
         self.port = self.add_port("port", FluidPort, required=True)
         self.equation(self.port.p, p_, "port.p = p")
@@ -519,7 +519,7 @@ class MassFlowSource(_FluidComponent):
         super().__init__(name)
         self.medium = medium
         m_ = self._signal_or_parameter("m_flow", use_m_flow_in, m_flow, "kg/s", "mass flow out")
-        T_ = self._signal_or_parameter("T", use_T_in, T, "K", "temperature", (0.0, None))
+        T_ = self._signal_or_parameter("T", use_T_in, T, "K", "temperature", "(0, inf)")
         xb_ = self._signal_or_parameter("xb", use_xb_in, xb, "kg/kg", "burnt-gas fraction", (0, 1))
         self.port = self.add_port("port", FluidPort, required=True)
         self.equation(self.port.m_flow, -m_, "port.m_flow = -m_flow")
@@ -572,7 +572,7 @@ class Volume(_FluidComponent):
         super().__init__(name)
         _require_gas(medium, name)
         self.medium = medium
-        V_ = self.parameter("V", V, "m3", "gas volume", bounds=(0.0, None))
+        V_ = self.parameter("V", V, "m3", "gas volume", bounds="(0, inf)")
         R0 = float(medium.R(xb_start))
         m0 = p_start * V / (R0 * T_start)
         u0 = float(medium.u(T_start, xb_start))
@@ -762,10 +762,10 @@ class QuadraticLoss(_TwoPort):
             "dp_nominal", dp_nominal, "Pa", "pressure loss at the nominal point", (0.0, None)
         )
         m_n = self.parameter(
-            "m_flow_nominal", m_flow_nominal, "kg/s", "mass flow at the nominal point", (0, None)
+            "m_flow_nominal", m_flow_nominal, "kg/s", "mass flow at the nominal point", "(0, inf)"
         )
         rho_n = self.parameter(
-            "rho_nominal", rho_nominal, "kg/m3", "upstream density at the nominal point", (0, None)
+            "rho_nominal", rho_nominal, "kg/m3", "upstream density at the nominal point", "(0, inf)"
         )
         m, T_a, T_b, xb_a, xb_b = self._two_ports(T_start)
         p_a, p_b = self.port_a.p, self.port_b.p
@@ -849,14 +849,14 @@ class HeatExchanger(_TwoPort):
         self.coolant_medium = coolant_medium
         UA_n = self.parameter("UA_nominal", UA_nominal, "W/K", "UA at m_flow_nominal", (0, None))
         m_n = self.parameter(
-            "m_flow_nominal", m_flow_nominal, "kg/s", "nominal primary mass flow", (0.0, None)
+            "m_flow_nominal", m_flow_nominal, "kg/s", "nominal primary mass flow", "(0, inf)"
         )
         n_UA = self.parameter("UA_exponent", UA_exponent, "1", "UA ~ |m_flow|^UA_exponent")
         dp_n = self.parameter(
             "dp_nominal", dp_nominal, "Pa", "primary pressure loss at m_flow_nominal", (0, None)
         )
         rho_n = self.parameter(
-            "rho_nominal", rho_nominal, "kg/m3", "primary inlet density at nominal", (0, None)
+            "rho_nominal", rho_nominal, "kg/m3", "primary inlet density at nominal", "(0, inf)"
         )
         eps = m_flow_small
         m1, T_a, T_b, xb_a, xb_b = self._two_ports(T_start, pass_through=False)
@@ -872,7 +872,7 @@ class HeatExchanger(_TwoPort):
             self, m1, p_a, p_b, rho_a, rho_b, dp_n, m_n, rho_n, m_small_fraction * m_n
         )
         if coolant_medium is None:
-            T2_in = self.parameter("T_coolant_in", T_coolant_in, "K", "coolant inlet T", (0, None))
+            T2_in = self.parameter("T_coolant_in", T_coolant_in, "K", "coolant inlet T", "(0, inf)")
             C2 = self.parameter("C_coolant", C_coolant, "W/K", "coolant capacity rate", (0, None))
             if coolant_fraction_input:
                 # a thermostatic (three-way) valve sends this fraction of the coolant through
@@ -928,10 +928,10 @@ class HeatExchanger(_TwoPort):
             "coolant_dp_nominal", dp_nominal, "Pa", "coolant pressure loss at nominal", (0, None)
         )
         m_n = self.parameter(
-            "coolant_m_flow_nominal", m_nominal, "kg/s", "nominal coolant mass flow", (0, None)
+            "coolant_m_flow_nominal", m_nominal, "kg/s", "nominal coolant mass flow", "(0, inf)"
         )
         rho_n = self.parameter(
-            "coolant_rho_nominal", rho_nominal, "kg/m3", "coolant density at nominal", (0, None)
+            "coolant_rho_nominal", rho_nominal, "kg/m3", "coolant density at nominal", "(0, inf)"
         )
         self.coolant_a = self.add_port("coolant_a", FluidPort, required=True)
         self.coolant_b = self.add_port("coolant_b", FluidPort, required=True)

@@ -25,7 +25,7 @@ class Inertia(Component):
 
     def __init__(self, name, J=1.0, phi_start=0.0, w_start=0.0, phi_fixed=False, w_fixed=False):
         super().__init__(name)
-        J_ = self.parameter("J", J, "kg.m2", "moment of inertia", bounds=(0.0, None))
+        J_ = self.parameter("J", J, "kg.m2", "moment of inertia", bounds="(0, inf)")
         self.flange_a = self.add_port("flange_a", Flange)
         self.flange_b = self.add_port("flange_b", Flange)
         phi = self.state("phi", phi_start, "rad", "absolute rotation angle", fixed=phi_fixed)
@@ -130,7 +130,7 @@ class Mass(Component):
 
     def __init__(self, name, m=1.0, s_start=0.0, v_start=0.0, s_fixed=False, v_fixed=False):
         super().__init__(name)
-        m_ = self.parameter("m", m, "kg", "mass", bounds=(0.0, None))
+        m_ = self.parameter("m", m, "kg", "mass", bounds="(0, inf)")
         self.flange_a = self.add_port("flange_a", TranslationalFlange)
         self.flange_b = self.add_port("flange_b", TranslationalFlange)
         s = self.state("s", s_start, "m", "absolute position", fixed=s_fixed)

@@ -11,7 +11,7 @@ class HeatCapacitor(Component):
 
     def __init__(self, name, C=1.0, T_start=293.15, T_fixed=True):
         super().__init__(name)
-        C_ = self.parameter("C", C, "J/K", "heat capacity", bounds=(0.0, None))
+        C_ = self.parameter("C", C, "J/K", "heat capacity", bounds="(0, inf)")
         self.port = self.add_port("port", HeatPort)
         T = self.state("T", T_start, "K", "temperature of the mass", fixed=T_fixed, nominal=300.0)
         self.equation(self.port.T, T, "port.T = T")
@@ -37,7 +37,7 @@ class FixedTemperature(Component):
 
     def __init__(self, name, T=293.15):
         super().__init__(name)
-        T_ = self.parameter("T", T, "K", "fixed temperature", bounds=(0.0, None))
+        T_ = self.parameter("T", T, "K", "fixed temperature", bounds="(0, inf)")
         self.port = self.add_port("port", HeatPort, required=True)
         self.equation(self.port.T, T_, "port.T = T")
 

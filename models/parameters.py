@@ -151,8 +151,7 @@ def apply_parameters(system, rows: list[ParameterRow], source_file: str = "") ->
                 )
             if not par.in_bounds(r.value):
                 raise ParameterFileError(
-                    f"{source_file or 'parameters'}, line {r.line}: {n} = {r.value:g} {par.unit} "
-                    f"is outside its bounds {par.bounds}"
+                    par.range_error(n, r.value, f"{source_file or 'parameters'}, line {r.line}: ")
                 )
             par.value = r.value
             par.provenance = f"{r.status}: {r.source}"

@@ -74,12 +74,17 @@ def test_duplicate_names():
 def test_parameter_out_of_bounds_at_build_and_at_solve():
     s = System("s")
     s.add(HeatCapacitor("mass", C=-1.0))
-    with pytest.raises(AssemblyError, match=r"mass\.C = -1 J/K is outside its bounds \[0, inf\]"):
+    with pytest.raises(
+        AssemblyError,
+        match=r"mass\.C \(HeatCapacitor\) = -1 J/K is outside its admissible range \(0, inf\)",
+    ):
         s.build()
     s2 = System("s2")
     s2.add(HeatCapacitor("mass", C=1.0))
     model = s2.build()
-    with pytest.raises(ParameterError, match=r"mass\.C = -2 J/K is outside"):
+    with pytest.raises(
+        ParameterError, match=r"mass\.C \(HeatCapacitor\) = -2 J/K is outside its admissible range"
+    ):
         model.simulate([0, 1], params={"mass.C": -2.0})
     with pytest.raises(ParameterError, match=r"close matches: mass\.C"):
         model.simulate([0, 1], params={"mass.CC": 2.0})

@@ -212,7 +212,7 @@ class TurbochargerShaft(Component):
         w_fixed=False,
     ):
         super().__init__(name)
-        J_ = self.parameter("J", J, "kg.m2", "rotor moment of inertia", (0.0, None))
+        J_ = self.parameter("J", J, "kg.m2", "rotor moment of inertia", "(0, inf)")
         ls = self.parameter("loss_scale", loss_scale, "1", "bearing-loss multiplier", (0.0, 10.0))
         self.flange_a = self.add_port("flange_a", Flange, required=True)
         self.flange_b = self.add_port("flange_b", Flange, required=True)
