@@ -222,8 +222,10 @@ def build_engine(
     )
     comp = s.add(Compressor("comp", gas, cmap, T_start=spec.ambient_temperature))
     cac = s.add(HeatExchanger("cac", gas, None, T_start=400.0, coolant_fraction_input=controllers))
-    rec = s.add(Volume("rec", gas, V=1.0, p_start=3e5, T_start=320.0, n_ports=n + 3))
-    exh = s.add(Volume("exh", gas, V=1.0, p_start=2.8e5, T_start=750.0, n_ports=n + 2))
+    # the last port of each manifold is spare (closed while unconnected): a free port where a
+    # leak or an extra flow path is joined without mixing it into an existing connection
+    rec = s.add(Volume("rec", gas, V=1.0, p_start=3e5, T_start=320.0, n_ports=n + 4))
+    exh = s.add(Volume("exh", gas, V=1.0, p_start=2.8e5, T_start=750.0, n_ports=n + 3))
     turb = s.add(Turbine("turb", gas, tmap, T_start=750.0))
     wg = s.add(Restriction("wg", gas, use_opening_in=True, T_start=750.0))
     stack_t = s.add(Ambient("stack_t", gas, p=spec.ambient_pressure + 5e3, T=600.0))
