@@ -54,7 +54,12 @@ from seatwin.components.turbomachinery.maps import (
     read_turbine_map,
 )
 
-from .parameters import ParameterFileError, apply_parameters, read_parameter_file
+from .parameters import (
+    ParameterFileError,
+    apply_parameters,
+    read_parameter_file,
+    system_parameters,
+)
 
 CYCLE = 4.0 * math.pi  # crank angle of one four-stroke cycle [rad]
 
@@ -202,10 +207,15 @@ def build_engine(
     spec: EngineSpec | str | Path,
     parameter_file: str | Path | None = None,
     controllers: bool = True,
+    defaults_for_missing: bool = False,
 ) -> System:
     """Assemble the engine of ``spec`` (a model folder or its :class:`EngineSpec`).
 
-    Parameter values come from ``parameter_file`` (default: the folder's ``parameters.csv``).
+    Parameter values come from ``parameter_file`` (default: the folder's ``parameters.csv``),
+    which must set every parameter the layout does not (the geometry, firing offsets, cylinder
+    counts and speed set point come from ``engine.toml``): a missing row is an error naming it,
+    unless ``defaults_for_missing=True`` (the components' constructor values are used and
+    listed in ``system.parameter_defaults``).
     ``controllers=False`` leaves out the governor, the waste-gate controller and the charge-air
     thermostat (the rack and the waste-gate opening are then parameters ``rack.k``,
     ``wg_opening.k``; all the LT water flows through the cooler).
@@ -305,8 +315,42 @@ def build_engine(
         s.connect(rack.y, inj.rack)
         wgo = s.add(Constant("wg_opening", k=0.0))
         s.connect(wgo.y, wg.opening)
+    layout = _layout_parameters(s, spec)
     pfile = Path(parameter_file) if parameter_file is not None else spec.parameter_file
     if pfile.exists() or parameter_file is not None:
-        apply_parameters(s, read_parameter_file(pfile), str(pfile))
+        rows = read_parameter_file(pfile)
+        apply_parameters(s, rows, str(pfile), defaults_for_missing, exempt=layout)
+    elif defaults_for_missing:
+        apply_parameters(s, [], f"{pfile} (absent)", True, exempt=layout)
+    else:
+        raise ParameterFileError(
+            f"engine {spec.name!r}: no parameter file {pfile}; write one (every component "
+            "parameter with its unit and provenance) or ask for the components' defaults "
+            "(defaults_for_missing=True, --defaults-for-missing)"
+        )
     s.spec = spec
     return s
+
+
+def _layout_parameters(s: System, spec: EngineSpec) -> list[str]:
+    """Names of the parameters the layout sets from the particulars (no parameter-file rows:
+    the geometry and the firing offsets from engine.toml, the cylinder counts, the speed set
+    point, the load torque of the operating point); their provenance says where from."""
+    where = f"layout: {spec.folder.name}/engine.toml"
+    set_by = {
+        "crank.n_cylinders": f"{where} [engine] cylinders",
+        "inj.n_cylinders": f"{where} [engine] cylinders",
+        "crank.bore": f"{where} [engine] bore_m",
+        "crank.stroke": f"{where} [engine] stroke_m",
+        "speed_set.k": f"{where} [engine] speed_rpm",
+        "crank.load_torque": "operating point: set from the load by the engine's solves",
+    }
+    for unit in (n for n in s._children if n.startswith("unit")):
+        set_by[f"{unit}.cyl.bore"] = f"{where} [engine] bore_m"
+        set_by[f"{unit}.cyl.stroke"] = f"{where} [engine] stroke_m"
+        set_by[f"{unit}.cyl.firing_offset"] = f"{where} [engine] firing_order"
+    params = system_parameters(s)
+    names = [n for n in set_by if n in params]
+    for n in names:
+        params[n].provenance = set_by[n]
+    return names

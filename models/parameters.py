@@ -8,7 +8,11 @@ Format (header required, one parameter per row; ``#`` starts a comment line)::
 - ``name``: dotted parameter name in the assembled system (``seatwin parameters MODEL`` lists
   them); a name may use ``*`` as a wildcard for one level (``cyl*.bore``) to set every match;
 - ``value``: a number in SI units (checked against ``unit``, which must match the component's);
-- ``status``: ``published``, ``derived``, ``estimated`` or ``calibrated``; ``source``: free text.
+- ``status``: ``published``, ``derived``, ``estimated``, ``calibrated`` or ``assumed``;
+  ``source``: free text.
+
+A file is complete: every parameter of the system has a row (or is set by the layout), unless
+the defaults are asked for (:func:`apply_parameters`).
 
 Files are parsed as data only (the csv module): nothing in a file is ever executed.
 """
@@ -19,6 +23,8 @@ import csv
 import difflib
 import fnmatch
 import math
+import re
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -122,14 +128,28 @@ def system_parameters(system) -> dict:
     return out
 
 
-def apply_parameters(system, rows: list[ParameterRow], source_file: str = "") -> int:
+def apply_parameters(
+    system,
+    rows: list[ParameterRow],
+    source_file: str = "",
+    defaults_for_missing: bool = False,
+    exempt: Iterable[str] = (),
+) -> int:
     """Set parameter values (and provenance) of an unassembled system from file rows.
 
     Returns the number of parameters set. Unknown names, unit mismatches and values outside
-    bounds raise :class:`ParameterFileError` naming the row.
+    the admissible ranges raise :class:`ParameterFileError` naming the row.
+
+    The file must be **complete**: every parameter of the system is set by a row, except those
+    in ``exempt`` (values the layout sets, such as the bore from the engine's particulars). A
+    missing parameter is an error naming it, unless ``defaults_for_missing=True``: then it keeps
+    its component's constructor value, its provenance says so (``"default: ..."``) and its name
+    is listed in ``system.parameter_defaults`` (the report of what was not in the file).
     """
     params = system_parameters(system)
+    where = source_file or "parameters"
     count = 0
+    covered: set[str] = set()
     for r in rows:
         targets = (
             [n for n in params if fnmatch.fnmatchcase(n, r.name)]
@@ -139,21 +159,44 @@ def apply_parameters(system, rows: list[ParameterRow], source_file: str = "") ->
         if not targets:
             close = difflib.get_close_matches(r.name, list(params), n=4, cutoff=0.6)
             raise ParameterFileError(
-                f"{source_file or 'parameters'}, line {r.line}: no parameter {r.name!r} in system "
+                f"{where}, line {r.line}: no parameter {r.name!r} in system "
                 f"{system.name!r}" + (f"; close matches: {', '.join(close)}" if close else "")
             )
         for n in targets:
             par = params[n]
             if r.unit != par.unit:
                 raise ParameterFileError(
-                    f"{source_file or 'parameters'}, line {r.line}: {n} is in {par.unit!r}, the "
-                    f"file gives {r.unit!r}"
+                    f"{where}, line {r.line}: {n} is in {par.unit!r}, the file gives {r.unit!r}"
                 )
             if not par.in_bounds(r.value):
-                raise ParameterFileError(
-                    par.range_error(n, r.value, f"{source_file or 'parameters'}, line {r.line}: ")
-                )
+                raise ParameterFileError(par.range_error(n, r.value, f"{where}, line {r.line}: "))
             par.value = r.value
             par.provenance = f"{r.status}: {r.source}"
+            covered.add(n)
             count += 1
+    exempt = set(exempt)
+    missing = [n for n in params if n not in covered and n not in exempt]
+    if missing and not defaults_for_missing:
+        shown = _patterns(missing)
+        raise ParameterFileError(
+            f"{where}: {len(missing)} parameter(s) of system {system.name!r} have no row: "
+            f"{', '.join(shown[:12])}{' ...' if len(shown) > 12 else ''}. Add a row for each "
+            "(name,value,unit,status,source; `seatwin parameters MODEL` lists them with their "
+            "units), or ask for the components' defaults (defaults_for_missing=True, "
+            "--defaults-for-missing)"
+        )
+    for n in missing:
+        par = params[n]
+        par.provenance = (
+            f"default: constructor value of {type(par.owner).__name__} (no row in {where})"
+        )
+    system.parameter_defaults = missing
     return count
+
+
+def _patterns(names: list[str]) -> list[str]:
+    """Names with the cylinder index folded (``unit*.cyl.C2`` for unit1..unit8), in order."""
+    out: dict[str, None] = {}
+    for n in names:
+        out[re.sub(r"^unit\d+\.", "unit*.", n)] = None
+    return list(out)
