@@ -345,7 +345,7 @@ def _layout_parameters(s: System, spec: EngineSpec) -> list[str]:
         "speed_set.k": f"{where} [engine] speed_rpm",
         "crank.load_torque": "operating point: set from the load by the engine's solves",
     }
-    for unit in (n for n in s._children if n.startswith("unit")):
+    for unit in (n for n in s.children if n.startswith("unit")):
         set_by[f"{unit}.cyl.bore"] = f"{where} [engine] bore_m"
         set_by[f"{unit}.cyl.stroke"] = f"{where} [engine] stroke_m"
         set_by[f"{unit}.cyl.firing_offset"] = f"{where} [engine] firing_order"
