@@ -119,41 +119,82 @@ def _build(f: ca.Function, cc: str, folder: Path | None = None) -> ca.Function:
     lib = folder / f"{f.name()}_{digest}.so"
     if lib.exists():
         return ca.external(f.name(), str(lib))
-    # one compiler per library across processes (Dask workers build the same functions): the
-    # others wait for the lock, then find the library
-    with open(folder / f"{lib.name}.lock", "w") as lock:
-        fcntl.flock(lock, fcntl.LOCK_EX)
-        try:
-            if not lib.exists():
-                _compile(src, f.name(), cc, folder, lib)
-        finally:
-            fcntl.flock(lock, fcntl.LOCK_UN)
+    # one compiler per library across processes (Dask workers build the same functions), held
+    # by the compilation itself: the lock's open file is handed to the detached compiler, so
+    # the lock lasts as long as the compiler runs, whoever started it and whether or not that
+    # process is still alive (a killed study resumed does not start a second compiler of the
+    # same library; it waits for the first, in the background thread, and runs uncompiled
+    # meanwhile). The lock file holds the compiler's pid while it runs.
+    fd = os.open(_lock_path(folder, lib), os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        if not lib.exists():
+            _compile(src, f.name(), cc, folder, lib, fd)
+    finally:
+        # closing our descriptor leaves the lock with the compiler's copy until it exits (an
+        # explicit unlock would release it for the compiler as well)
+        os.close(fd)
     return ca.external(f.name(), str(lib))
 
 
-def _compile(src: str, name: str, cc: str, folder: Path, lib: Path) -> None:
-    """Write ``src`` and compile it to ``lib`` (temporary name, renamed when complete)."""
+def _lock_path(folder: Path, lib: Path) -> Path:
+    return folder / f"{lib.name}.lock"
+
+
+def _compile(src: str, name: str, cc: str, folder: Path, lib: Path, lock_fd: int) -> None:
+    """Write ``src`` and compile it to ``lib`` (temporary name, renamed when complete) in a
+    detached process session that inherits the open lock ``lock_fd`` (see :func:`_build`)."""
     fd, c_name = tempfile.mkstemp(suffix=".c", prefix=f"{name}_", dir=folder)
     with os.fdopen(fd, "w") as fh:
         fh.write(src)
     tmp = f"{c_name[:-2]}.so.part"
+    log = f"{c_name[:-2]}.log"  # a file, not a pipe: the compiler outlives a killed parent
     q = shlex.quote
     script = (
         f"{q(cc)} {' '.join(FLAGS)} {q(c_name)} -o {q(tmp)} -lm && mv -f {q(tmp)} {q(str(lib))}"
         f"; status=$?; rm -f {q(c_name)} {q(tmp)}; exit $status"
     )
-    res = subprocess.run(
-        ["/bin/sh", "-c", script],
-        capture_output=True,
-        text=True,
-        check=False,
-        start_new_session=True,
-    )
-    if res.returncode != 0 or not lib.exists():
+    with open(log, "w") as err:
+        proc = subprocess.Popen(
+            ["/bin/sh", "-c", script],
+            stdout=subprocess.DEVNULL,
+            stderr=err,
+            start_new_session=True,
+            pass_fds=(lock_fd,),
+        )
+    os.ftruncate(lock_fd, 0)
+    os.pwrite(lock_fd, f"{proc.pid}\n".encode(), 0)
+    proc.wait()
+    try:
+        with open(log) as fh:
+            stderr = fh.read()
+        os.remove(log)
+    except OSError:
+        stderr = ""
+    if proc.returncode != 0 or not lib.exists():
         raise RuntimeError(
             f"{cc} failed on the generated code of {name!r} (exit "
-            f"{res.returncode}): {res.stderr.strip()[-800:]}"
+            f"{proc.returncode}): {stderr.strip()[-800:]}"
         )
+
+
+def compiler_pid(folder: Path, lib_name: str) -> int | None:
+    """The pid of the compiler building ``lib_name`` in ``folder`` while it runs, else None
+    (read from its lock file; the lock is free once it has finished)."""
+    path = Path(folder) / f"{lib_name}.lock"
+    if not path.exists():
+        return None
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        except BlockingIOError:  # held: a compiler is running
+            text = os.pread(fd, 32, 0).decode(errors="replace").strip()
+            return int(text) if text.isdigit() else None
+        fcntl.flock(fd, fcntl.LOCK_UN)
+        return None
+    finally:
+        os.close(fd)
 
 
 def _worker() -> None:

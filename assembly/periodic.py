@@ -188,6 +188,16 @@ class PeriodicSolution:
     pin_values: np.ndarray = None  # start values of phase-pinned states (crank angles) [their unit]
     _computed: dict = None  # variables evaluated by values(), by name (the solution is fixed)
 
+    @property
+    def solver(self):
+        """The :class:`PeriodicSolver` this cycle was solved with (its grid, symmetry pattern and
+        index maps), None for a guess that was never solved."""
+        return self._solver
+
+    def parameter(self, name: str) -> float:
+        """The value of parameter ``name`` at this solution [its SI unit]."""
+        return float(self.p[self.model.parameter_index[name]])
+
     def columns(self, names: list[str]) -> list[np.ndarray]:
         """The named variables at every stage time, one array each (no DataFrame: the fast
         path of :meth:`values` for solvers and outputs).
@@ -350,7 +360,7 @@ class PeriodicSolver:
                 di = int(round(di)) % self.N
                 self.copy_prefixes[prefix] = (sym.representative, di)
                 for i, n in enumerate(names):
-                    base = _strip(n, prefix)
+                    base = strip_prefix(n, prefix)
                     if base is None:
                         continue
                     rep = _with_prefix(n, prefix, sym.representative)
@@ -516,7 +526,7 @@ class PeriodicSolver:
                     f"must be shifted by k T/{n} (k = 1..{n - 1}) on a grid of a multiple of {n} "
                     f"intervals; shifts found {shifts} intervals of {self.N}"
                 )
-            rep = {i for i in self.free if _strip(names[i], sym.representative) is not None}
+            rep = {i for i in self.free if strip_prefix(names[i], sym.representative) is not None}
             return n, rep
         return 1, set(self.free)
 
@@ -527,7 +537,7 @@ class PeriodicSolver:
         if name not in self._copy_source:
             src = None
             for prefix, (rep, di) in self.copy_prefixes.items():
-                if _strip(name, prefix) is not None:
+                if strip_prefix(name, prefix) is not None:
                     src = (_with_prefix(name, prefix, rep), di * self.s)
                     break
             self._copy_source[name] = src
@@ -866,7 +876,9 @@ class _IntervalGroup:
         return ins if self.whole else [a[self.lo : self.hi] for a in ins]
 
 
-def _strip(name: str, prefix: str) -> str | None:
+def strip_prefix(name: str, prefix: str) -> str | None:
+    """``name`` without the dotted ``prefix`` (also inside ``der(``, ``der2(``, ``inStream(``:
+    ``der(cyl1.x)`` -> ``x``), or None when it does not start with it."""
     for form in (f"{prefix}.", f"der({prefix}.", f"der2({prefix}.", f"inStream({prefix}."):
         if name.startswith(form):
             return name[len(form) :]
@@ -998,7 +1010,7 @@ def _copy_parameter_pairs(model, sym: Symmetry) -> tuple[np.ndarray, np.ndarray]
         ok = True
         for prefix in sym.copies:
             for name, i in model._pindex.items():
-                base = _strip(name, prefix)
+                base = strip_prefix(name, prefix)
                 if base is None or base in sym.phase_parameters:
                     continue
                 j = model._pindex.get(f"{sym.representative}.{base}")
@@ -1013,7 +1025,7 @@ def _copy_parameter_pairs(model, sym: Symmetry) -> tuple[np.ndarray, np.ndarray]
     return model._cache[key]
 
 
-def _active_copies(model, symmetry, p) -> tuple[str, ...]:
+def active_copies(model, symmetry, p) -> tuple[str, ...]:
     """Copies used by the solve: all copies of a group, when every copy's parameters equal the
     representative's (phase parameters excepted), else none of that group.
 
@@ -1123,7 +1135,7 @@ def periodic_steady_state(
     """
     p = model.parameter_vector(params)
     u = model.input_vector(inputs)
-    active = _active_copies(model, symmetry, p)
+    active = active_copies(model, symmetry, p)
     key, solver = _solver(model, period, n_intervals, stages, symmetry, active, shift, pin_phase)
     what = f"periodic steady state (T = {period:g} s, {n_intervals} intervals)"
 

@@ -95,14 +95,14 @@ def main(argv=None):
     )
 
     # one exhaust-valve leak on each cylinder in turn (a dataset's anomaly axis): the leak on
-    # cylinder k is the rotated leak on the first cylinder (Engine._by_rotation), against
+    # cylinder k is the rotated leak on the first cylinder (OperatingPointService.rotated), against
     # solving each from the nearest point
     e.steady(75.0)
     lift = 0.15e-3 if not args.quick else 0.25e-3
     times = {}
-    solved = list(e._solved)
+    solved = list(e.service.points)
     for rotate in (True, False):
-        e._solved[:] = solved  # both runs start from the same solved points
+        e.service.points[:] = solved  # both runs start from the same solved points
         e.rotate_anomalies = rotate
         t0 = time.perf_counter()
         for k in range(1, e.spec.cylinders + 1):
@@ -130,9 +130,9 @@ def main(argv=None):
 
     name = "turb.flow_scale"
     d, t_ad = timed(e.sensitivity, pt, [name])
-    p0 = float(pt.solution.p[e.model._pindex[name]])
+    p0 = float(pt.solution.p[e.model.parameter_index[name]])
     h = 1e-4 * p0
-    over = {"crank.p_max": float(pt.solution.p[e.model._pindex["crank.p_max"]])}
+    over = {"crank.p_max": float(pt.solution.p[e.model.parameter_index["crank.p_max"]])}
     t0 = time.perf_counter()
     up = e.steady(75.0, overrides={**over, name: p0 + h}, guess=pt, chord=False)
     dn = e.steady(75.0, overrides={**over, name: p0 - h}, guess=pt, chord=False)

@@ -5,7 +5,7 @@
 at ``y``. Its equations::
 
     tau dx/dt = u - x                                  first-order lag (sensor dynamics)
-    n(t)  = sigma * w[k(t)],  k(t) = floor((t - t_noise) / Ts) mod N_w      sampled noise, held
+    n(t)  = sigma * w[k(t)],  k(t) = floor((t - t_noise) / Ts + 1e-9) mod N_w   sampled noise, held
     y     = x + bias + drift * max(t - t_drift, 0) + n(t)
 
 ``x`` is the lagged true value, ``bias`` a constant offset, ``drift`` a linear drift rate
@@ -21,7 +21,9 @@ when the sensor is built, from ``numpy.random.default_rng(SeedSequence([seed, st
 The model looks the entry up in plain CasADi SX as ``sum_i w_i [k(t) == i]`` (exactly one
 nonzero term, so the lookup returns the table entry bit for bit, and its derivative with
 respect to t is zero): the noise is a deterministic, piecewise-constant function of time,
-zero-order-held over each sample period ``[t_noise + k Ts, t_noise + (k + 1) Ts)``. After
+zero-order-held over each sample period ``[t_noise + k Ts, t_noise + (k + 1) Ts)`` (the 1e-9 of a
+sample period lets a time that rounding put just below a boundary, 0.3 / 0.1 = 2.9999999999999996,
+take the new sample). After
 ``horizon`` seconds the sequence repeats (choose ``horizon`` at least the length of the runs).
 The lookup costs O(N_w) operations per model evaluation (about 30 µs for the default 3600
 samples); a CasADi ``interpolant`` call would be O(log N_w) but its call node is duplicated by
@@ -74,6 +76,11 @@ __all__ = [
     "sensor_signals",
     "signals_to_record",
 ]
+
+
+#: fraction of a noise sample period by which a time below a hold boundary still takes the next
+#: sample (absorbs the rounding of times meant to lie on the boundary)
+HOLD_ROUNDING = 1e-9
 
 
 def _u(unit: str) -> str:
@@ -145,6 +152,10 @@ class Sensor(Component):
         self.sample_period = float(sample_period)
         self.t_noise = float(t_noise)
         self.has_noise = bool(noise)
+        self.lag = bool(lag)
+        #: the constructor's parameter values (those :meth:`measure` applies)
+        self.values = {"tau": float(tau), "sigma": float(sigma), "bias": float(bias),
+                       "drift": float(drift), "t_drift": float(t_drift)}  # fmt: skip
         self.u = self.add_port("u", RealInput)
         self.y = self.add_port("y", RealOutput)
 
@@ -179,7 +190,7 @@ class Sensor(Component):
         if self.has_noise:
             n_w = max(1, math.ceil(horizon / sample_period))
             self.noise_table = noise_table(self.seed, self.stream, n_w)
-            kk = ca.floor((TIME - self.t_noise) / self.sample_period)
+            kk = ca.floor((TIME - self.t_noise) / self.sample_period + HOLD_ROUNDING)
             kk = kk - n_w * ca.floor(kk / n_w)  # index modulo n_w, in [0, n_w - 1]
             # exact table lookup in plain SX: sum_i w_i [k == i] (one nonzero term)
             w_k = ca.dot(ca.DM(self.noise_table), kk == ca.DM(np.arange(n_w, dtype=float)))
@@ -193,7 +204,7 @@ class Sensor(Component):
 
     def noise_index(self, t) -> np.ndarray:
         """Index k(t) of the noise sample held at time(s) ``t`` [s] (numpy)."""
-        k = np.floor((np.asarray(t, float) - self.t_noise) / self.sample_period)
+        k = np.floor((np.asarray(t, float) - self.t_noise) / self.sample_period + HOLD_ROUNDING)
         return np.mod(k, max(len(self.noise_table), 1)).astype(int)
 
     def standard_noise(self, t) -> np.ndarray:
@@ -201,6 +212,42 @@ class Sensor(Component):
         if not self.has_noise:
             return np.zeros(np.shape(t))
         return self.noise_table[self.noise_index(t)]
+
+    def measure(self, t, u, **values) -> np.ndarray:
+        """The measurement ``y`` of this sensor for a true signal ``u`` sampled at the times
+        ``t`` [s], by the component's own equations outside a model (for signals recorded by a
+        solver, e.g. a transient's output grid): the lag ``tau dx/dt = u - x`` from equilibrium
+        (x(t_0) = u(t_0)) solved exactly for u linear between samples, with
+        a = exp(-dt / tau) and slope s = (u_k+1 - u_k) / dt::
+
+            x_k+1 = u_k+1 - s tau + a (x_k - u_k + s tau)
+
+        then ``y = x + bias + drift max(t - t_drift, 0) + sigma w[k(t)]``, the same noise table
+        and hold as in a model. ``values`` override the constructor's parameter values by
+        name (``tau``, ``sigma``, ``bias``, ``drift``, ``t_drift``). Units: those of ``u``.
+        """
+        unknown = sorted(set(values) - set(self.values))
+        if unknown:
+            raise KeyError(f"Sensor {self.name!r} has no parameter {', '.join(unknown)}; "
+                           f"known: {', '.join(self.values)}")  # fmt: skip
+        v = {**self.values, **values}
+        t = np.asarray(t, float)
+        u = np.asarray(u, float)
+        if t.shape != u.shape or t.ndim != 1:
+            raise ValueError(f"Sensor {self.name!r}: t and u must be 1-D arrays of one length")
+        x = u.copy()
+        if self.lag and len(t) > 1:
+            tau = v["tau"]
+            for k in range(len(t) - 1):
+                dt = t[k + 1] - t[k]
+                a = math.exp(-dt / tau)
+                slope = (u[k + 1] - u[k]) / dt
+                # exact solution of tau x' = u - x with u = u_k + slope (t - t_k)
+                x[k + 1] = u[k + 1] - slope * tau + a * (x[k] - u[k] + slope * tau)
+        y = x + v["bias"] + v["drift"] * np.maximum(t - v["t_drift"], 0.0)
+        if self.has_noise and v["sigma"] > 0:
+            y = y + v["sigma"] * self.standard_noise(t)
+        return y
 
 
 # ---------------------------------------------------------------------- recording

@@ -124,7 +124,7 @@ def _compressor_map(engine):
 
 
 def _parameter(engine, point, name: str) -> float:
-    return float(point.solution.p[engine.model._pindex[name]])
+    return float(point.solution.p[engine.model.parameter_index[name]])
 
 
 def compressor_operating_point(engine, point) -> dict:
@@ -226,7 +226,7 @@ def _plot_log_pv(out, engine, points, cylinder):
 
 def _plot_compressor(out, engine, points):
     pts = _need_points(engine, points)
-    known = engine.model._pindex
+    known = engine.model.parameter_index
     scales = ("comp.flow_scale", "comp.pr_scale", "comp.speed_scale")
     missing = [n for n in scales if n not in known]
     if missing:

@@ -70,6 +70,7 @@ class EngineEvaluator:
             [k for k in OUTPUTS if k not in PER_CYLINDER]
             + [f"{o}{k}" for o in PER_CYLINDER for k in range(1, n + 1)]
             + list(BALANCES)
+            + list(engine.declared_outputs)
         )
         text = engine.model.describe() + repr(engine.model.default_p.tolist())
         self.model_hash = hashlib.sha256(text.encode()).hexdigest()[:16]

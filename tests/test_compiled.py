@@ -116,3 +116,51 @@ def test_buffer_evaluation_matches_the_call_and_checks_sizes(monkeypatch):
         t.evaluate(X[:, :4].T, np.array([1.5]))
     with pytest.raises(ValueError, match="2 inputs expected"):
         t.evaluate(X.T)
+
+
+@needs_cc
+def test_one_compiler_per_library_when_its_owner_is_killed(tmp_path):
+    """The lock that makes a compilation one-per-library is held by the detached compiler
+    itself: an owner SIGKILLed mid-compile leaves the compiler running (and the lock held), and
+    a second process waits for it and loads its library instead of starting a second compiler.
+    The compiler is a wrapper that counts its runs and sleeps 3 s before calling cc, so the
+    owner can be killed while it runs (a small function: the test takes about 5 s)."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import textwrap
+    import time
+
+    count = tmp_path / "runs"
+    cc = tmp_path / "slowcc"
+    cc.write_text(f'#!/bin/sh\necho run >> {count}\nsleep 3\nexec {compiled.compiler()} "$@"\n')
+    cc.chmod(0o755)
+    cache = tmp_path / "cache"
+    env = {**os.environ, "SEATWIN_CACHE": str(cache), "CC": str(cc), "SEATWIN_COMPILE": "sync"}
+    script = textwrap.dedent(
+        """
+        import casadi as ca, numpy as np
+        from seatwin.assembly.compiled import Tiered
+        x = ca.SX.sym("x", 2)
+        t = Tiered(ca.Function("killed_owner", [x], [ca.sin(x) * 2.0 + 1.0]))
+        print(t.compiled, float(np.asarray(t(np.array([0.0, 0.0])))[0, 0]))
+        """
+    )
+    owner = subprocess.Popen([sys.executable, "-c", script], env=env, start_new_session=True)
+    deadline = time.monotonic() + 60
+    while not count.exists() and time.monotonic() < deadline:  # the compiler has started
+        time.sleep(0.05)
+    assert count.exists(), "the owner never started its compiler"
+    os.killpg(owner.pid, signal.SIGKILL)  # the owner's own session; the compiler has its own
+    owner.wait()
+    (lock,) = cache.glob("killed_owner_*.so.lock")
+    pid = compiled.compiler_pid(cache, lock.name[: -len(".lock")])
+    assert pid is not None  # the lock is still held, by the compiler (its pid in the file)
+    second = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True,
+                            text=True, timeout=120)  # fmt: skip
+    assert second.returncode == 0, second.stderr
+    assert second.stdout.split() == ["True", "1.0"]  # compiled; sin(0) * 2 + 1
+    assert count.read_text().count("run") == 1  # one compiler for the library, not two
+    assert compiled.compiler_pid(cache, lock.name[: -len(".lock")]) is None  # finished
+    assert len(list(cache.glob("killed_owner_*.so"))) == 1 and not list(cache.glob("*.c"))

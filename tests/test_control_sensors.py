@@ -415,3 +415,45 @@ def test_smooth_schedule_ends_midpoint_and_errors():
     assert y[3.0] == pytest.approx(0.7 - 0.8 * 5 / 32, abs=ROUNDING)
     with pytest.raises(ValueError, match="'bad'.*u_high"):
         SmoothSchedule("bad", u_low=1.0, u_high=1.0)
+
+
+# ---------------------------------------------------------------------- measure (outside a model)
+def test_measure_is_an_exact_first_order_lag_with_held_noise():
+    # step at t = 0+ from 0 to 1 sampled at 1 ms: x(t) = 1 - exp(-t/tau) (RC charging); the
+    # discretisation is exact for inputs linear between samples, so a ramp held after the
+    # first sample is exact to rounding
+    tau, dt = 0.2, 1e-3
+    sen = Sensor("s", tau=tau)
+    t = np.linspace(0.0, 1.0, 1001)
+    u = np.minimum(t / dt, 1.0)  # ramp over the first sample, then 1
+    x = sen.measure(t, u)
+    # analytic response to that ramp: for t >= dt, 1 - (tau/dt)(1 - exp(-dt/tau)) exp(-(t-dt)/tau)
+    exact = 1 - (tau / dt) * (1 - np.exp(-dt / tau)) * np.exp(-(t[1:] - dt) / tau)
+    assert np.max(np.abs(x[1:] - exact)) < 1e-12
+    # noise: held over 0.1 s with standard deviation sigma (5000 holds: sd within 5 %, about
+    # 5 standard errors of a sample sd, 1 / sqrt(2 * 5000) = 1 %)
+    noisy = Sensor("noise", tau=tau, sigma=2.0, sample_period=0.1, seed=7, horizon=600.0)
+    t = (np.arange(10000) + 0.25) * 0.05  # sample times never on a hold boundary
+    y = noisy.measure(t, np.zeros_like(t))
+    assert np.all(y[::2] == y[1::2])  # two samples per hold
+    assert np.std(y[::2]) == pytest.approx(2.0, rel=0.05)
+    # a time that rounding puts just below a boundary (0.3 / 0.1 < 3) takes the new sample
+    assert noisy.noise_index(0.3) == 3
+
+
+def test_measure_equals_the_sensor_simulated_in_a_model():
+    # the same Sensor component integrated by IDAS in a system (a ramp into its input) and
+    # applied to the sampled input by measure(): one model of the sensor. The ramp is linear
+    # between the 1 ms samples (its kinks at 0.2 s and 0.7 s are samples), where measure's lag
+    # is exact, so what is left is the integrator's error (rtol 1e-8 on a unit signal; 1e-6
+    # leaves a factor 100 for the steps across the kinks); noise, bias and drift are the same
+    # table lookup and expressions
+    s = System("measured")
+    src = s.add(Ramp("src", height=1.0, duration=0.5, start_time=0.2))
+    sen = s.add(Sensor("sen", tau=0.1, sigma=0.3, bias=0.05, drift=0.01, sample_period=0.05,
+                       seed=4, horizon=2.0))  # fmt: skip
+    s.connect(src.y, sen.u)
+    t = np.linspace(0.0, 1.0, 1001)
+    df = s.build().simulate(t, variables=["src.y.y", "sen.y.y"], rtol=1e-8, atol=1e-10)
+    y = sen.measure(t, df["src.y.y"].to_numpy())
+    assert np.max(np.abs(y - df["sen.y.y"].to_numpy())) < 1e-6

@@ -168,7 +168,7 @@ def test_cycle_mass_balance(point75):
     # integrates the state derivatives exactly, so the balance closes to the Newton tolerance
     # (1e-9 scaled residual; 1e-7 relative leaves room for the flows' magnitudes).
     sol = point75.solution
-    lhv = float(sol.p[sol.model._pindex["unit1.cyl.lower_heating_value"]])
+    lhv = float(sol.p[sol.model.parameter_index["unit1.cyl.lower_heating_value"]])
     burn = [f"unit{k}.cyl.heat_release_rate" for k in range(1, 9)]
     mean = sol.mean(["comp.port_a.m_flow", "turb.m_flow", "wg.port_a.m_flow", *burn])
     fuel_burnt = sum(mean[b] for b in burn) / lhv
@@ -219,9 +219,9 @@ def test_turbocharger_energy_balance(point75):
 def test_sensitivity_matches_finite_differences(engine, point75):
     name = "turb.flow_scale"
     d = engine.sensitivity(point75, [name])
-    p0 = float(point75.solution.p[engine.model._pindex[name]])
+    p0 = float(point75.solution.p[engine.model.parameter_index[name]])
     h = 1e-4 * p0  # central difference: truncation O(h^2), well below the 2 % band
-    over = {"crank.p_max": float(point75.solution.p[engine.model._pindex["crank.p_max"]])}
+    over = {"crank.p_max": float(point75.solution.p[engine.model.parameter_index["crank.p_max"]])}
     # chord=False: both points fully converged (the chord tolerance's 3e-5 output error would
     # swamp a 1e-4 step)
     up = engine.steady(75.0, overrides={**over, name: p0 + h}, guess=point75, chord=False)
@@ -304,7 +304,7 @@ def test_a_leak_on_any_cylinder_is_the_rotated_leak_on_the_first(engine, point75
     assert rotated.outputs["TC_RPM"] == pytest.approx(first.outputs["TC_RPM"], rel=1e-9)
     # two cylinders with their own settings: not a rotation, solved directly
     two = {**over, "unit5.ev.leak_lift": 0.2e-3, "unit2.ev.leak_lift": 0.1e-3}
-    assert engine._rotation(two) is None
+    assert engine.service.rotation(two) is None
 
 
 def test_one_cylinders_parameter_is_differentiated_on_the_full_cycle(engine, point75):
@@ -319,8 +319,8 @@ def test_one_cylinders_parameter_is_differentiated_on_the_full_cycle(engine, poi
     the same linear algebra in another order)."""
     name = "unit5.cyl.soc"
     m = engine.model
-    v0 = float(m.default_p[m._pindex[name]])
-    held = {"crank.p_max": float(point75.solution.p[m._pindex["crank.p_max"]])}
+    v0 = float(m.default_p[m.parameter_index[name]])
+    held = {"crank.p_max": float(point75.solution.p[m.parameter_index["crank.p_max"]])}
     d = engine.sensitivity(point75, [name])
     engine.rotate_anomalies = False
     try:
@@ -362,14 +362,14 @@ def test_warm_start_from_a_point_that_lost_its_factorisation(engine, point75):
         assert fast.outputs[k] == pytest.approx(full.outputs[k], rel=1e-4), k
     # a lender close by: its factorisation is used as it is (nothing refactorised)
     bare = dataclasses.replace(point75.solution, _lu=None)
-    healthy = engine._structure(75.0, 303.0, {})
-    lent = engine._with_factorisation(bare, lambda pt: 0.0, healthy)
+    healthy = engine.structure(75.0, 303.0, {})
+    lent = engine.service.with_factorisation(bare, lambda pt: 0.0, healthy)
     assert bare._lu is None and lent._lu is not None and not lent.lu_exact
     # a guess of another solver structure (a leak solves cylinder 1 apart) is only a
     # trajectory: nothing is factorised for it
-    leak = engine._structure(75.0, 303.0, {"unit1.ev.leak_lift": 2e-4})
+    leak = engine.structure(75.0, 303.0, {"unit1.ev.leak_lift": 2e-4})
     assert leak != healthy
-    assert engine._with_factorisation(bare, lambda pt: 0.0, leak)._lu is None
+    assert engine.service.with_factorisation(bare, lambda pt: 0.0, leak)._lu is None
 
 
 # ---------------------------------------------------------------- trade-offs (Tables 12-13)
@@ -450,25 +450,19 @@ def test_validation_table_has_roles_limits_and_status(point75):
     assert verdict in ("pass", "partial", "fail")
 
 
-def test_sensor_response_is_an_exact_first_order_lag():
-    from seatwin.models.engine_model import sensor_response
+def test_transient_sensors_are_the_component_sensor():
+    # one sensor model: a transient's measured columns come from components.sensors.Sensor
+    # (its measure method); the (tau, sigma, hold) triple builds one with the noise stream of
+    # the signal's name, so the noise is that of a Sensor built by hand with the same settings
+    import pandas as pd
+    from seatwin.components.sensors import Sensor
 
-    # step at t = 0+ from 0 to 1 sampled at 1 ms: x(t) = 1 - exp(-t/tau) (RC charging); the
-    # discretisation is exact for inputs linear between samples, so a ramp held after the
-    # first sample is exact to rounding
-    t = np.linspace(0.0, 1.0, 1001)
-    u = np.minimum(t / 1e-3, 1.0)  # ramp over the first sample, then 1
-    x = sensor_response(t, u, 0.2, 0.0, 0.1, 0, "s")
-    tau = 0.2
-    # analytic response to that ramp: for t >= dt, 1 - (tau/dt)(1 - exp(-dt/tau)) exp(-(t-dt)/tau)
-    dt = 1e-3
-    exact = 1 - (tau / dt) * (1 - np.exp(-dt / tau)) * np.exp(-(t[1:] - dt) / tau)
-    assert np.max(np.abs(x[1:] - exact)) < 1e-12
-    # noise: held over 0.1 s and standard deviation sigma (5000 holds: sd within 5 %)
-    t = (np.arange(10000) + 0.25) * 0.05  # sample times never on a hold boundary
-    y = sensor_response(t, np.zeros_like(t), 0.2, 2.0, 0.1, 7, "noise")
-    assert np.all(y[::2] == y[1::2])  # two samples per hold
-    assert np.std(y[::2]) == pytest.approx(2.0, rel=0.05)
+    t = np.arange(0.0, 2.0001, 0.01)
+    frame = pd.DataFrame({"time": t, "shaft.w": 1000.0 + t, "crank.w": 53.8 + 0 * t})
+    frame["rec.p"] = 3e5 + 1e4 * np.sin(t)
+    out = Engine._with_sensors(frame.copy(), {"rec.p": (0.05, 500.0, 0.1)}, seed=3)
+    hand = Sensor("p", tau=0.05, sigma=500.0, sample_period=0.1, seed=3, stream="rec.p")
+    np.testing.assert_array_equal(out["rec.p_meas"], hand.measure(t, frame["rec.p"].to_numpy()))
 
 
 def test_doubling_the_crank_angle_resolution_changes_outputs_by_under_0p2_percent(point75):
@@ -557,7 +551,9 @@ def test_another_grid_shares_the_model_and_warm_starts_from_its_points(engine, p
     # start from the nearest point of such an engine, resampled onto their grid
     coarse = Engine(n_intervals=120)
     assert coarse.model is engine.model
-    near = coarse._nearest(75.0, 298.0, {})
+    near = coarse.service.nearest(
+        coarse.operating_parameters(75.0, 298.0), coarse.settings(75.0, 298.0, {})
+    )
     assert near is not None and near.solution.n_intervals != 120  # another engine's point
     pt = coarse.steady(75.0)
     assert pt.solution.n_intervals == 120
@@ -586,11 +582,13 @@ def test_load_step_by_chord_continuation_agrees_with_full_newton(engine, point75
 def test_change_scale_measures_a_first_leak_as_a_small_step(engine, point75):
     # without a scale, any change from 0 counts as the relative change 1 (a 25 % load step);
     # with the design span as its scale, 0.02 mm of a 0-0.5 mm leak range counts 0.04
-    dist = engine._distance_to(75.0, 298.0, {"unit1.iv.leak_lift": 2e-5})
+    leak = {"unit1.iv.leak_lift": 2e-5}
+    structure = engine.structure(75.0, 298.0, leak)
+    dist = engine.service.distance_to(engine.settings(75.0, 298.0, leak), structure)
     assert dist(point75) == pytest.approx(1.0 + 1.0)  # relative change 1 + structure penalty 1
     engine.change_scale["unit1.iv.leak_lift"] = 5e-4
     try:
-        dist = engine._distance_to(75.0, 298.0, {"unit1.iv.leak_lift": 2e-5})
+        dist = engine.service.distance_to(engine.settings(75.0, 298.0, leak), structure)
         assert dist(point75) == pytest.approx(0.04 + 1.0)
     finally:
         engine.change_scale.pop("unit1.iv.leak_lift")
@@ -606,8 +604,97 @@ def test_a_large_step_refactorises_a_start_that_inherited_its_jacobian(engine, p
     base = dataclasses.replace(point75.solution, _lu=None)
     base._solver.factorise(base)
     inherited = dataclasses.replace(base, lu_exact=False)  # shares base's factorisation
-    healthy = engine._structure(75.0, 298.0, {})
-    engine._with_factorisation(inherited, lambda pt: 0.0, healthy, distance=0.1)
+    healthy = engine.structure(75.0, 298.0, {})
+    engine.service.with_factorisation(inherited, lambda pt: 0.0, healthy, distance=0.1)
     assert not inherited.lu_exact and inherited._lu is base._lu
-    engine._with_factorisation(inherited, lambda pt: 0.0, healthy, distance=1.0)
+    engine.service.with_factorisation(inherited, lambda pt: 0.0, healthy, distance=1.0)
     assert inherited.lu_exact and inherited._lu is not base._lu
+
+
+# ---------------------------------------------------------------- user-declared outputs, edits
+def test_declared_outputs_reach_any_variable_and_a_reduction(engine, point75):
+    # the exhaust manifold pressure and the compressor outlet temperature were not among the
+    # fixed outputs; declared, they are cycle reductions of model variables. Checks: the
+    # receiver pressure declared the same way is the default CA_P (the same cycle mean, 1e-12:
+    # two quadrature sums of one array in another order), the manifold's peak pressure is at
+    # least its mean, and compressing raises the temperature above the ambient's
+    e = Engine(outputs={"CA_P_declared": "mean(rec.p)"})
+    e.declare_output("CA_P_declared", "mean(rec.p)", scale=1e-5, unit="bar")
+    e.declare_output("Exh_P", "mean(exh.p)", scale=1e-5, unit="bar")
+    e.declare_output("Exh_P_peak", "peak(exh.p)", scale=1e-5, unit="bar")
+    e.declare_output("Comp_T_out", "mean(comp.T_out)")
+    out = e.outputs(point75.solution)
+    assert out["CA_P_declared"] == pytest.approx(point75.outputs["CA_P"], rel=1e-12)
+    assert out["Exh_P_peak"] > out["Exh_P"] > 1.0
+    assert out["Comp_T_out"] > point75.ambient_temperature + 50.0  # 3-4 bar of boost
+    assert e.output_units["Comp_T_out"] == "K" and e.output_units["Exh_P"] == "bar"
+    with pytest.raises(ValueError, match="default outputs"):
+        e.declare_output("TC_RPM", "mean(shaft.w)")
+    with pytest.raises(KeyError, match="exh.pp"):
+        e.declare_output("bad", "mean(exh.pp)")
+    # the exact derivative of a declared mean is the default output's (same variable, scale)
+    d = e.sensitivity(point75, ["turb.flow_scale"])
+    assert d["CA_P_declared"]["turb.flow_scale"] == pytest.approx(
+        d["CA_P"]["turb.flow_scale"], rel=1e-9
+    )
+
+
+def test_an_edited_engine_warm_starts_from_the_engine_it_was_edited_from(engine, point75):
+    """An engine edited by graph editing (here a lagged speed sensor added on the crankshaft
+    speed) has another model, so none of the plain engine's solutions applies as it is; its
+    first point starts from the plain engine's nearest point with every shared variable mapped
+    by name (the sensor's own lag state starts at its start value) and Newton converges from
+    that in a few steps instead of a cold start (10 marched cycles, then Newton).
+
+    Physics check: a first-order lag passes a periodic signal's cycle mean unchanged
+    (tau dx/dt = u - x integrated over a period: mean(u) - mean(x) = tau (x(T) - x(0)) / T = 0),
+    so the sensor's declared mean is the crank speed's mean, 514 rpm (to the Newton tolerance).
+    """
+    from seatwin.components.sensors import Sensor
+
+    system = build_engine(read_engine_spec(W8L50DF))
+    speed = system.add(Sensor("speed_sensor", tau=0.5, unit="rad/s"))
+    system.connect(system["crank"].speed, speed.u)
+    edited = Engine(system=system, parent=engine)
+    edited.declare_output("speed_sensor_rpm", "mean(speed_sensor.y.y)", scale=30 / math.pi)
+    near = edited.service.nearest(
+        edited.operating_parameters(75.0, 298.0), edited.settings(75.0, 298.0, {})
+    )
+    assert near.meta["mapped_from"] == engine.model.name
+    pt = edited.steady(75.0, chord=False)
+    assert pt.meta["mapped_from"] == engine.model.name
+    # the mapped guess is the plain engine's converged cycle (the sensor does not act on the
+    # engine): measured 2 Newton steps per friction pass; a cold start needs 4-6 after marching
+    assert pt.iterations <= 3 * pt.pmax_iterations
+    assert pt.outputs["speed_sensor_rpm"] == pytest.approx(514.0, rel=1e-8)
+    for k in ("TC_RPM", "Exh_T", "Pmax", "CA_P", "FOC"):
+        # the same engine: within the chord tolerance of the fixture's point (1e-4, see
+        # test_chord_warm_start_agrees_with_full_newton)
+        assert pt.outputs[k] == pytest.approx(point75.outputs[k], rel=1e-4), k
+
+
+def test_shipped_reference_points_start_a_new_engine_and_stale_ones_are_ignored(
+    engine, point75, tmp_path
+):
+    """Solved points written with the parameter file's and the model's hashes start a new
+    engine without a cold start: the nearest one is factorised and the point follows by the
+    tangent predictor and chord steps (a chord solution, within 1e-4 of full Newton as in
+    test_chord_warm_start_agrees_with_full_newton); points of another parameter file are
+    ignored with a warning naming the file."""
+    import json
+
+    path = engine.save_reference_points(tmp_path / "parameters.json")
+    data = json.loads(path.read_text())
+    assert data["key"] == engine.reference_key() and data["points"]
+    fresh = Engine(n_intervals=engine.n_intervals)
+    fresh.service.points.clear()
+    added = fresh.service.import_points(data, fresh.reference_key(), source=str(path))
+    assert added == len(data["points"])
+    pt = fresh.steady(75.0, 301.0)
+    assert not pt.solution.lu_exact and pt.iterations <= 6  # chord steps, no cold start
+    assert pt.outputs["TC_RPM"] == pytest.approx(
+        engine.steady(75.0, 301.0, guess=point75, chord=False).outputs["TC_RPM"], rel=1e-4
+    )
+    stale = {**data, "key": {**data["key"], "parameter_file_sha256": "0" * 64}}
+    with pytest.warns(RuntimeWarning, match="parameters.json: ignored, its parameter_file"):
+        assert Engine().service.import_points(stale, fresh.reference_key(), str(path)) == 0
