@@ -639,6 +639,7 @@ def test_declared_outputs_reach_any_variable_and_a_reduction(engine, point75):
     )
 
 
+@pytest.mark.slow  # about 35 s: assembling the edited engine's model is most of it
 def test_an_edited_engine_warm_starts_from_the_engine_it_was_edited_from(engine, point75):
     """An engine edited by graph editing (here a lagged speed sensor added on the crankshaft
     speed) has another model, so none of the plain engine's solutions applies as it is; its
