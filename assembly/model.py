@@ -89,11 +89,6 @@ class Model:
 
     # ------------------------------------------------------------------ description
     @property
-    def parameter_index(self) -> Mapping[str, int]:
-        """Position of each parameter in the parameter vector ``p``, by name (read only)."""
-        return self._pindex
-
-    @property
     def n_states(self) -> int:
         return self.x.numel()
 

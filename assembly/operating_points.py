@@ -119,6 +119,9 @@ class OperatingPointService(UnitRotation):
     ``rotate_anomalies`` (True), ``keep_points`` (64).
     """
 
+    #: the record of a solved point
+    point_class = PeriodicPoint
+
     def __init__(
         self,
         model,

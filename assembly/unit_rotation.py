@@ -19,7 +19,8 @@ _log = logging.getLogger("seatwin.operating_points")
 class UnitRotation:
     """The ring of units of the first symmetry group and the rotation of one-unit anomalies.
     A mixin of :class:`~seatwin.assembly.operating_points.OperatingPointService` (uses its
-    ``model``, ``symmetry``, ``period``, ``feedback``, ``structure`` and ``solve``)."""
+    ``model``, ``symmetry``, ``period``, ``feedback``, ``structure``, ``solve`` and
+    ``point_class``)."""
 
     def ring(self) -> list[str]:
         """The prefixes of the first symmetry group in the order of their time shifts: the
@@ -173,7 +174,5 @@ class UnitRotation:
         )
         out = dict(params)
         out.update({f.name: float(p_vec[mp.parameter_index[f.name]]) for f in fb})
-        from .operating_points import PeriodicPoint
-
-        return PeriodicPoint(out, dict(settings), sol, 0, 0.0, 0,
+        return self.point_class(out, dict(settings), sol, 0, 0.0, 0,
                              {"rotated_from": self.ring()[0], "firing_positions": m})  # fmt: skip

@@ -59,29 +59,7 @@ APPLICATIONS = {
 
 #: known exceptions: (importing module, imported module or private name) -> (owner, reason).
 #: Keep these narrow (one arrow each) and delete a line when its code is fixed.
-ALLOWED: dict[tuple[str, str], tuple[str, str]] = {
-    ("seatwin.models.engine_model", "seatwin.assembly.periodic._active_copies"): (
-        "service",
-        "the engine solves the symmetric cycle itself; the periodic operating-point service "
-        "(issue 19 section 2) takes this over",
-    ),
-    ("seatwin.models.engine_model", "seatwin.assembly.model.Model._pindex"): (
-        "service",
-        "parameter indices by name: Model.parameter_index is the public form",
-    ),
-    ("seatwin.models.engine_model", "seatwin.assembly.model.Model._cache"): (
-        "service",
-        "the engine keeps its rotation maps in the model's solver cache",
-    ),
-    ("seatwin.models.engine_model", "seatwin.assembly.periodic.PeriodicSolver._row_point"): (
-        "service",
-        "the rotation of one-cylinder anomalies gathers the solver's residual rows",
-    ),
-    ("seatwin.models.engine_model", "seatwin.assembly.periodic.PeriodicSolver._row_var"): (
-        "service",
-        "the rotation of one-cylinder anomalies gathers the solver's residual rows",
-    ),
-}
+ALLOWED: dict[tuple[str, str], tuple[str, str]] = {}
 
 #: package pairs (reader, owner) where reading the owner's private attributes is the design:
 #: the flattener and the system graph are the component base's one consumer and read its
