@@ -545,7 +545,15 @@ def test_toy_assessment_end_to_end(tmp_path):
     assert table.verdict() == "trustworthy"
     assert "V&V 20: model error real for speed@75" in table.cell("Validation", "environment").reason
     literal = tt.build_trust_table(kinds, rows, checks, lit, label=s.version)
-    assert literal.verdict() == "not trustworthy"
+    # under per-load Eq. 4 the affine responses give R = 1 whatever the slope: those rows are
+    # flagged and not judged (before, they failed robustness by construction)
+    assert tex["by_construction"].all()
+    env_cell = literal.cell("Robustness", "environment")
+    assert "R = 1 by construction" in env_cell.reason and "T_amb->t_exh@" in env_cell.reason
+    # every output of the toy is affine in the leak at fixed load: nothing left to judge
+    assert literal.cell("Robustness", "anomaly").verdict == "not assessed"
+    # no failing cell, one not assessed: partial (it was "not trustworthy" by construction)
+    assert literal.verdict() == "partial"
     a = tt.Assessment(
         table, label=s.version, validation=rows, vv20=vv, tradeoffs=checks, ratios=ratios
     )

@@ -425,27 +425,85 @@ def _convergence_summary(conv: pd.DataFrame) -> pd.DataFrame:
 # --------------------------------------------------------------------------------------------
 # Running the steps
 def model_from_spec(spec: StudySpec) -> ModelSpec | None:
-    """The :class:`ModelSpec` of the study's ``[model]`` table, or None when it names none."""
+    """The :class:`ModelSpec` of the study's ``[model]`` table, or None when it names none.
+
+    ``[model] name`` is a registered model or an installed ``seatwin.models`` entry point
+    (:func:`seatwin.trust.models.model_from_name`); ``factory`` only one of seatwin's own
+    evaluator factories (:data:`seatwin.trust.models.FILE_FACTORIES`). Checked as text before
+    anything is imported: a file never makes code run.
+    """
+    from .models import UnsafeModelError, check_file_model, model_from_name
+
     m = spec.model or {}
+    problems = check_file_model(m, spec.source)
+    if problems:
+        raise UnsafeModelError(f"{spec.source}: [model] " + "; ".join(problems))
+    if "name" in m:
+        try:
+            return model_from_name(m["name"], m.get("kwargs", {}), m.get("model_hash"))
+        except LookupError as exc:
+            raise AssessError(f"{spec.source}: [model] name: {exc.args[0]}") from None
     if "factory" not in m:
         return None
     return ModelSpec(m["factory"], dict(m.get("kwargs", {})), m.get("model_hash"))
 
 
-def _as_model(spec: StudySpec, model: ModelSpec | str | None) -> ModelSpec:
-    if isinstance(model, ModelSpec):
-        return model
-    if isinstance(model, str):
-        return ModelSpec(model, {})
+def _as_model(spec: StudySpec, model: Any) -> ModelSpec:
+    from .models import model_for
+
     if model is None:
         m = model_from_spec(spec)
         if m is None:
             raise AssessError(
-                f"no model: {spec.source} has no [model] factory and none was given "
-                "(pass model=ModelSpec(...) or 'package.module:callable')"
+                f"no model: {spec.source} has no [model] name and none was given (pass "
+                "model= a System, a built model, a builder function, a model name or "
+                "'package.module:callable')"
             )
         return m
-    raise AssessError(f"model must be a ModelSpec or 'module:callable', got {type(model).__name__}")
+    try:
+        return model_for(model)
+    except LookupError as exc:
+        raise AssessError(str(exc.args[0])) from None
+
+
+def _offer_outputs(spec: StudySpec, model: ModelSpec) -> ModelSpec:
+    """The model offering every study output that is a variable of it (``model_name``).
+
+    The generic model evaluator offers declared outputs and states by default; any other
+    variable (``cooler.Q_flow``, an eliminated connector variable) named in the study is added
+    to its outputs. A name that is no variable of the model is an error listing close names.
+    """
+    from .models import with_outputs
+
+    ev = get_evaluator(model)
+    built = getattr(ev, "model", None)
+    if built is None or not hasattr(built, "expr"):
+        return model
+    offered = list(getattr(ev, "output_names", []) or [])
+    wanted = [(n, o.model_key) for n, o in spec.outputs.items()]
+    if spec.numerical is not None:
+        wanted += [
+            (c.name, c.name) for c in spec.numerical.conservation if c.name not in spec.outputs
+        ]
+    extra, problems = [], []
+    for study_name, name in wanted:
+        if name in offered or name in extra:
+            continue
+        try:
+            built.expr(name)
+        except KeyError as exc:
+            alias = f" (model_name {name!r})" if name != study_name else ""
+            problems.append(f"output {study_name!r}{alias}: {exc.args[0]}")
+            continue
+        extra.append(name)
+    if problems:
+        raise AssessError(
+            f"study {spec.source} does not fit the model: "
+            + "; ".join(problems)
+            + ". Set model_name in [outputs.<name>] to a variable of the model "
+            "(`seatwin trust init MODEL` lists them)"
+        )
+    return with_outputs(model, offered + extra) if extra else model
 
 
 def condition_chunk_size(design: pd.DataFrame, condition: str | None) -> int | None:
@@ -1430,8 +1488,11 @@ def assess(
     spec:
         The study (a :class:`StudySpec` or the path of its TOML file).
     model:
-        The model: a :class:`ModelSpec`, ``"package.module:callable"`` or None (the study's
-        ``[model]`` table).
+        The model: an assembled ``System``, a built model (``System.build()``), a builder
+        function returning either, a model name (registry or installed ``seatwin.models``
+        entry point), ``"package.module:callable"``, a :class:`ModelSpec`, or None (the
+        study's ``[model]`` table).  Every output and input the study names (``model_name``)
+        may be any variable or parameter of the model.
     out_dir:
         Folder of the step results (one Parquet file per step; created).  Running again with
         the same folder reuses finished points.
@@ -1471,6 +1532,15 @@ def assess(
     if not isinstance(spec, StudySpec):
         spec = load_spec(spec)
     model = _as_model(spec, model)
+    from .models import is_local
+
+    if is_local(model) and workers != 0:
+        raise AssessError(
+            "a model given as a Python object (a System, a built model or a function that is "
+            "not importable) is evaluated in this process: use workers=0, or pass an "
+            "importable builder function (defined at module level, not in __main__)"
+        )
+    model = _offer_outputs(spec, model)
     if workers is not None and (not isinstance(workers, int) or workers < 0):
         raise AssessError(f"workers must be an integer >= 0 or None, got {workers!r}")
     out = Path(out_dir)

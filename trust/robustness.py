@@ -39,7 +39,29 @@ from .verification import bootstrap_ci
 #: that a ratio equal to 1 in exact arithmetic (any affine map) cannot pass by rounding.
 _RATIO_RTOL = 1e-9
 
+#: R within this relative distance of 1, with an affine response, is R = 1 by construction.
+_AFFINE_RTOL = 1e-9
+
+#: Why a ratio of exactly 1 says nothing (reason text of the verdict).
+BY_CONSTRUCTION = (
+    "R = 1 by construction: the output is an affine function of the input and is normalised "
+    "over its own sample range, where Eqs. 4-6 give R = 1 whatever the slope, so the ratio "
+    "cannot judge it (not counted; with several groups ratio_normalisation = 'pooled' "
+    "normalises over all of them, or use a Sobol design)"
+)
+
+
+def _affine(x: np.ndarray, y: np.ndarray) -> bool:
+    """Whether normalised ``y`` is ``x`` or ``1 - x`` to rounding (an affine response)."""
+    ok = np.isfinite(x) & np.isfinite(y)
+    if ok.sum() < 3:
+        return False
+    d = min(np.max(np.abs(y[ok] - x[ok])), np.max(np.abs(y[ok] - (1.0 - x[ok]))))
+    return bool(d <= 1e-7)
+
+
 __all__ = [
+    "BY_CONSTRUCTION",
     "elasticity",
     "elasticity_regression",
     "minmax",
@@ -148,7 +170,10 @@ def uncertainty_ratios(
     pandas.DataFrame
         Columns ``group`` (only with ``groups``), ``input``, ``output``, ``n``, ``var_in``,
         ``var_out`` (normalised variances), ``ratio``, ``ci_low``/``ci_high`` (NaN without
-        bootstrap), ``threshold``, ``passed`` and ``normalise`` (how Eq. 4 was applied).
+        bootstrap), ``threshold``, ``passed``, ``normalise`` (how Eq. 4 was applied) and
+        ``by_construction`` (R = 1 because the response is affine and normalised over its own
+        range: not a judgement of the model, see :data:`BY_CONSTRUCTION`; ``passed`` is false
+        and :func:`robustness_verdict` leaves the row out).
     """
     if len(X) != len(Y):
         raise ValueError("X and Y need the same number of rows")
@@ -187,8 +212,10 @@ def uncertainty_ratios(
         ya = Y_all[m]
         xlo, xhi = bounds(X, X_all, xa)
         ylo, yhi = bounds(Y, Y_all, ya)
-        vin = np.var(_normalise(xa, xlo, xhi, 0), axis=0, ddof=1)
-        vout = np.var(_normalise(ya, ylo, yhi, 0), axis=0, ddof=1)
+        xn = _normalise(xa, xlo, xhi, 0)
+        yn = _normalise(ya, ylo, yhi, 0)
+        vin = np.var(xn, axis=0, ddof=1)
+        vout = np.var(yn, axis=0, ddof=1)
         lo = hi = None
         if n_boot > 0:
 
@@ -205,6 +232,11 @@ def uncertainty_ratios(
         for i, inp in enumerate(X.columns):
             for j, out in enumerate(Y.columns):
                 ratio = vout[j] / vin[i] if vin[i] > 0 else np.nan
+                affine = bool(
+                    np.isfinite(ratio)
+                    and abs(ratio - 1.0) <= _AFFINE_RTOL
+                    and _affine(xn[:, i], yn[:, j])
+                )
                 rec = {
                     "input": inp,
                     "output": out,
@@ -215,8 +247,11 @@ def uncertainty_ratios(
                     "ci_low": np.nan if lo is None else float(lo[i, j]),
                     "ci_high": np.nan if hi is None else float(hi[i, j]),
                     "threshold": float(threshold),
-                    "passed": bool(np.isfinite(ratio) and ratio < threshold * (1 - _RATIO_RTOL)),
+                    "passed": bool(
+                        np.isfinite(ratio) and ratio < threshold * (1 - _RATIO_RTOL) and not affine
+                    ),
                     "normalise": how,
+                    "by_construction": affine,
                 }
                 if g is not None:
                     rec = {"group": lab, **rec}
@@ -264,34 +299,49 @@ def robustness_verdict(
 
     A parameter (output) passes when all its ratios (over the selected inputs and groups) are
     below the threshold; ``"pass"`` if all parameters pass, ``"fail"`` if none, ``"partial"``
-    otherwise; no rows gives ``"not assessed"``.
+    otherwise; no rows gives ``"not assessed"``.  Rows with ``by_construction`` (R = 1 of an
+    affine response normalised over its own range) are not judged and are named with the
+    reason; when no row is left the verdict is ``"not assessed"``.
     """
     if ratios is None or len(ratios) == 0:
         return NOT_ASSESSED, "no Monte Carlo study"
     r = ratios if inputs is None else ratios[ratios["input"].isin(list(inputs))]
     if len(r) == 0:
         return NOT_ASSESSED, "no Monte Carlo study for these inputs"
-    per_out = r.groupby("output", sort=False)["passed"].all()
+    has_group = "group" in r.columns
+
+    def where(b) -> str:
+        return f"{b.input}->{b.output}" + (f"@{b.group}" if has_group else "")
+
+    flagged = (
+        r["by_construction"].fillna(False).astype(bool).to_numpy()
+        if "by_construction" in r.columns
+        else np.zeros(len(r), dtype=bool)
+    )
+    judged = r[~flagged]
+    notes = []
+    if flagged.any():
+        notes.append(f"{BY_CONSTRUCTION}: " + ", ".join(where(b) for b in r[flagged].itertuples()))
+    if len(judged) == 0:
+        return NOT_ASSESSED, "; ".join(notes)
+    per_out = judged.groupby("output", sort=False)["passed"].all()
     verdict = verdict_from_flags(per_out)
-    thr = float(r["threshold"].iloc[0])
-    i = int(np.nanargmax(r["ratio"].to_numpy())) if r["ratio"].notna().any() else 0
-    worst = r.iloc[i]
+    thr = float(judged["threshold"].iloc[0])
+    i = int(np.nanargmax(judged["ratio"].to_numpy())) if judged["ratio"].notna().any() else 0
+    worst = judged.iloc[i]
     parts = [
         f"{int(per_out.sum())}/{len(per_out)} parameters with all uncertainty ratios < {thr:g}",
         f"max R {fmt_num(worst['ratio'])} ({worst['input']}->{worst['output']}"
-        + (f" @{worst['group']}" if "group" in r.columns else "")
+        + (f" @{worst['group']}" if has_group else "")
         + ")",
     ]
-    bad = r[~r["passed"]]
+    unjudged = sorted(set(r.loc[flagged, "output"]) - set(judged["output"]))
+    if unjudged:
+        parts[0] += f" ({', '.join(unjudged)}: not assessable)"
+    bad = judged[~judged["passed"]]
     if len(bad):
-        parts.append(
-            "R >= threshold: "
-            + ", ".join(
-                f"{b.input}->{b.output}" + (f"@{b.group}" if "group" in r.columns else "")
-                for b in bad.itertuples()
-            )
-        )
-    return verdict, "; ".join(parts)
+        parts.append("R >= threshold: " + ", ".join(where(b) for b in bad.itertuples()))
+    return verdict, "; ".join(parts + notes)
 
 
 # --------------------------------------------------------------------------------------------

@@ -1,112 +1,18 @@
 """Study specification: what to vary, what to compare against, what counts as passing.
 
 A study file is TOML, read with the standard library's ``tomllib``: loading parses data only and
-never imports or executes anything (the ``[model]`` table is carried through untouched for the
-runner that will build the model).  :func:`load_spec` / :func:`parse_spec` return a
-:class:`StudySpec` or raise :class:`SpecError`, which lists every problem with its key, its line
+never imports or executes anything (the ``[model]`` table names a model and is resolved by the
+driver; a factory seatwin does not ship is refused here, before anything could import it).
+:func:`load_spec` / :func:`parse_spec` return a :class:`StudySpec` or raise :class:`SpecError`, which lists every problem with its key, its line
 in the file and what was expected.
 
 Schema (``seatwin.trust.study/1``)
 ----------------------------------
-Top-level keys: ``schema``, ``study``, ``model``, ``inputs`` (required), ``outputs`` (required),
-``reference``, ``tradeoffs``, ``tradeoff_sources``, ``acceptance``, ``envelope``, ``cases``,
-``verification``.  Unknown keys are errors (they are usually typos).
-
-``schema = "seatwin.trust.study/1"``
-    Optional; if present must be this string.
-
-``[study]``
-    ``name`` (str), ``description`` (str), ``version`` (str: label of the model version under
-    assessment), ``condition_input`` (str: the input that a scalar ``condition`` sets, e.g.
-    ``"load_pct"``).
-
-``[model]``
-    How to build the model for :func:`seatwin.trust.assess.assess` (carried through, never
-    imported here): ``factory`` (str ``"package.module:callable"`` returning an evaluator of the
-    batch runner), ``kwargs`` (table of keyword arguments), ``model_hash`` (str).  Optional: the
-    command line and :func:`~seatwin.trust.assess.assess` may give the model instead.
-
-``[inputs.<name>]`` - one table per input, in the order of the file
-    ``kind``: ``"environment"``, ``"anomaly"`` or ``"operating"`` (which trust-table column an
-    input informs; operating conditions such as load are neither).
-    ``unit`` (str), ``description`` (str), ``nominal`` (number), ``u`` (standard uncertainty,
-    >= 0, used for the V&V 20 input uncertainty), ``model_name`` (str: the model's name of the
-    input, e.g. the dotted parameter ``"sea.T"``; default: the table's name).
-    Range or distribution: ``distribution`` = ``"uniform"`` (``low`` < ``high``; the default when
-    only ``low``/``high`` are given), ``"normal"`` (``mean``, ``sd`` > 0, optional truncation
-    ``low``/``high``) or ``"triangular"`` (``low`` <= ``mode`` <= ``high``).  An input without
-    any can be fixed or take levels but cannot be sampled.
-
-``[outputs.<name>]``
-    ``unit`` (str), ``description`` (str), ``model_name`` (str: the model's name of the output,
-    default the table's name), ``resolution`` (number >= 0, output unit, default 0: within one
-    group of a sampled case, a spread ``max - min`` below it is numerical noise of the solver
-    and the output is taken as constant there), ``u_num`` (number >= 0, output unit: standard
-    numerical uncertainty of the output for the V&V 20 comparison; unknown when absent).
-
-``[[reference]]`` - one table per reference value
-    ``output`` (declared output), ``condition`` (a scalar - the value of
-    ``study.condition_input`` - or an inline table of input values, ``{load_pct = 100}``),
-    ``value`` (number), ``u_meas`` (standard measurement uncertainty, >= 0) or ``u_meas_pct``
-    (the same in percent of ``value``) - optional, ``status`` (required: ``"published"``,
-    ``"derived"``, ``"estimated"`` or ``"synthetic"`` - produced by a model, not measured),
-    ``source`` (str).
-
-``[tradeoffs.<input>]``
-    ``<output> = +1 | -1``: the expected direction of the output when the input increases.
-``[tradeoff_sources]``
-    ``<input> = "citation"``.
-
-``[acceptance]``
-    ``combine`` (``"both"`` | ``"either"``, default ``"both"``: how a limit given in % and in
-    absolute units combines, see :class:`seatwin.trust.validation.AcceptanceLimit`),
-    ``ci_level`` (default 0.95), ``ci_method`` (``"bca"`` | ``"percentile"``, default ``"bca"``),
-    ``n_boot`` (default 2000), ``uncertainty_ratio_max`` (default 1.0), ``k`` (V&V 20 coverage
-    factor, default 2.0), ``ratio_normalisation`` (``"group"`` | ``"pooled"``, default
-    ``"group"``: the min/max of Eq. 4 from each load's own sample or from the whole sample, see
-    :func:`seatwin.trust.robustness.uncertainty_ratios`).
-    ``[acceptance.limits]``: ``<output> = {pct = .., abs = .., unit = ..}`` (``pct`` and/or
-    ``abs``; ``unit`` defaults to the output's) or a bare number (percent).  Every output that has
-    reference data needs a limit.
-
-``[envelope]``
-    ``<input> = [low, high]``: the validated envelope (where validation data exist).
-
-``[cases.<code>]`` - the studies, like Table 8 of the paper (H1, H2, A1, A2)
-    ``kind``: ``"validation"``, ``"verification"`` or ``"robustness"`` (required).
-    ``scope``: ``"environment"`` | ``"anomaly"`` (trust-table column; default: ``"anomaly"``
-    if any varied input is an anomaly input, else ``"environment"``).
-    ``design``: ``"grid"`` (full factorial of ``levels``; default for validation), ``"lhs"``
-    (Latin hypercube of the ``vary`` inputs; default for verification), ``"mc"`` (pseudo-random
-    Monte Carlo; default for robustness) or ``"sobol"`` (Saltelli design, ``samples`` = base N).
-    ``samples`` (int >= 3; required for lhs/mc/sobol: points per combination of ``levels``),
-    ``vary`` (list of inputs with a range/distribution), ``separate`` (bool: sample each varied
-    input on its own with the others at nominal, as for the paper's Table 14), ``fixed``
-    (``{input: number}``), ``levels`` (``{input: [numbers]}``, crossed), ``seed`` (int >= 0),
-    ``description`` (str).  An input may appear in only one of vary/fixed/levels.
-
-``[verification.numerical]`` - optional numerical (solution) verification, see
-:mod:`seatwin.trust.numerical`
-    ``keyword`` (str: the model factory's keyword argument that sets the resolution, e.g.
-    ``"n_intervals"``; a dotted path such as ``"builder_kwargs.n"`` reaches into a nested
-    table of ``[model] kwargs``), ``levels`` (at least three distinct positive numbers: the
-    keyword's values, any order), ``level_kind`` (``"count"``: the level counts intervals or
-    cells, ``h = 1/level``, the default; ``"size"``: it is a step or tolerance, ``h = level``),
-    ``ratio`` (number > 1, optional: the refinement ratio ``h_coarse/h_fine`` the levels must
-    have between neighbours; checked), ``production`` (optional: the level every other step
-    uses, when neither ``[model] kwargs`` nor the factory's default tells it; must be one of
-    ``levels``), ``gci_max_pct`` (number > 0, required with ``keyword``: acceptance limit on
-    the relative GCI at the production level [%]), ``fs`` (safety factor, default 1.25 for
-    three or more levels, Roache 1998), ``p_formal`` (formal order of the scheme, optional:
-    a differing observed order is noted), ``conditions`` (array of operating points, each a
-    scalar for ``study.condition_input`` or an inline table of input values; default: the
-    conditions of the ``[[reference]]`` data), ``outputs`` (declared outputs to check;
-    default all), ``description`` (str).
-    ``[verification.numerical.conservation]``: ``<residual> = tol`` or ``{tol = .., unit = ..,
-    description = ..}``: a model output (by the model's name, or a declared output) that is a
-    balance residual, passing when ``max |r| <= tol`` at every evaluated point.
-    ``keyword``/``levels`` and ``conservation`` may be given alone or together (one of them
-    is required).
+Every key, its type, default and meaning is in :data:`FIELDS`, from which the parser takes
+its allowed keys and ``docs/trust_study.md`` is generated (:func:`study_reference`;
+``python -m seatwin.trust.spec > docs/trust_study.md``).  A file may ``extend`` another and
+change a few keys (:func:`load_spec`).  The ``[model]`` table names a model, never code to
+import (:mod:`seatwin.trust.models`); it is checked as text here and resolved by the driver.
 """
 
 from __future__ import annotations
@@ -150,20 +56,410 @@ SCOPES = ("environment", "anomaly")
 DESIGNS = ("grid", "lhs", "mc", "sobol")
 DEFAULT_DESIGN = {"validation": "grid", "verification": "lhs", "robustness": "mc"}
 
-_TOP = {
-    "schema",
-    "study",
-    "model",
-    "inputs",
-    "outputs",
-    "reference",
-    "tradeoffs",
-    "tradeoff_sources",
-    "acceptance",
-    "envelope",
-    "cases",
-    "verification",
+
+# --------------------------------------------------------------------------------------------
+# The schema: every key of a study file, its type, default and meaning. The parser takes its
+# allowed keys from here and docs/trust_study.md is generated from it (study_reference()).
+@dataclass(frozen=True)
+class Field:
+    """One key of a study file: ``key``, ``type`` (text), ``default`` (text), ``meaning``."""
+
+    key: str
+    type: str
+    default: str
+    meaning: str
+
+
+#: section -> (what the section is, its keys). ``<name>`` stands for a name the user chooses.
+FIELDS: dict[str, tuple[str, tuple[Field, ...]]] = {
+    "": (
+        "Top-level keys. Unknown keys are errors (they are usually typos).",
+        (
+            Field("schema", "string", "none", f"if present, must be {SCHEMA!r}"),
+            Field(
+                "extend",
+                "string",
+                "none",
+                "path of another study file (relative to this one) that this file changes: "
+                "tables are merged key by key, any other value (arrays, arrays of tables such "
+                "as [[reference]]) replaces the base's; so a model version needs only its "
+                "differences. Chains are allowed, cycles are errors",
+            ),
+            Field("study", "table", "{}", "the study's name and description ([study])"),
+            Field("model", "table", "{}", "the model to assess ([model])"),
+            Field("inputs", "table of tables", "required", "one [inputs.<name>] per input"),
+            Field("outputs", "table of tables", "required", "one [outputs.<name>] per output"),
+            Field("reference", "array of tables", "[]", "reference data ([[reference]])"),
+            Field(
+                "tradeoffs", "table of tables", "{}", "expected directions ([tradeoffs.<input>])"
+            ),
+            Field("tradeoff_sources", "table", "{}", "<input> = citation of its directions"),
+            Field("acceptance", "table", "{}", "acceptance criteria ([acceptance])"),
+            Field("envelope", "table", "{}", "the validated envelope ([envelope])"),
+            Field("cases", "table of tables", "{}", "the studies of Table 8 ([cases.<code>])"),
+            Field("verification", "table", "{}", "[verification.numerical]"),
+        ),
+    ),
+    "study": (
+        "What is assessed.",
+        (
+            Field("name", "string", '"study"', "name of the study (compared by trust-compare)"),
+            Field("description", "string", '""', "one line on what is assessed"),
+            Field("version", "string", '""', "label of the model version under assessment"),
+            Field(
+                "condition_input",
+                "string",
+                "none",
+                "the input a scalar `condition` sets (e.g. the load); must be a declared input",
+            ),
+        ),
+    ),
+    "model": (
+        "The model. A study file never names code to import: `name` is a model of the registry "
+        "(`seatwin models`), a trust model of seatwin or an installed entry point of the "
+        "`seatwin.models` group. Any other model is given from Python (`assess(study, "
+        "model=...)`) or on the command line (`--model pkg.mod:build`). Optional: the command "
+        "line and `assess` may give the model instead.",
+        (
+            Field("name", "string", "none", "registered model or installed entry point"),
+            Field(
+                "factory",
+                "string",
+                "none",
+                "one of seatwin's own evaluator factories (seatwin.trust.models.FILE_FACTORIES), "
+                "for the example studies; with seatwin.assembly.evaluation:model_evaluator "
+                "only a registered model's builder. Not together with name",
+            ),
+            Field(
+                "kwargs",
+                "table",
+                "{}",
+                "keyword arguments: of the builder (registry models), of the evaluator factory "
+                "(trust models, factory) or of the entry point's callable",
+            ),
+            Field("model_hash", "string", "none", "extra hash identifying the model's data"),
+        ),
+    ),
+    "inputs.<name>": (
+        "One table per input, in the order of the file. An input without a range or "
+        "distribution can be fixed or take levels but cannot be sampled.",
+        (
+            Field(
+                "kind",
+                "string",
+                "required",
+                '"environment", "anomaly" or "operating": which trust-table column the input '
+                "informs (operating conditions such as load are neither)",
+            ),
+            Field("unit", "string", '""', "unit of the input (SI)"),
+            Field("description", "string", '""', "what the input is"),
+            Field(
+                "model_name",
+                "string",
+                "the table's name",
+                "the model's name of the input: any parameter or input of the model (e.g. "
+                '"sea.T")',
+            ),
+            Field("nominal", "number", "none", "value at every point that does not set it"),
+            Field(
+                "u",
+                "number >= 0",
+                "none",
+                "standard uncertainty, for the V&V 20 input uncertainty",
+            ),
+            Field(
+                "distribution",
+                "string",
+                '"uniform" when low/high are given',
+                '"uniform" (low < high), "normal" (mean, sd; optional truncation low/high) or '
+                '"triangular" (low <= mode <= high)',
+            ),
+            Field("low", "number", "none", "lower end of the range (or truncation)"),
+            Field("high", "number", "none", "upper end of the range (or truncation)"),
+            Field("mean", "number", "none", "mean of a normal distribution"),
+            Field("sd", "number > 0", "none", "standard deviation of a normal distribution"),
+            Field("mode", "number", "none", "mode of a triangular distribution"),
+        ),
+    ),
+    "outputs.<name>": (
+        "One table per output.",
+        (
+            Field("unit", "string", '""', "unit of the output (SI)"),
+            Field("description", "string", '""', "what the output is"),
+            Field(
+                "model_name",
+                "string",
+                "the table's name",
+                "the model's name of the output: any variable of the model, also eliminated "
+                'connector variables (e.g. "cooler.Q_flow")',
+            ),
+            Field(
+                "resolution",
+                "number >= 0",
+                "0",
+                "[output unit] within one group of a sampled case, a spread max - min below it "
+                "is solver noise: the output is held constant there",
+            ),
+            Field(
+                "u_num",
+                "number >= 0",
+                "unknown",
+                "[output unit] standard numerical uncertainty for V&V 20 (numerical "
+                "verification replaces it when it runs)",
+            ),
+        ),
+    ),
+    "reference": (
+        "One [[reference]] table per reference value. The validation step evaluates the model "
+        "at the distinct conditions of these rows (not at the validation case's levels; "
+        "conditions that are not among the levels are listed in the result).",
+        (
+            Field("output", "string", "required", "a declared output"),
+            Field(
+                "condition",
+                "number or inline table",
+                "required",
+                "a number (the value of study.condition_input) or an inline table of input "
+                "values, {load_pct = 100}",
+            ),
+            Field("value", "number", "required", "the reference value [output unit]"),
+            Field(
+                "status",
+                "string",
+                "required",
+                '"published", "derived", "estimated" or "synthetic" (produced by a model)',
+            ),
+            Field("u_meas", "number >= 0", "none", "standard measurement uncertainty"),
+            Field("u_meas_pct", "number >= 0", "none", "the same in percent of value"),
+            Field("source", "string", '""', "where the value comes from"),
+        ),
+    ),
+    "tradeoffs.<input>": (
+        "Expected directions, one table per input.",
+        (
+            Field(
+                "<output>",
+                "+1 or -1",
+                "none",
+                "the direction of the output when the input increases (state the physical "
+                "reason in a comment and the citation in [tradeoff_sources])",
+            ),
+        ),
+    ),
+    "tradeoff_sources": (
+        "Citations of the expected directions.",
+        (Field("<input>", "string", "none", "source of the input's directions"),),
+    ),
+    "acceptance": (
+        "Acceptance criteria.",
+        (
+            Field(
+                "combine",
+                "string",
+                '"both"',
+                '"both" | "either": how a limit given in % and in absolute units combines',
+            ),
+            Field("ci_level", "number in (0, 1)", "0.95", "confidence level of every CI"),
+            Field("ci_method", "string", '"bca"', '"bca" | "percentile" bootstrap intervals'),
+            Field("n_boot", "integer >= 100", "2000", "bootstrap resamples"),
+            Field(
+                "uncertainty_ratio_max",
+                "number > 0",
+                "1.0",
+                "robustness passes when R = S_out^2 / S_in^2 is below it (Eq. 6)",
+            ),
+            Field("k", "number > 0", "2.0", "V&V 20 coverage factor"),
+            Field(
+                "ratio_normalisation",
+                "string",
+                '"pooled"',
+                '"pooled": the min/max of Eq. 4 over the whole sample of a case (all groups, '
+                "e.g. all loads), the variances per group - the reading consistent with the "
+                "paper's Table 14 (ratios down to 0.000 for outputs that vary monotonically); "
+                '"group": Eq. 4 on each group\'s own sample, under which any affine response '
+                "gives R = 1 exactly (flagged in the result)",
+            ),
+            Field("limits", "table", "{}", "[acceptance.limits]: one limit per output"),
+        ),
+    ),
+    "acceptance.limits.<output>": (
+        "A limit per output with reference data (required for those), as {pct = .., abs = .., "
+        "unit = ..} or a bare number (percent).",
+        (
+            Field("pct", "number > 0", "none", "limit on |E| in percent of the reference"),
+            Field("abs", "number > 0", "none", "limit on |S - D| in the output's unit"),
+            Field("unit", "string", "the output's", "unit of abs"),
+        ),
+    ),
+    "envelope": (
+        "The validated envelope (where validation data exist). A range wider than the "
+        "reference data's is reported as extrapolation.",
+        (Field("<input>", "[low, high]", "none", "validated range of the input"),),
+    ),
+    "cases.<code>": (
+        "The studies, like Table 8 of the paper (H1, H2, A1, A2). An input may appear in only "
+        "one of vary/fixed/levels.",
+        (
+            Field("kind", "string", "required", '"validation", "verification" or "robustness"'),
+            Field(
+                "scope",
+                "string",
+                '"anomaly" if an anomaly input varies, else "environment"',
+                'trust-table column: "environment" | "anomaly"',
+            ),
+            Field(
+                "design",
+                "string",
+                "grid (validation), lhs (verification), mc (robustness)",
+                '"grid" (full factorial of levels), "lhs" (Latin hypercube of vary), "mc" '
+                '(Monte Carlo) or "sobol" (Saltelli design, samples = base N)',
+            ),
+            Field("samples", "integer >= 3", "required for lhs/mc/sobol", "points per group"),
+            Field("vary", "array of strings", "[]", "inputs sampled (need a range)"),
+            Field(
+                "separate",
+                "boolean",
+                "false",
+                "sample each varied input on its own, the others at nominal (Table 14)",
+            ),
+            Field("fixed", "inline table", "{}", "{input = number}: held at these values"),
+            Field(
+                "levels",
+                "inline table",
+                "{}",
+                "{input = [numbers]}: crossed; each combination is one group",
+            ),
+            Field("seed", "integer >= 0", "0", "seed of the design and its bootstrap"),
+            Field("description", "string", '""', "what the case is"),
+        ),
+    ),
+    "verification.numerical": (
+        "Optional numerical (solution) verification (seatwin.trust.numerical); keyword/levels "
+        "and conservation may be given alone or together.",
+        (
+            Field(
+                "keyword",
+                "string",
+                "none",
+                "the model factory's keyword that sets the resolution (n_intervals); a dotted "
+                "path reaches into a nested table of [model] kwargs",
+            ),
+            Field("levels", "array of >= 3 numbers > 0", "required with keyword", "its values"),
+            Field(
+                "level_kind",
+                "string",
+                '"count"',
+                '"count": h = 1/level (intervals, cells); "size": h = level (a step)',
+            ),
+            Field("ratio", "number > 1", "none", "refinement ratio the levels must have"),
+            Field(
+                "production",
+                "number",
+                "from [model] kwargs or the factory's default",
+                "the level every other step uses; one of levels",
+            ),
+            Field(
+                "gci_max_pct",
+                "number > 0",
+                "required with keyword",
+                "pass: relative GCI at the production level <= this [%]",
+            ),
+            Field("fs", "number > 0", "1.25", "safety factor (Roache 1998)"),
+            Field("p_formal", "number > 0", "none", "formal order; a differing one is noted"),
+            Field(
+                "conditions",
+                "array",
+                "the reference conditions",
+                "operating points (numbers or inline tables)",
+            ),
+            Field("outputs", "array of strings", "every output", "outputs to check"),
+            Field(
+                "conservation",
+                "table",
+                "{}",
+                "<residual> = tol or {tol, unit, description}: balance residuals of the model, "
+                "pass when max |r| <= tol",
+            ),
+            Field("description", "string", '""', "what is checked"),
+        ),
+    ),
+    "verification.numerical.conservation.<residual>": (
+        "A balance residual (a model output), as a bare tolerance or a table.",
+        (
+            Field("tol", "number >= 0", "required", "absolute tolerance [residual unit]"),
+            Field("unit", "string", "the output's", "unit of tol"),
+            Field("description", "string", '""', "what the residual is"),
+        ),
+    ),
 }
+
+
+def _allowed(section: str) -> set[str]:
+    """The keys of ``section`` of :data:`FIELDS` (the parser's allowed keys)."""
+    return {f.key for f in FIELDS[section][1]}
+
+
+def study_reference() -> str:
+    """Markdown reference of the study file, generated from :data:`FIELDS`.
+
+    ``python -m seatwin.trust.spec > docs/trust_study.md`` writes it; a test keeps the file in
+    sync.
+    """
+    lines = [
+        "# The study file: every key",
+        "",
+        f"The trust study file (TOML, schema `{SCHEMA}`) of `seatwin trust` and "
+        "`seatwin.trust.assess.assess`. Generated from `seatwin.trust.spec.FIELDS` by",
+        "",
+        "    python -m seatwin.trust.spec > docs/trust_study.md",
+        "",
+        "(`tests/test_trust_study_file.py` fails when this file and the parser differ). Loading "
+        "a study file never executes anything: it is parsed by `tomllib` and validated; every "
+        "problem is reported with its key and line. `seatwin trust init MODEL --out "
+        "study.toml` writes a complete, commented skeleton for a model. `docs/trust.md` "
+        "explains what the steps do with these keys.",
+        "",
+    ]
+    for section, (what, fields) in FIELDS.items():
+        head = "Top level" if not section else f"`[{section}]`"
+        if section == "reference":
+            head = "`[[reference]]`"
+        lines += [
+            f"## {head}",
+            "",
+            what,
+            "",
+            "| key | type | default | meaning |",
+            "|---|---|---|---|",
+        ]
+        for f in fields:
+            meaning = f.meaning.replace("|", "\\|")
+            lines.append(f"| `{f.key}` | {f.type} | {f.default} | {meaning} |")
+        lines.append("")
+    lines += [
+        "## Reference data from a CSV file (`--reference FILE.csv`)",
+        "",
+        "`seatwin trust ... --reference FILE.csv` (or `assess(..., reference_override=...)`) "
+        "replaces the study's `[[reference]]` rows by a table with one row per condition and "
+        "output:",
+        "",
+        "| column | required | meaning |",
+        "|---|---|---|",
+        "| `output` | yes | a declared output (the study's name) |",
+        "| `condition` | yes | a number (the value of `study.condition_input`), one of the "
+        "study's reference conditions, or `input=value,...` |",
+        "| `value` | yes | the reference value [output unit] |",
+        '| `status` | yes | "published", "derived", "estimated" or "synthetic" |',
+        "| `u_meas` | no | standard measurement uncertainty [output unit] |",
+        "| `source` | no | where the value comes from (default: the file name) |",
+        "",
+        "```csv",
+        "output,condition,value,status,u_meas,source",
+        "T_jw_out,600000,358.10,published,0.2,shop trial 2026",
+        "```",
+        "",
+    ]
+    return "\n".join(lines)
 
 
 # --------------------------------------------------------------------------------------------
@@ -175,9 +471,12 @@ class SpecIssue:
     key: str
     line: int | None
     message: str
+    source: str | None = None  # the file of the line when it is not the study's own (extend)
 
     def __str__(self) -> str:
         where = f"line {self.line}: " if self.line else ""
+        if self.source:
+            where = f"{self.source}:{self.line}: " if self.line else f"{self.source}: "
         return f"{where}{self.key}: {self.message}"
 
 
@@ -188,7 +487,9 @@ class SpecError(ValueError):
         self.source = source
         self.issues = list(issues)
         text = "\n".join(
-            f"  {source}:{i.line}: {i.key}: {i.message}" if i.line else f"  {source}: {i}"
+            f"  {i.source or source}:{i.line}: {i.key}: {i.message}"
+            if i.line
+            else f"  {i.source or source}: {i.key}: {i.message}"
             for i in self.issues
         )
         super().__init__(
@@ -231,12 +532,34 @@ class _LineIndex:
                 self.lines.setdefault((*current, *_split_key(k.group(1))), no)
 
     def find(self, path: Sequence) -> int | None:
+        return self.find_depth(path)[1]
+
+    def find_depth(self, path: Sequence) -> tuple[int, int | None]:
+        """``(length of the longest prefix of path with a line, that line)``."""
         path = tuple(path)
         while path:
             if path in self.lines:
-                return self.lines[path]
+                return len(path), self.lines[path]
             path = path[:-1]
-        return None
+        return 0, None
+
+
+class _ChainIndex:
+    """Line index over a file and the files it extends: the most specific match wins."""
+
+    def __init__(self, chain: Sequence[tuple[str | None, _LineIndex]]):
+        self.chain = list(chain)  # the study's own file first, with source None
+
+    def locate(self, path: Sequence) -> tuple[int | None, str | None]:
+        best = (0, None, None)
+        for source, index in self.chain:
+            depth, line = index.find_depth(path)
+            if depth > best[0]:
+                best = (depth, line, source)
+        return best[1], best[2]
+
+    def find(self, path: Sequence) -> int | None:
+        return self.locate(path)[0]
 
 
 def _fmt_path(path: Sequence) -> str:
@@ -265,6 +588,10 @@ class _Checker:
         self.issues: list[SpecIssue] = []
 
     def err(self, path: Sequence, msg: str) -> None:
+        if isinstance(self.index, _ChainIndex):
+            line, source = self.index.locate(path)
+            self.issues.append(SpecIssue(_fmt_path(path), line, msg, source))
+            return
         self.issues.append(SpecIssue(_fmt_path(path), self.index.find(path), msg))
 
     def table(
@@ -532,7 +859,7 @@ class Acceptance:
     n_boot: int = 2000
     uncertainty_ratio_max: float = 1.0
     k: float = 2.0
-    ratio_normalisation: str = "group"
+    ratio_normalisation: str = "pooled"
 
 
 @dataclass(frozen=True)
@@ -699,10 +1026,14 @@ class StudySpec:
 def load_spec(path: str | os.PathLike) -> StudySpec:
     """Read and validate a TOML study file (never executes code).
 
+    A file with ``extend = "base.toml"`` (relative to the file) is the base file changed by
+    this one's keys: tables are merged key by key, any other value replaces the base's (so
+    ``[[reference]]`` given here replaces the base's rows).  Bases may extend further files.
+
     Raises
     ------
     SpecError
-        With every problem, each naming its key and line.
+        With every problem, each naming its key and line (and file, for a base's line).
     """
     p = Path(path)
     try:
@@ -712,16 +1043,99 @@ def load_spec(path: str | os.PathLike) -> StudySpec:
     return parse_spec(text, source=str(p))
 
 
-def parse_spec(text: str, source: str = "<string>") -> StudySpec:
-    """Parse and validate the TOML text of a study file; see :func:`load_spec`."""
+def _toml(text: str, source: str, main: str) -> dict:
     try:
-        raw = tomllib.loads(text)
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         m = re.search(r"line (\d+)", str(exc))
+        issue = SpecIssue(
+            "<syntax>",
+            int(m.group(1)) if m else None,
+            f"TOML syntax: {exc}",
+            None if source == main else source,
+        )
+        raise SpecError(main, [issue]) from exc
+
+
+def _merge(base: dict, top: dict) -> dict:
+    """``base`` changed by ``top``: tables merged recursively, other values replaced."""
+    out = dict(base)
+    for k, v in top.items():
+        if isinstance(v, dict) and isinstance(out.get(k), dict):
+            out[k] = _merge(out[k], v)
+        else:
+            out[k] = v
+    return out
+
+
+def _extended(raw: dict, own: str, main: str, chain: list, seen: tuple) -> dict:
+    """Resolve ``extend`` of ``raw`` (read from file ``own``; ``main`` is the study's file);
+    appends each base's line index to ``chain``."""
+    if "extend" not in raw:
+        return raw
+    ext = raw.pop("extend")
+    if not isinstance(ext, str) or not ext.strip():
+        line = chain[-1][1].find(("extend",))
         raise SpecError(
-            source, [SpecIssue("<syntax>", int(m.group(1)) if m else None, f"TOML syntax: {exc}")]
+            main,
+            [
+                SpecIssue(
+                    "extend",
+                    line,
+                    f"expected the path of a study file, got {ext!r}",
+                    None if own == main else own,
+                )
+            ],
+        )
+    here = Path(own).parent if own not in ("<string>", "") else Path.cwd()
+    base_path = (here / ext).resolve()
+    if str(base_path) in seen:
+        raise SpecError(
+            main,
+            [
+                SpecIssue(
+                    "extend",
+                    chain[-1][1].find(("extend",)),
+                    f"{ext!r} extends back to itself ({' -> '.join([*seen, str(base_path)])})",
+                    None if own == main else own,
+                )
+            ],
+        )
+    try:
+        text = base_path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise SpecError(
+            main,
+            [
+                SpecIssue(
+                    "extend",
+                    chain[-1][1].find(("extend",)),
+                    f"cannot read {ext!r}: {exc}",
+                    None if own == main else own,
+                )
+            ],
         ) from exc
-    ck = _Checker(_LineIndex(text))
+    base_raw = _toml(text, str(base_path), main)
+    chain.append((str(base_path), _LineIndex(text)))
+    base_raw = _extended(base_raw, str(base_path), main, chain, (*seen, str(base_path)))
+    return _merge(base_raw, raw)
+
+
+def parse_spec(text: str, source: str = "<string>") -> StudySpec:
+    """Parse and validate the TOML text of a study file; see :func:`load_spec`.
+
+    ``extend`` paths are relative to ``source``'s folder (the working directory for a text
+    without a file).
+    """
+    raw = _toml(text, source, source)
+    index = _LineIndex(text)
+    if "extend" in raw:
+        chain: list = [(None, index)]
+        own = str(Path(source).resolve()) if source not in ("<string>", "") else source
+        raw = _extended(raw, source, source, chain, (own,))
+        ck = _Checker(_ChainIndex(chain))
+    else:
+        ck = _Checker(index)
     spec = _build(raw, ck, source)
     if ck.issues:
         raise SpecError(source, ck.issues)
@@ -730,13 +1144,11 @@ def parse_spec(text: str, source: str = "<string>") -> StudySpec:
 
 
 def _build(raw: dict, ck: _Checker, source: str) -> StudySpec | None:
-    ck.table(raw, (), _TOP, required=("inputs", "outputs"))
+    ck.table(raw, (), _allowed(""), required=("inputs", "outputs"))
     if "schema" in raw and raw["schema"] != SCHEMA:
         ck.err(("schema",), f"expected {SCHEMA!r}, got {raw['schema']!r}")
 
-    st = ck.table(
-        raw.get("study", {}), ("study",), {"name", "description", "version", "condition_input"}
-    )
+    st = ck.table(raw.get("study", {}), ("study",), _allowed("study"))
     name = ck.string(st, "name", ("study",), default="study")
     desc = ck.string(st, "description", ("study",), default="")
     version = ck.string(st, "version", ("study",), default="")
@@ -780,20 +1192,32 @@ def _build(raw: dict, ck: _Checker, source: str) -> StudySpec | None:
 
 
 def _model(raw: Any, ck: _Checker) -> dict:
-    """``[model]``: ``factory`` ("module:callable"), ``kwargs`` (table), ``model_hash`` (str)."""
+    """``[model]``: ``name`` (registered model or entry point), ``factory`` (one of seatwin's
+    own evaluator factories), ``kwargs`` (table), ``model_hash`` (str).
+
+    Checked as text only: a factory or builder that seatwin does not ship is an error here,
+    before anything could import it (:func:`seatwin.trust.models.check_file_model`).
+    """
     p = ("model",)
-    t = ck.table(raw, p, {"factory", "kwargs", "model_hash"})
+    t = ck.table(raw, p, _allowed("model"))
+    name = ck.string(t, "name", p)
+    if name is not None and not re.fullmatch(r"[A-Za-z0-9_][\w.\-]*", name):
+        ck.err(
+            (*p, "name"),
+            f"expected the name of a registered model or installed entry point, got {name!r}",
+        )
     factory = ck.string(t, "factory", p)
-    if factory is not None:
-        module, sep, attr = factory.partition(":")
-        if not (sep and module.strip() and attr.strip()):
-            ck.err(
-                (*p, "factory"),
-                f"expected 'package.module:callable' (a module and a callable), got {factory!r}",
-            )
+    if name is not None and factory is not None:
+        ck.err((*p, "factory"), "give name or factory, not both")
     if "kwargs" in t and not isinstance(t["kwargs"], dict):
         ck.err((*p, "kwargs"), f"expected a table of keyword arguments, got {_tname(t['kwargs'])}")
     ck.string(t, "model_hash", p)
+    if factory is not None or isinstance(t.get("kwargs"), dict):
+        from .models import check_file_model
+
+        for msg in check_file_model(t):
+            key = "factory" if msg.startswith("factory") else "kwargs"
+            ck.err((*p, key), msg)
     return dict(t)
 
 
@@ -802,20 +1226,7 @@ def _inputs(raw: Any, ck: _Checker) -> dict[str, InputSpec]:
     if not isinstance(raw, dict) or not raw:
         ck.err(path, "expected at least one [inputs.<name>] table")
         return {}
-    allowed = {
-        "kind",
-        "unit",
-        "description",
-        "distribution",
-        "low",
-        "high",
-        "mean",
-        "sd",
-        "mode",
-        "nominal",
-        "u",
-        "model_name",
-    }
+    allowed = _allowed("inputs.<name>")
     out = {}
     for name, t in raw.items():
         p = (*path, name)
@@ -907,7 +1318,7 @@ def _outputs(raw: Any, ck: _Checker) -> dict[str, OutputSpec]:
     out = {}
     for name, t in raw.items():
         p = (*path, name)
-        t = ck.table(t, p, {"unit", "description", "model_name", "resolution", "u_num"})
+        t = ck.table(t, p, _allowed("outputs.<name>"))
         out[name] = OutputSpec(
             name,
             ck.string(t, "unit", p, default=""),
@@ -924,7 +1335,7 @@ def _reference(raw: Any, ck: _Checker, inputs: dict, outputs: dict, cond_in: str
     if not isinstance(raw, list):
         ck.err(("reference",), f"expected an array of tables [[reference]], got {_tname(raw)}")
         return []
-    allowed = {"output", "condition", "value", "u_meas", "u_meas_pct", "status", "source"}
+    allowed = _allowed("reference")
     rows, seen = [], {}
     for i, t in enumerate(raw):
         p = ("reference", i)
@@ -996,20 +1407,7 @@ def _numerical(
 ) -> NumericalSpec | None:
     """``[verification.numerical]`` (see the module docstring)."""
     p = ("verification", "numerical")
-    allowed = {
-        "keyword",
-        "levels",
-        "level_kind",
-        "ratio",
-        "production",
-        "gci_max_pct",
-        "fs",
-        "p_formal",
-        "conditions",
-        "outputs",
-        "conservation",
-        "description",
-    }
+    allowed = _allowed("verification.numerical")
     t = ck.table(raw, p, allowed)
     n_issues = len(ck.issues)
     keyword = ck.string(t, "keyword", p)
@@ -1100,7 +1498,9 @@ def _numerical(
         if not isinstance(v, dict):
             ck.err(cp, f"expected a tolerance (number >= 0) or {{tol = ..}}, got {v!r}")
             continue
-        ck.table(v, cp, {"tol", "unit", "description"}, required=("tol",))
+        ck.table(
+            v, cp, _allowed("verification.numerical.conservation.<residual>"), required=("tol",)
+        )
         tol = ck.num(v, "tol", cp, nonneg=True)
         if tol is None:
             continue
@@ -1152,21 +1552,8 @@ def _tradeoffs(raw: Any, ck: _Checker, inputs: dict, outputs: dict) -> dict:
 
 def _acceptance(raw: Any, ck: _Checker, outputs: dict, reference: list) -> Acceptance:
     p = ("acceptance",)
-    t = ck.table(
-        raw,
-        p,
-        {
-            "combine",
-            "ci_level",
-            "ci_method",
-            "n_boot",
-            "uncertainty_ratio_max",
-            "k",
-            "limits",
-            "ratio_normalisation",
-        },
-    )
-    norm = ck.string(t, "ratio_normalisation", p, choices=("group", "pooled"), default="group")
+    t = ck.table(raw, p, _allowed("acceptance"))
+    norm = ck.string(t, "ratio_normalisation", p, choices=("group", "pooled"), default="pooled")
     combine = ck.string(t, "combine", p, choices=("both", "either"), default="both")
     level = ck.num(t, "ci_level", p, default=0.95)
     if level is not None and not 0 < level < 1:
@@ -1190,7 +1577,7 @@ def _acceptance(raw: Any, ck: _Checker, outputs: dict, reference: list) -> Accep
         if not isinstance(v, dict):
             ck.err(lp, f"expected {{pct = .., abs = ..}} or a number (percent), got {v!r}")
             continue
-        ck.table(v, lp, {"pct", "abs", "unit"})
+        ck.table(v, lp, _allowed("acceptance.limits.<output>"))
         pct = ck.num(v, "pct", lp, positive=True)
         ab = ck.num(v, "abs", lp, positive=True)
         if "pct" not in v and "abs" not in v:
@@ -1211,7 +1598,7 @@ def _acceptance(raw: Any, ck: _Checker, outputs: dict, reference: list) -> Accep
         n_boot or 2000,
         rmax or 1.0,
         k or 2.0,
-        norm or "group",
+        norm or "pooled",
     )
 
 
@@ -1237,18 +1624,7 @@ def _cases(raw: Any, ck: _Checker, inputs: dict) -> dict[str, CaseSpec]:
     if not isinstance(raw, dict):
         ck.err(("cases",), f"expected [cases.<code>] tables, got {_tname(raw)}")
         return {}
-    allowed = {
-        "kind",
-        "scope",
-        "design",
-        "samples",
-        "vary",
-        "separate",
-        "fixed",
-        "levels",
-        "seed",
-        "description",
-    }
+    allowed = _allowed("cases.<code>")
     out = {}
     for code, t in raw.items():
         p = ("cases", code)
@@ -1339,3 +1715,7 @@ def _cases(raw: Any, ck: _Checker, inputs: dict) -> dict[str, CaseSpec]:
             description=ck.string(t, "description", p, default=""),
         )
     return out
+
+
+if __name__ == "__main__":  # python -m seatwin.trust.spec > docs/trust_study.md
+    print(study_reference(), end="")
