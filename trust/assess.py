@@ -65,6 +65,7 @@ import time
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from itertools import product
 from pathlib import Path
 from typing import Any
 
@@ -79,7 +80,7 @@ from seatwin.assembly.study import (
     run_study,
 )
 
-from ._util import FAIL, NOT_ASSESSED, PARTIAL, PASS, frame_to_html, frame_to_markdown
+from ._util import FAIL, NOT_ASSESSED, PARTIAL, PASS, fmt_num, frame_to_html, frame_to_markdown
 from .compare import ASSESSMENT_SCHEMA
 from .numerical import conservation_check, grid_checks, numerical_verdict
 from .robustness import (
@@ -1087,6 +1088,94 @@ def _u_num(
     return u_num, src, note
 
 
+def envelope_extrapolation(spec: StudySpec, points: pd.DataFrame) -> list[str]:
+    """Inputs whose declared validated ``[envelope]`` is wider than the reference data.
+
+    The envelope should say where validation data exist; a declared range beyond the
+    reference points' range is extrapolation, reported with both ranges (relative tolerance
+    1e-9 of the range's magnitude for rounding).
+    """
+    out = []
+    for name, (lo, hi) in spec.envelope.items():
+        if name not in points.columns:
+            out.append(
+                f"{name}: declared validated envelope [{fmt_num(lo, 6)}, {fmt_num(hi, 6)}] but "
+                "no reference point sets it"
+            )
+            continue
+        v = points[name].to_numpy(dtype=float)
+        v = v[np.isfinite(v)]
+        if not len(v):
+            continue
+        dlo, dhi = float(v.min()), float(v.max())
+        tol = 1e-9 * max(abs(lo), abs(hi), abs(dlo), abs(dhi), 1e-300)
+        if lo < dlo - tol or hi > dhi + tol:
+            out.append(
+                f"{name}: declared validated envelope [{fmt_num(lo, 6)}, {fmt_num(hi, 6)}] is "
+                f"wider than the reference data [{fmt_num(dlo, 6)}, {fmt_num(dhi, 6)}]: the rest "
+                "is extrapolation, not validated"
+            )
+    return out
+
+
+def points_off_levels(spec: StudySpec, points: pd.DataFrame) -> list[str]:
+    """How the reference points (which validation evaluates) differ from the validation
+    case's ``levels`` and ``fixed`` values: points not among the levels, levels without
+    reference data. The points come from the ``[[reference]]`` rows, not from the case."""
+    out = []
+    for code, case in spec.cases.items():
+        if case.kind != "validation":
+            continue
+        names = [n for n in case.levels if n in points.columns]
+        if names:
+            combos = {tuple(float(x) for x in c) for c in product(*[case.levels[n] for n in names])}
+            have = set()
+            off = []
+            for cond, row in zip(
+                points["condition"], points[names].to_numpy(dtype=float), strict=True
+            ):
+                key = tuple(float(x) for x in row)
+                have.add(key)
+                if not any(
+                    all(
+                        math.isclose(a, b, rel_tol=1e-9, abs_tol=1e-12)
+                        for a, b in zip(key, c, strict=True)
+                    )
+                    for c in combos
+                ):
+                    off.append(str(cond))
+            if off:
+                out.append(
+                    f"validation points not among case {code}'s levels "
+                    f"({', '.join(f'{n} = {list(case.levels[n])}' for n in names)}): "
+                    + ", ".join(off)
+                )
+            missing = [
+                ",".join(f"{n}={v:g}" for n, v in zip(names, c, strict=True))
+                for c in sorted(combos)
+                if not any(
+                    all(
+                        math.isclose(a, b, rel_tol=1e-9, abs_tol=1e-12)
+                        for a, b in zip(c, k, strict=True)
+                    )
+                    for k in have
+                )
+            ]
+            if missing:
+                out.append(
+                    f"levels of case {code} without reference data (not evaluated): "
+                    + ", ".join(missing)
+                )
+        for n, v in case.fixed.items():
+            if n in points.columns and not np.allclose(
+                points[n].to_numpy(dtype=float), v, rtol=1e-9
+            ):
+                out.append(
+                    f"reference conditions set {n} away from case {code}'s fixed value {v:g}"
+                )
+    return out
+
+
 def _validation_step(
     spec: StudySpec, runner: _Runner, ref: pd.DataFrame, num: dict | None = None
 ) -> dict:
@@ -1115,6 +1204,8 @@ def _validation_step(
         "points": len(pts),
         "failed": int((~ok).sum()),
         "design": pts,
+        "extrapolation": envelope_extrapolation(spec, pts),
+        "off_levels": points_off_levels(spec, pts),
     }
     u_x = {n: float(i.u) for n, i in spec.inputs.items() if i.u is not None}
     if not u_x:
@@ -1423,6 +1514,8 @@ def _trust_table(
             r += f"; {val['u_num_note']}"
         if val.get("failed"):
             r += f"; {val['failed']} reference point(s) did not converge"
+        for note in [*val.get("extrapolation", []), *val.get("off_levels", [])]:
+            r += f"; {note}"
         vcodes = [c for c, k in spec.cases.items() if k.kind == "validation"]
         if vcodes:
             r += f" [{_envelope_text(env, vcodes)}]"
@@ -1559,6 +1652,8 @@ def assess(
         if num is not None:
             notes.extend(num["info"]["notes"])
         val = _validation_step(spec, runner, ref, num)
+        notes.extend(f"validation: {n}" for n in val.get("extrapolation", []))
+        notes.extend(f"validation: {n}" for n in val.get("off_levels", []))
         for code, case in spec.cases.items():
             if case.kind not in ("verification", "robustness"):
                 continue
@@ -1620,6 +1715,22 @@ def assess(
         "verdict": table.cell("Validation", "environment").verdict,
         "reason": table.cell("Validation", "environment").reason,
         "vv20_skipped": val.get("skipped"),
+        "vv20_not_assessable": (
+            []
+            if val.get("vv20") is None
+            else [
+                f"{o}@{c}"
+                for o, c, v in zip(
+                    val["vv20"]["output"],
+                    val["vv20"]["condition"],
+                    val["vv20"]["verdict"],
+                    strict=True,
+                )
+                if str(v).startswith("not assessable")
+            ]
+        ),
+        "extrapolation": list(val.get("extrapolation", [])),
+        "off_levels": list(val.get("off_levels", [])),
         "points": val.get("points", 0),
         "failed": val.get("failed", 0),
     }

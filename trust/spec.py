@@ -3,8 +3,8 @@
 A study file is TOML, read with the standard library's ``tomllib``: loading parses data only and
 never imports or executes anything (the ``[model]`` table names a model and is resolved by the
 driver; a factory seatwin does not ship is refused here, before anything could import it).
-:func:`load_spec` / :func:`parse_spec` return a :class:`StudySpec` or raise :class:`SpecError`, which lists every problem with its key, its line
-in the file and what was expected.
+:func:`load_spec` / :func:`parse_spec` return a :class:`StudySpec` or raise :class:`SpecError`,
+which lists every problem with its key, its line in the file and what was expected.
 
 Schema (``seatwin.trust.study/1``)
 ----------------------------------

@@ -46,6 +46,7 @@ __all__ = [
     "table10",
     "validation_summary",
     "validation_verdict",
+    "vv20_summary",
     "vv20_validation",
 ]
 
@@ -370,17 +371,46 @@ def validation_verdict(rows: pd.DataFrame, vv20: pd.DataFrame | None = None) -> 
     if len(notes):
         parts.append("; ".join(sorted(set(notes))))
     if vv20 is not None and len(vv20):
-        real = vv20[vv20["verdict"] == VV20_EXCEEDS]
-        if len(real):
-            parts.append(
-                "V&V 20: model error real for "
-                + ", ".join(
-                    f"{o}@{c}" for o, c in zip(real["output"], real["condition"], strict=True)
-                )
-            )
-        else:
-            parts.append("V&V 20: no row shows an error beyond the validation uncertainty")
+        parts.append(vv20_summary(vv20))
     return verdict, "; ".join(parts)
+
+
+def vv20_summary(vv20: pd.DataFrame) -> str:
+    """One sentence on :func:`vv20_validation` rows that counts every verdict.
+
+    Rows whose error is real are named; rows that are *not assessable* (an uncertainty term
+    unknown while ``|E|`` exceeds the known part of ``U_val``, or no prediction) are counted and
+    named with ``|E| / U_val(known)`` and the missing terms, so that they are never read as
+    "within the uncertainty". "No row shows an error beyond the validation uncertainty" is said
+    only when every row is within it.
+    """
+    n = len(vv20)
+    verdicts = vv20["verdict"].astype(str)
+    real = vv20[verdicts == VV20_EXCEEDS]
+    unknown = vv20[verdicts.str.startswith("not assessable")]
+    within = int((verdicts == VV20_WITHIN).sum())
+    if within == n:
+        return f"V&V 20: no row shows an error beyond the validation uncertainty ({n}/{n} within)"
+    bits = [f"{within}/{n} rows within the validation uncertainty"]
+    if len(real):
+        bits.append(
+            f"model error real for {len(real)}: "
+            + ", ".join(f"{o}@{c}" for o, c in zip(real["output"], real["condition"], strict=True))
+        )
+    if len(unknown):
+        named = []
+        for r in unknown.itertuples():
+            ratio = getattr(r, "E_over_U", np.nan)
+            miss = getattr(r, "missing", "") or "prediction"
+            what = f"{fmt_num(ratio, 2)}x U_val of the known terms" if np.isfinite(ratio) else ""
+            named.append(
+                f"{r.output}@{r.condition} ({', '.join(x for x in (what, f'{miss} unknown') if x)})"
+            )
+        bits.append(
+            f"{len(unknown)} not assessable (the error exceeds the known uncertainty and a term "
+            "is unknown, so V&V 20 cannot tell model error from that term): " + ", ".join(named)
+        )
+    return "V&V 20: " + "; ".join(bits)
 
 
 def table10(rows: pd.DataFrame, digits: int = 1) -> pd.DataFrame:
