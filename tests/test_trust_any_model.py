@@ -313,3 +313,23 @@ def test_a_version_extends_the_base_study_with_its_differences(tmp_path):
     v2.write_text('extend = "v2.toml"\n')
     with pytest.raises(SpecError, match="extends back to itself"):
         load_spec(v2)
+
+
+# --------------------------------------------------------------------------------------------
+# The study-file reference is generated from the schema the parser uses
+def test_study_file_reference_in_docs_is_generated_from_the_spec():
+    from pathlib import Path
+
+    from seatwin.trust.spec import FIELDS, study_reference
+
+    doc = Path(__file__).resolve().parents[1] / "docs" / "trust_study.md"
+    assert doc.read_text(encoding="utf-8") == study_reference(), (
+        "docs/trust_study.md is out of date: python -m seatwin.trust.spec > docs/trust_study.md"
+    )
+    # every key the parser accepts is documented (the parser takes its keys from FIELDS): an
+    # unknown key is refused and the message lists exactly the documented keys
+    for section in ("study", "model", "acceptance"):
+        with pytest.raises(SpecError) as exc:
+            parse_spec(f"[{section}]\nno_such_key = 1\n{HEAD}", source="k.toml")
+        listed = str(exc.value).split("expected one of ")[1].split("\n")[0]
+        assert set(listed.split(", ")) == {f.key for f in FIELDS[section][1]}

@@ -10,7 +10,7 @@ Schema (``seatwin.trust.study/1``)
 ----------------------------------
 Every key, its type, default and meaning is in :data:`FIELDS`, from which the parser takes
 its allowed keys and ``docs/trust_study.md`` is generated (:func:`study_reference`;
-``python -m seatwin.trust.spec > docs/trust_study.md``).  A file may ``extend`` another and
+``python -c 'from seatwin.trust.spec import study_reference as r; print(r(), end="")'``).  A file may ``extend`` another and
 change a few keys (:func:`load_spec`).  The ``[model]`` table names a model, never code to
 import (:mod:`seatwin.trust.models`); it is checked as text here and resolved by the driver.
 """
@@ -402,8 +402,8 @@ def _allowed(section: str) -> set[str]:
 def study_reference() -> str:
     """Markdown reference of the study file, generated from :data:`FIELDS`.
 
-    ``python -m seatwin.trust.spec > docs/trust_study.md`` writes it; a test keeps the file in
-    sync.
+    ``python -c 'from seatwin.trust.spec import study_reference as r; print(r(), end="")' >
+    docs/trust_study.md`` writes it; ``tests/test_trust_any_model.py`` keeps the file in sync.
     """
     lines = [
         "# The study file: every key",
@@ -411,9 +411,10 @@ def study_reference() -> str:
         f"The trust study file (TOML, schema `{SCHEMA}`) of `seatwin trust` and "
         "`seatwin.trust.assess.assess`. Generated from `seatwin.trust.spec.FIELDS` by",
         "",
-        "    python -m seatwin.trust.spec > docs/trust_study.md",
+        "    python -c 'from seatwin.trust.spec import study_reference as r; print(r(), end=\"\")' \\",
+        "        > docs/trust_study.md",
         "",
-        "(`tests/test_trust_study_file.py` fails when this file and the parser differ). Loading "
+        "(`tests/test_trust_any_model.py` fails when this file and the parser differ). Loading "
         "a study file never executes anything: it is parsed by `tomllib` and validated; every "
         "problem is reported with its key and line. `seatwin trust init MODEL --out "
         "study.toml` writes a complete, commented skeleton for a model. `docs/trust.md` "
@@ -1715,7 +1716,3 @@ def _cases(raw: Any, ck: _Checker, inputs: dict) -> dict[str, CaseSpec]:
             description=ck.string(t, "description", p, default=""),
         )
     return out
-
-
-if __name__ == "__main__":  # python -m seatwin.trust.spec > docs/trust_study.md
-    print(study_reference(), end="")
