@@ -9,9 +9,8 @@ which lists every problem with its key, its line in the file and what was expect
 Schema (``seatwin.trust.study/1``)
 ----------------------------------
 Every key, its type, default and meaning is in :data:`FIELDS`, from which the parser takes
-its allowed keys and ``docs/trust_study.md`` is generated (:func:`study_reference`;
-``python -c 'from seatwin.trust.spec import study_reference as r; print(r(), end="")'``).  A file may ``extend`` another and
-change a few keys (:func:`load_spec`).  The ``[model]`` table names a model, never code to
+its allowed keys and ``docs/trust_study.md`` is generated (:func:`study_reference`).  A file
+may ``extend`` another and change a few keys (:func:`load_spec`).  The ``[model]`` table names a model, never code to
 import (:mod:`seatwin.trust.models`); it is checked as text here and resolved by the driver.
 """
 
@@ -411,7 +410,8 @@ def study_reference() -> str:
         f"The trust study file (TOML, schema `{SCHEMA}`) of `seatwin trust` and "
         "`seatwin.trust.assess.assess`. Generated from `seatwin.trust.spec.FIELDS` by",
         "",
-        "    python -c 'from seatwin.trust.spec import study_reference as r; print(r(), end=\"\")' \\",
+        "    python -c 'from seatwin.trust.spec import study_reference as r; "
+        'print(r(), end="")\' \\',
         "        > docs/trust_study.md",
         "",
         "(`tests/test_trust_any_model.py` fails when this file and the parser differ). Loading "
