@@ -10,8 +10,9 @@ Schema (``seatwin.trust.study/1``)
 ----------------------------------
 Every key, its type, default and meaning is in :data:`FIELDS`, from which the parser takes
 its allowed keys and ``docs/trust_study.md`` is generated (:func:`study_reference`).  A file
-may ``extend`` another and change a few keys (:func:`load_spec`).  The ``[model]`` table names a model, never code to
-import (:mod:`seatwin.trust.models`); it is checked as text here and resolved by the driver.
+may ``extend`` another and change a few keys (:func:`load_spec`).  The ``[model]`` table
+names a model, never code to import (:mod:`seatwin.trust.models`); it is checked as text here
+and resolved by the driver.
 """
 
 from __future__ import annotations
