@@ -98,6 +98,29 @@ def test_bca_agrees_with_scipy_bootstrap():
     assert ours.high == pytest.approx(ref.confidence_interval.high, abs=0.12 * se)
 
 
+def test_percentile_agrees_with_scipy_bootstrap_and_degenerate_bca_is_a_point():
+    # independent resamples of the same method: the limits differ by the Monte Carlo error of
+    # the 2.5/97.5 % quantiles, about 0.019 se for B = 20000 (see above); 0.12 se is 6 of them
+    rng = np.random.default_rng(6)
+    data = rng.exponential(size=80)
+    ours = ver.bootstrap_ci(
+        lambda a: a.mean(axis=1), [data], n_boot=20000, method="percentile", seed=3
+    )
+    ref = stats.bootstrap(
+        (data,), np.mean, n_resamples=20000, method="percentile", rng=np.random.default_rng(4)
+    )
+    se = ref.standard_error
+    assert ours.low == pytest.approx(ref.confidence_interval.low, abs=0.12 * se)
+    assert ours.high == pytest.approx(ref.confidence_interval.high, abs=0.12 * se)
+    # a monotone response: every resampled rho is 1; scipy's BCa has no interval (NaN), ours
+    # is the single point 1 (why verification.py keeps its own bootstrap)
+    x = np.arange(20.0)
+    res = ver.bootstrap_spearman(x, x**3, n_boot=500, method="bca", seed=0)
+    # (1 to rounding of the rank correlation: 1e-12)
+    assert float(res.low) == pytest.approx(1.0, abs=1e-12) and float(res.high) == float(res.low)
+    assert str(res.method_used) == "degenerate"
+
+
 def test_tradeoff_checks_verdicts():
     rng = np.random.default_rng(7)
     n = 80
@@ -330,6 +353,27 @@ def test_sobol_ishigami(method):
         se = res[f"{key}_se"].to_numpy()
         assert np.all(se < 0.025)
         assert np.all(np.abs(res[key].to_numpy() - S[key]) <= 4 * se), (key, res)
+
+
+def test_sobol_estimators_equal_salib_analyze_on_the_same_sample():
+    from SALib.analyze import sobol as salib_sobol
+
+    pi = math.pi
+    problem = {"num_vars": 3, "names": ["x1", "x2", "x3"], "bounds": [[-pi, pi]] * 3}
+    design = rob.saltelli_design({k: (-pi, pi) for k in problem["names"]}, 1024, seed=5)
+    y = _ishigami(design[problem["names"]]).to_numpy()
+    # SALib's analyze standardises Y first; Saltelli's first-order estimator is not invariant
+    # to a shift of the output (the others are), so compare on the standardised output
+    y = (y - y.mean()) / y.std()
+    ours = rob.sobol_from_design(design, y, first_order="saltelli", n_boot=0)
+    # SALib's layout: per base row j, [A_j, AB_1j, AB_2j, AB_3j, B_j]
+    order = ["A", "x1", "x2", "x3", "B"]
+    Y = np.stack([y[(design["block"] == b).to_numpy()] for b in order], axis=1).ravel()
+    ref = salib_sobol.analyze(problem, Y, calc_second_order=False, print_to_console=False)
+    # the same estimators (Saltelli 2010 first order, Jansen total) on the same numbers:
+    # equal to rounding of O(n) sums
+    assert np.allclose(ours["S1"], ref["S1"], rtol=0, atol=1e-12)
+    assert np.allclose(ours["ST"], ref["ST"], rtol=0, atol=1e-12)
 
 
 # --------------------------------------------------------------------------------------------

@@ -20,6 +20,16 @@
    Saltelli (2010) sampling with Jansen estimators and bootstrap CIs
    (:func:`saltelli_sample`, :func:`saltelli_design`, :func:`sobol_indices`,
    :func:`sobol_analyze`).
+
+Libraries: the Saltelli sample is SALib's (``SALib.sample.sobol``), the Saltelli first-order and
+Jansen total-effect estimators are SALib's (``SALib.analyze.sobol.first_order`` /
+``total_order``, applied to whole bootstrap batches at once). Kept here, because SALib lacks
+them: Jansen's first-order estimator (the default: non-negative in expectation and with a
+smaller error than Saltelli's for small indices, Saltelli et al. 2010, Sec. 4), percentile
+bootstrap intervals (SALib gives a normal approximation, ``1.96 sd`` of its resamples, which
+is symmetric where the index is near 0 or 1) and the design as a table for any batch runner.
+The percentile bootstrap itself is :func:`seatwin.trust.verification.bootstrap_ci` (see there
+for why it is not ``scipy.stats.bootstrap``).
 """
 
 from __future__ import annotations
@@ -30,7 +40,8 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-from scipy.stats import qmc
+from SALib.analyze import sobol as salib_sobol
+from SALib.sample import sobol as salib_sobol_sample
 
 from ._util import NOT_ASSESSED, as_rng, fmt_num, verdict_from_flags
 from .verification import bootstrap_ci
@@ -448,14 +459,23 @@ def saltelli_sample(
         Shapes ``(n, d)``, ``(n, d)``, ``(d, n, d)``.
     """
     rng = as_rng(seed)
+    n, d = int(n), int(d)
     if method == "sobol":
-        sampler = qmc.Sobol(d=2 * d, scramble=True, rng=rng)
-        m = int(n).bit_length() - 1
-        base = sampler.random_base2(m) if (1 << m) == int(n) else sampler.random(int(n))
-    elif method == "random":
-        base = rng.random((int(n), 2 * d))
-    else:
+        # SALib's Saltelli sampler (scrambled Sobol' sequence of dimension 2d, rows
+        # [A_j, AB_1j, ..., AB_dj, B_j]); it warns when n is not a power of 2
+        problem = {"num_vars": d, "names": [f"x{i}" for i in range(d)], "bounds": [[0.0, 1.0]] * d}
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            X = salib_sobol_sample.sample(
+                problem, n, calc_second_order=False, scramble=True, seed=rng
+            )
+        X = X.reshape(n, d + 2, d)
+        A, B = X[:, 0, :].copy(), X[:, -1, :].copy()
+        AB = np.ascontiguousarray(X[:, 1:-1, :].transpose(1, 0, 2))
+        return A, B, AB
+    if method != "random":
         raise ValueError(f"method must be 'sobol' or 'random', got {method!r}")
+    base = rng.random((n, 2 * d))
     A, B = base[:, :d], base[:, d:]
     AB = np.repeat(A[None], d, axis=0)
     for i in range(d):
@@ -511,15 +531,22 @@ def saltelli_design(
 
 def _sobol_stat(first_order: str) -> Callable[..., np.ndarray]:
     def stat(fa: np.ndarray, fb: np.ndarray, fab: np.ndarray) -> np.ndarray:
-        # fa, fb: (m, n); fab: (m, n, d) -> (m, 2, d): [S1, ST]
-        v = np.var(np.concatenate([fa, fb], axis=1), axis=1, ddof=1)[:, None]
-        if first_order == "jansen":
-            vi = v - 0.5 * np.mean((fb[:, :, None] - fab) ** 2, axis=1)
-        else:
-            vi = np.mean(fb[:, :, None] * (fab - fa[:, :, None]), axis=1)
-        vt = 0.5 * np.mean((fa[:, :, None] - fab) ** 2, axis=1)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            return np.stack([vi / v, vt / v], axis=1)
+        # fa, fb: (m, n); fab: (m, n, d) -> (m, 2, d): [S1, ST]. SALib's estimators take the
+        # sample along axis 0: (n, m, d) here, one column per batch and input
+        m, n, d = fab.shape
+        A = np.broadcast_to(fa.T[:, :, None], (n, m, d))
+        B = np.broadcast_to(fb.T[:, :, None], (n, m, d))
+        AB = fab.transpose(1, 0, 2)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # SALib warns on a constant output (indices 0)
+            st = salib_sobol.total_order(A, AB, B)
+            if first_order == "saltelli":
+                s1 = salib_sobol.first_order(A, AB, B)
+            else:  # Jansen (1999): not in SALib
+                v = np.var(np.concatenate([fa, fb], axis=1), axis=1)[:, None]
+                with np.errstate(invalid="ignore", divide="ignore"):
+                    s1 = (v - 0.5 * np.mean((fb[:, :, None] - fab) ** 2, axis=1)) / v
+        return np.stack([s1, st], axis=1)
 
     return stat
 
@@ -540,11 +567,13 @@ def sobol_indices(
     ``AB_i`` (:func:`saltelli_sample`):
 
     * total effect, Jansen (1999) estimator (Saltelli et al. 2010, Table 2):
-      ``V_Ti = 1/(2n) sum_j (f(A)_j - f(AB_i)_j)^2``, ``S_Ti = V_Ti / V``;
+      ``V_Ti = 1/(2n) sum_j (f(A)_j - f(AB_i)_j)^2``, ``S_Ti = V_Ti / V`` (SALib's
+      ``total_order``);
     * first order, ``first_order="jansen"`` (default; Jansen 1999, as listed in Saltelli et al.
-      2010, Table 2): ``V_i = V - 1/(2n) sum_j (f(B)_j - f(AB_i)_j)^2``; or
+      2010, Table 2): ``V_i = V - 1/(2n) sum_j (f(B)_j - f(AB_i)_j)^2`` (not in SALib); or
       ``first_order="saltelli"`` (Saltelli et al. 2010, Table 2):
-      ``V_i = 1/n sum_j f(B)_j (f(AB_i)_j - f(A)_j)``.  ``S_i = V_i / V``.
+      ``V_i = 1/n sum_j f(B)_j (f(AB_i)_j - f(A)_j)`` (SALib's ``first_order``).
+      ``S_i = V_i / V``, ``V`` the variance (1/(2n)) of ``f(A)`` and ``f(B)`` pooled.
 
     CIs: percentile bootstrap over the ``n`` rows (``A_j``, ``B_j``, ``AB_ij`` resampled
     together; Archer, Saltelli & Sobol 1997).  With a Sobol'-sequence design the rows are not

@@ -18,6 +18,15 @@ Two meanings of "verification" meet here.
    ``u_num`` of the V&V 20 validation comparison.  See :func:`grid_convergence`,
    :func:`observed_order`, :func:`richardson_extrapolation`, :func:`gci_two_grids`,
    :func:`u_num_from_gci` and :func:`residual_check`.
+
+Why the bootstrap is not ``scipy.stats.bootstrap`` (a missing feature, checked with scipy
+1.17): the trade-off checks of a deterministic monotone response have every resampled Spearman
+coefficient equal to +-1, and ``scipy.stats.bootstrap(method="BCa")`` then returns NaN with a
+``DegenerateDataWarning``, where :func:`bootstrap_ci` reports the single-point interval
+(``method_used = "degenerate"``) that a confirmed direction needs; it also falls back to the
+percentile interval element by element where the acceleration is undefined. Percentile and
+BCa intervals share one resampling path here. Both methods are tested against
+``scipy.stats.bootstrap`` where it is defined (tests/test_trust_stats.py).
 """
 
 from __future__ import annotations
