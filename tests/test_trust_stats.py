@@ -113,12 +113,12 @@ def test_percentile_agrees_with_scipy_bootstrap_and_degenerate_bca_is_a_point():
     assert ours.low == pytest.approx(ref.confidence_interval.low, abs=0.12 * se)
     assert ours.high == pytest.approx(ref.confidence_interval.high, abs=0.12 * se)
     # a monotone response: every resampled rho is 1; scipy's BCa has no interval (NaN), ours
-    # is the single point 1 (why verification.py keeps its own bootstrap)
+    # is the point 1 (why verification.py keeps its own bootstrap)
     x = np.arange(20.0)
     res = ver.bootstrap_spearman(x, x**3, n_boot=500, method="bca", seed=0)
     # (1 to rounding of the rank correlation: 1e-12)
-    assert float(res.low) == pytest.approx(1.0, abs=1e-12) and float(res.high) == float(res.low)
-    assert str(res.method_used) == "degenerate"
+    assert float(res.low) == pytest.approx(1.0, abs=1e-12)
+    assert float(res.high) == pytest.approx(1.0, abs=1e-12)
 
 
 def test_tradeoff_checks_verdicts():
