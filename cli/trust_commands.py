@@ -1,19 +1,32 @@
-"""``seatwin trust MODEL``: assess a model's trustworthiness from its study file.
+"""``seatwin trust``: assess a model's trustworthiness from a study file; ``seatwin trust init``.
 
 ::
 
-    seatwin trust MODEL [--study FILE] [--json] [--report DIR] [--workers N] [--out DIR]
-                        [--reference FILE.csv] [--overwrite] [--no-progress]
+    seatwin trust [MODEL] [--study FILE] [--model pkg.mod:build] [--set NAME=VALUE ...]
+                  [--json] [--report DIR] [--workers N] [--out DIR] [--reference FILE.csv]
+                  [--overwrite] [--no-progress]
+    seatwin trust init MODEL --out study.toml        (or: init --model pkg.mod:build ...)
 
-``MODEL`` is a name of the model registry (:data:`seatwin.models.registry.MODELS`; a model
-with a study file there is assessed with it, any other needs ``--study``), or a factory
-``"package.module:callable"``.  The assessment
-is :func:`seatwin.trust.assess.assess`; step results go to ``--out`` (default
-``out/trust/<MODEL>``), so an interrupted run started again resumes.  ``--json`` prints the
-summary (:meth:`~seatwin.trust.assess.TrustAssessment.to_json_dict`) on stdout, otherwise the
-trust table is printed; progress and errors go to stderr.  Exit code 0 when the assessment ran
+The model is, in this order: ``--model pkg.mod:build`` (an explicit import of code the user
+typed: a builder returning a System or a built model, or an evaluator factory; the study's
+``[model] kwargs`` go to it), ``MODEL`` (a name of the model registry
+:data:`seatwin.models.registry.MODELS` or of an installed ``seatwin.models`` entry point; a
+registered model with a study file is assessed with it unless ``--study`` is given), or the
+study file's ``[model]`` table (``seatwin trust --study FILE``), whose name and keyword
+arguments are honoured. A study file never imports code (``seatwin.trust.models``).
+``--set NAME=VALUE`` (SI units) sets a study input's nominal (by its study or model name) or
+holds another model parameter at every point. The assessment is
+:func:`seatwin.trust.assess.assess`; step results go to ``--out`` (default
+``out/trust/<MODEL or study>``), so an interrupted run started again resumes. ``--reference
+FILE.csv`` replaces the study's reference data (columns ``output, condition, value, status``
+and optionally ``u_meas, source``; docs/trust_study.md). ``--json`` prints the summary
+(:meth:`~seatwin.trust.assess.TrustAssessment.to_json_dict`) on stdout, otherwise the trust
+table is printed; progress and errors go to stderr. Exit code 0 when the assessment ran
 (whatever the verdict), 2 on an error (unknown model, malformed study file, model failure),
 130 when interrupted.
+
+``seatwin trust init MODEL --out study.toml`` writes a complete, commented study skeleton from
+the model's parameters and outputs (:func:`seatwin.trust.skeleton.study_skeleton`).
 
 ``seatwin trust-compare OLD.json NEW.json``: non-regression between two saved assessments
 (``trust.json`` of ``--report`` or the ``--json`` output)::
@@ -49,7 +62,7 @@ from seatwin.studies import ModelSpec, StudyError
 from seatwin.trust.compare import AssessmentFileError, compare_files
 from seatwin.trust.spec import SpecError
 
-from ._common import EXIT_BAD_INPUT, EXIT_FAILED
+from ._common import EXIT_BAD_INPUT, EXIT_FAILED, parse_sets
 
 __all__ = [
     "TRUST_MODELS",
@@ -57,6 +70,7 @@ __all__ = [
     "add_trust_parser",
     "cmd_trust",
     "cmd_trust_compare",
+    "cmd_trust_init",
     "main",
     "register",
     "register_trust_model",
@@ -175,8 +189,24 @@ def add_trust_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument(
         "model",
         metavar="MODEL",
-        help=f"a model with a study file ({', '.join(sorted(TRUST_MODELS)) or 'none yet'}), "
-        "another registered model with --study, or 'module:callable' with --study",
+        nargs="*",
+        help="a registered model or installed 'seatwin.models' entry point (default: the "
+        f"study's [model]); with a study file of its own: {', '.join(sorted(TRUST_MODELS))}. "
+        "'init MODEL' writes a study skeleton to --out",
+    )
+    p.add_argument(
+        "--model",
+        dest="factory",
+        metavar="PKG.MOD:BUILD",
+        help="IMPORTS AND RUNS this Python callable: a builder returning a System or a built "
+        "model, or an evaluator factory (the study's [model] kwargs are its arguments)",
+    )
+    p.add_argument(
+        "--set",
+        action="append",
+        metavar="NAME=VALUE",
+        help="NAME=VALUE (SI units; repeatable): the nominal of a study input (by its study or "
+        "model name), or a model parameter held at every point",
     )
     p.add_argument("--study", metavar="FILE", help="study TOML file (default: the model's own)")
     p.add_argument("--json", action="store_true", help="print the JSON summary on stdout")
@@ -189,9 +219,17 @@ def add_trust_parser(subparsers) -> argparse.ArgumentParser:
         help="0: evaluate in this process; N: local Dask cluster of N processes "
         "(default: one per core)",
     )
-    p.add_argument("--out", metavar="DIR", help="step results (default: out/trust/MODEL)")
     p.add_argument(
-        "--reference", metavar="FILE.csv", help="reference data replacing the study's own"
+        "--out",
+        metavar="DIR",
+        help="step results (default: out/trust/MODEL); with init: the study file to write",
+    )
+    p.add_argument(
+        "--reference",
+        metavar="FILE.csv",
+        help="reference data replacing the study's own: columns output, condition, value, "
+        "status (published|derived|estimated|synthetic), optional u_meas, source "
+        "(docs/trust_study.md)",
     )
     p.add_argument(
         "--overwrite", action="store_true", help="recompute steps whose results are stale"
@@ -261,34 +299,85 @@ def _err(text: str, command: str = "trust") -> int:
     return EXIT_BAD_INPUT
 
 
+def _resolve(args, registry) -> tuple[object, Path | None, str]:
+    """``(model for assess or None, default study, label)`` of the command line."""
+    names = list(args.model or [])
+    if len(names) > 1:
+        raise LookupError(f"expected one MODEL, got {' '.join(names)}")
+    name = names[0] if names else None
+    if args.factory:
+        if name:
+            raise LookupError(f"give MODEL ({name}) or --model {args.factory}, not both")
+        if ":" not in args.factory:
+            raise LookupError(f"--model expects 'package.module:callable', got {args.factory!r}")
+        return args.factory, None, args.factory.partition(":")[0].rsplit(".", 1)[-1]
+    if name is None:
+        return None, None, ""
+    if ":" in name:
+        raise LookupError(
+            f"{name!r} names Python code; to import and run it say so: --model {name}"
+        )
+    reg = TRUST_MODELS if registry is None else registry
+    if name in reg:
+        model, study = reg[name]
+        spec = model if isinstance(model, ModelSpec) else ModelSpec(str(model), {})
+        return spec, _study_file(Path(study)), name
+    from seatwin.trust.models import model_from_name
+
+    try:
+        return model_from_name(name), None, name
+    except LookupError as exc:
+        with_study = ", ".join(sorted(reg)) or "(none)"
+        raise LookupError(f"{exc.args[0]}; models with a study file: {with_study}") from None
+
+
 def cmd_trust(
     args: argparse.Namespace,
     registry: Mapping[str, tuple[ModelSpec | str, str | os.PathLike]] | None = None,
 ) -> int:
-    """Run ``seatwin trust``; returns the exit code (see the module docstring)."""
-    from seatwin.trust.assess import assess
+    """Run ``seatwin trust`` (or ``seatwin trust init``); returns the exit code."""
+    from seatwin.trust.assess import assess, model_from_spec
+    from seatwin.trust.spec import load_spec
 
+    if args.model and args.model[0] == "init":
+        return cmd_trust_init(args)
     try:
-        model, default_study = resolve_trust_model(args.model, registry)
+        model, default_study, label = _resolve(args, registry)
+        fixed = parse_sets(args.set)
     except LookupError as exc:
         return _err(str(exc.args[0]))
     study = Path(args.study) if args.study else default_study
     if study is None:
-        return _err(f"model {args.model!r} has no default study file; give --study FILE")
-    out = (
-        Path(args.out) if args.out else Path("out") / "trust" / re.sub(r"[^\w.-]", "_", args.model)
-    )
+        if model is None:
+            return _err("give a study file (--study FILE) or a MODEL that has one")
+        return _err(f"model {label!r} has no default study file; give --study FILE")
+    label = label or study.stem
+    out = Path(args.out) if args.out else Path("out") / "trust" / re.sub(r"[^\w.-]", "_", label)
     if args.workers is not None and args.workers < 0:
         return _err(f"--workers must be >= 0, got {args.workers}")
     try:
+        spec = load_spec(study)
+        if model is None:
+            model = model_from_spec(spec)
+            if model is None:
+                return _err(
+                    f"{study}: the study names no model ([model] name); give MODEL or "
+                    "--model pkg.mod:build"
+                )
+        elif isinstance(model, str):  # --model: an explicit import, with the study's kwargs
+            model = ModelSpec(
+                "seatwin.trust.models:evaluator_of",
+                {"target": model, "kwargs": dict(spec.model.get("kwargs", {}))},
+            )
         result = assess(
-            study,
+            spec,
             model,
             out_dir=out,
             workers=args.workers,
             progress=not args.no_progress,
             reference_override=args.reference,
             overwrite=args.overwrite,
+            fixed=fixed,
         )
         if args.report:
             files = result.write_report(args.report)
@@ -308,6 +397,37 @@ def cmd_trust(
         print(json.dumps(result.to_json_dict(), indent=1))
     else:
         print(result.table.to_markdown())
+    return 0
+
+
+def cmd_trust_init(args: argparse.Namespace) -> int:
+    """``seatwin trust init MODEL --out study.toml``: write a study skeleton."""
+    from seatwin.trust.skeleton import study_skeleton
+
+    names = list(args.model[1:])
+    if args.factory and names:
+        return _err("trust init: give MODEL or --model pkg.mod:build, not both")
+    if not args.factory and len(names) != 1:
+        return _err("trust init: expected one MODEL (or --model pkg.mod:build) and --out FILE")
+    if not args.out:
+        return _err("trust init: give the study file to write: --out study.toml")
+    target = args.factory or names[0]
+    if not args.factory and ":" in target:
+        return _err(f"trust init: {target!r} names Python code; say so: --model {target}")
+    try:
+        text = study_skeleton(
+            target, model_option=f"--model {args.factory}" if args.factory else None
+        )
+    except LookupError as exc:
+        return _err(f"trust init: {exc.args[0]}")
+    except (StudyError, ValueError) as exc:
+        return _err(f"trust init: {type(exc).__name__}: {exc}")
+    out = Path(args.out)
+    if out.exists() and not args.overwrite:
+        return _err(f"trust init: {out} exists; choose another --out or pass --overwrite")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(text, encoding="utf-8")
+    print(f"seatwin trust init: wrote {out}", file=sys.stderr)
     return 0
 
 

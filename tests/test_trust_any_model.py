@@ -333,3 +333,131 @@ def test_study_file_reference_in_docs_is_generated_from_the_spec():
             parse_spec(f"[{section}]\nno_such_key = 1\n{HEAD}", source="k.toml")
         listed = str(exc.value).split("expected one of ")[1].split("\n")[0]
         assert set(listed.split(", ")) == {f.key for f in FIELDS[section][1]}
+
+
+# --------------------------------------------------------------------------------------------
+# The command line: init, an installed entry point, --model, --set
+BLOCK_PKG = """
+from seatwin.assembly import System
+from seatwin.components.thermal import (
+    FixedHeatFlow, FixedTemperature, HeatCapacitor, ThermalConductor,
+)
+
+
+def build(G_cooler=200.0):
+    s = System("block")
+    heater = s.add(FixedHeatFlow("heater", Q_flow=2000.0))
+    block = s.add(HeatCapacitor("block", C=5e4, T_start=350.0))
+    wall = s.add(ThermalConductor("wall", G=100.0))
+    water = s.add(HeatCapacitor("water", C=2e5, T_start=320.0))
+    cooler = s.add(ThermalConductor("cooler", G=G_cooler))
+    sea = s.add(FixedTemperature("sea", T=298.15))
+    s.connect(heater.port, block.port)
+    s.connect(block.port, wall.port_a)
+    s.connect(wall.port_b, water.port)
+    s.connect(water.port, cooler.port_a)
+    s.connect(cooler.port_b, sea.port)
+    return s
+"""
+
+
+def _installed_block(tmp_path):
+    """A package offering the block model by a 'seatwin.models' entry point, as `pip install`
+    of a user's package would (a dist-info folder on the path)."""
+    site = tmp_path / "site"
+    (site / "blockpkg").mkdir(parents=True)
+    (site / "blockpkg" / "__init__.py").write_text(BLOCK_PKG)
+    info = site / "blockpkg-0.1.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: blockpkg\nVersion: 0.1\n")
+    (info / "entry_points.txt").write_text("[seatwin.models]\nblock = blockpkg:build\n")
+    return site
+
+
+@pytest.mark.slow  # two `seatwin` processes (~30 s on the shared machine); in-process below
+def test_shell_init_and_assess_an_installed_entry_point(tmp_path):
+    import json
+    import os
+    import subprocess
+    import sys
+
+    site = _installed_block(tmp_path)
+    env = {**os.environ, "PYTHONPATH": str(site), "SEATWIN_COMPILE_MAX_OPS": "100000"}
+
+    def seatwin(*argv):
+        return subprocess.run(
+            [sys.executable, "-m", "seatwin", *argv],
+            cwd=tmp_path,
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
+
+    r = seatwin("trust", "init", "block", "--out", "study.toml")
+    assert r.returncode == 0, r.stderr
+    text = (tmp_path / "study.toml").read_text()
+    assert '[model]\nname = "block"' in text  # the installed model, by name: no code
+    # fewer points than the skeleton's, to keep the test short
+    (tmp_path / "my_study.toml").write_text(
+        USER_STUDY + "[cases.T1]\nsamples = 5\n[cases.R1]\nsamples = 5\n"
+    )
+    r = seatwin("trust", "--study", "my_study.toml", "--workers", "0", "--json", "--no-progress")
+    assert r.returncode == 0, r.stderr
+    d = json.loads(r.stdout)
+    assert d["model"]["factory"] == "seatwin.trust.models:evaluator_of"
+    assert d["model"]["kwargs"]["target"] == "entry-point:block"
+    cells = {c["step"]: c for c in d["table"]}
+    assert cells["Validation"]["environment"] == "pass"
+    assert cells["Verification"]["environment"] == "pass"  # 4/4 directions confirmed
+    # a factory typed as MODEL is refused: code runs only behind --model
+    r = seatwin("trust", "blockpkg:build", "--study", "my_study.toml", "--workers", "0")
+    assert r.returncode == 2 and "--model blockpkg:build" in r.stderr
+
+
+def test_cli_model_option_and_set(tmp_path, monkeypatch, capsys):
+    import argparse
+    import json
+
+    from seatwin.trust_commands import add_trust_parser, cmd_trust
+
+    site = _installed_block(tmp_path)
+    monkeypatch.syspath_prepend(str(site))
+    monkeypatch.chdir(tmp_path)
+
+    def cli(*argv):
+        parser = argparse.ArgumentParser(prog="seatwin")
+        add_trust_parser(parser.add_subparsers(dest="command", required=True))
+        args = parser.parse_args(["trust", *argv])
+        return cmd_trust(args)
+
+    # the installed entry point by name, the model named by the study file
+    assert cli("init", "block", "--out", "study.toml") == 0
+    (tmp_path / "my_study.toml").write_text(
+        USER_STUDY + "[cases.T1]\nsamples = 5\n[cases.R1]\nsamples = 5\n"
+    )
+    assert cli("--study", "my_study.toml", "--workers", "0", "--json", "--no-progress") == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["model"]["kwargs"]["target"] == "entry-point:block"
+    assert {c["step"]: c["environment"] for c in d["table"]}["Verification"] == "pass"
+    assert cli("init", "--model", "blockpkg:build", "--out", "study.toml", "--overwrite") == 0
+    text = (tmp_path / "study.toml").read_text()
+    assert "[model]: none; the model is given as --model blockpkg:build" in text
+    # the study's [model] kwargs are the builder's arguments; --set holds a parameter
+    (tmp_path / "v.toml").write_text(
+        'extend = "study.toml"\n[model]\nkwargs = { G_cooler = 400.0 }\n'
+        "[cases.T1]\nsamples = 5\n[cases.R1]\nsamples = 5\n"
+    )
+    argv = ["--study", "v.toml", "--model", "blockpkg:build", "--workers", "0", "--json"]
+    assert cli(*argv, "--set", "sea.T=300.0", "--no-progress") == 0
+    d = json.loads(capsys.readouterr().out)
+    rows = {r["output"]: r for r in d["validation"]["percentage"]}
+    assert d["model"]["kwargs"]["kwargs"] == {"G_cooler": 400.0}  # passed to the builder
+    # ... but the study's input cooler_G (nominal 200, from the skeleton) is set at every
+    # point over the builder's value: T_water = T_sea + Q/G_cooler = 300 + 2000/200 = 310 K,
+    # with T_sea's nominal 300 K from --set
+    assert rows["water_T"]["predicted"] == pytest.approx(310.0, rel=NEWTON)
+    assert d["model"]["set"] == {"sea.T": 300.0}
+    # a name that is none of the model's says what it may have meant
+    assert cli(*argv, "--set", "sea.TT=1.0", "--no-progress") == 2
+    assert "did you mean sea.T" in capsys.readouterr().err

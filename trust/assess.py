@@ -467,6 +467,27 @@ def _as_model(spec: StudySpec, model: Any) -> ModelSpec:
         raise AssessError(str(exc.args[0])) from None
 
 
+def _set_nominals(
+    spec: StudySpec, fixed: Mapping[str, float] | None
+) -> tuple[StudySpec, dict[str, float]]:
+    """``--set`` values: a study input's (by study or model name) becomes its ``nominal``;
+    the others stay model parameters held at every point."""
+    from dataclasses import replace
+
+    rest: dict[str, float] = {}
+    inputs = dict(spec.inputs)
+    by_model = {i.model_key: n for n, i in spec.inputs.items()}
+    for name, value in (fixed or {}).items():
+        study = name if name in inputs else by_model.get(name)
+        if study is None:
+            rest[name] = float(value)
+        else:
+            inputs[study] = replace(inputs[study], nominal=float(value))
+    if len(inputs) and inputs != dict(spec.inputs):
+        spec = replace(spec, inputs=inputs)
+    return spec, rest
+
+
 def _offer_outputs(spec: StudySpec, model: ModelSpec) -> ModelSpec:
     """The model offering every study output that is a variable of it (``model_name``).
 
@@ -543,8 +564,10 @@ class _Runner:
         scheduler: Any,
         progress: bool,
         overwrite: bool,
+        fixed: Mapping[str, float] | None = None,
     ):
         self.model = model
+        self.fixed = {str(k): float(v) for k, v in (fixed or {}).items()}
         self.spec = spec
         self.out_dir = out_dir
         self.workers = workers
@@ -576,6 +599,12 @@ class _Runner:
                     problems.append(
                         f"{what} {study_name!r}{alias} is not an {what} of the model{hint}"
                     )
+        names = list(getattr(ev, "input_names", []) or [])
+        for name in self.fixed:
+            if names and name not in names:
+                close = difflib.get_close_matches(name, names, n=3)
+                hint = f" (did you mean {', '.join(close)}?)" if close else ""
+                problems.append(f"--set {name}: not a parameter or input of the model{hint}")
         if problems:
             raise AssessError(
                 f"study {self.spec.source} does not fit model {self.model.factory!r}: "
@@ -625,6 +654,8 @@ class _Runner:
         model = model or self.model
         cols = [c for c in design.columns if c in self.in_map]
         d = design[cols].rename(columns=self.in_map).reset_index(drop=True)
+        for name, value in self.fixed.items():
+            d[name] = value
         d.index.name = "point"
         out_map = dict(rename_out) if rename_out is not None else self.out_map
         model_outs = [out_map[o] for o in outputs]
@@ -1573,6 +1604,7 @@ def assess(
     *,
     scheduler: Any = None,
     overwrite: bool = False,
+    fixed: Mapping[str, float] | None = None,
 ) -> TrustAssessment:
     """Assess the trustworthiness of a model from a study file (see the module docstring).
 
@@ -1605,6 +1637,9 @@ def assess(
     overwrite:
         Recompute a step whose file holds results of another design or model (after the study
         file changed) instead of raising :class:`AssessError`.
+    fixed:
+        ``{name: value}`` (``seatwin trust --set NAME=VALUE``): a study input's (by its study
+        or model name) nominal value; any other model parameter held at every point.
 
     Returns
     -------
@@ -1634,12 +1669,14 @@ def assess(
             "importable builder function (defined at module level, not in __main__)"
         )
     model = _offer_outputs(spec, model)
+    fixed_all = dict(fixed or {})
+    spec, fixed = _set_nominals(spec, fixed)
     if workers is not None and (not isinstance(workers, int) or workers < 0):
         raise AssessError(f"workers must be an integer >= 0 or None, got {workers!r}")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     ref = _reference_frame(spec, reference_override)
-    runner = _Runner(model, spec, out, workers, scheduler, progress, overwrite)
+    runner = _Runner(model, spec, out, workers, scheduler, progress, overwrite, fixed)
     notes: list[str] = []
     cases: dict[str, dict] = {}
     checks: dict[str, pd.DataFrame | None] = {}
@@ -1755,6 +1792,7 @@ def assess(
         },
         model={
             **model.to_dict(),
+            **({"set": {k: float(v) for k, v in fixed_all.items()}} if fixed_all else {}),
             "evaluator_model_hash": getattr(runner.evaluator, "model_hash", None),
         },
         envelope=env,

@@ -3,10 +3,10 @@
 A study file never makes anything importable (issue 24: loading a file must not run code from
 it).  Its ``[model]`` table names a model by ``name``:
 
-1. a trust model of seatwin (:data:`TRUST_EVALUATORS`: the reference engine's evaluator);
-2. a model of the registry :data:`seatwin.models.registry.MODELS` (an assembled ``System``,
-   evaluated by :func:`seatwin.assembly.evaluation.model_evaluator`);
-3. an installed entry point of the group ``seatwin.models`` (``pip install`` of a package
+1. a model of the registry :data:`seatwin.models.registry.MODELS`, evaluated as its trust
+   assessment evaluates it (the reference engine's evaluator; an assembled ``System`` through
+   :func:`seatwin.assembly.evaluation.model_evaluator`);
+2. an installed entry point of the group ``seatwin.models`` (``pip install`` of a package
    whose ``pyproject.toml`` has ``[project.entry-points."seatwin.models"] my_model =
    "my_pkg.models:build"``): the callable returns a ``System``, a built model or an evaluator
    of the batch runner.
@@ -15,10 +15,10 @@ it).  Its ``[model]`` table names a model by ``name``:
 (:data:`FILE_FACTORIES`; the model evaluator only with a registered builder), and is checked
 as text before anything is imported (:func:`check_file_model`).  Any other factory is code the
 user chooses to run: from Python (``assess(study, model=build)``, a ``System``, a built model,
-a :class:`~seatwin.assembly.study.ModelSpec`) or from the command line behind the explicit
+a :class:`~seatwin.assembly.evaluation.ModelSpec`) or from the command line behind the explicit
 option ``--model pkg.mod:build``.
 
-:func:`model_for` turns any of these into a :class:`~seatwin.assembly.study.ModelSpec` for
+:func:`model_for` turns any of these into a :class:`~seatwin.assembly.evaluation.ModelSpec` for
 the batch runner.  Model objects that live only in this process (a ``System``, a built model, a
 function defined in ``__main__`` or inside another function) are evaluated in this process
 (``workers=0``); an importable builder function also runs on workers.
@@ -32,12 +32,11 @@ import importlib.metadata
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
-from seatwin.assembly.study import ModelSpec, StudyError
+from seatwin.assembly.evaluation import ModelSpec, StudyError
 
 __all__ = [
     "ENTRY_POINT_GROUP",
     "FILE_FACTORIES",
-    "TRUST_EVALUATORS",
     "UnsafeModelError",
     "check_file_model",
     "entry_point_names",
@@ -52,11 +51,6 @@ __all__ = [
 
 #: Entry-point group under which installed packages offer models to ``seatwin``.
 ENTRY_POINT_GROUP = "seatwin.models"
-
-#: Trust models whose evaluator is not the generic model evaluator: name -> (factory, kwargs).
-TRUST_EVALUATORS: dict[str, tuple[str, dict]] = {
-    "w8l50df": ("seatwin.models.engine_study:engine_evaluator", {}),
-}
 
 #: Evaluator factories a study file may name as ``[model] factory`` (seatwin's own code).
 FILE_FACTORIES = frozenset(
@@ -77,14 +71,14 @@ class UnsafeModelError(StudyError):
     """A study file names code to import (a factory or builder seatwin does not ship)."""
 
 
-def _registry() -> dict[str, tuple[str, dict, str]]:
+def _registry() -> dict:
     from seatwin.models.registry import MODELS
 
     return dict(MODELS)
 
 
 def _registered_builders() -> set[str]:
-    return {builder for builder, _, _ in _registry().values()}
+    return {e.builder for e in _registry().values() if e.builder}
 
 
 def entry_point_names() -> list[str]:
@@ -94,7 +88,7 @@ def entry_point_names() -> list[str]:
 
 def known_model_names() -> list[str]:
     """Every name a study file or the command line can give as a model."""
-    return sorted({*TRUST_EVALUATORS, *_registry(), *entry_point_names()})
+    return sorted({*_registry(), *entry_point_names()})
 
 
 def check_file_model(model: Mapping[str, Any], source: str = "study file") -> list[str]:
@@ -127,9 +121,10 @@ def check_file_model(model: Mapping[str, Any], source: str = "study file") -> li
 def model_from_name(name: str, kwargs: Mapping[str, Any] | None = None, model_hash=None):
     """The :class:`ModelSpec` of a model named in a study file or on the command line.
 
-    Looked up in :data:`TRUST_EVALUATORS`, the model registry and the installed
-    ``seatwin.models`` entry points, in this order; ``kwargs`` go to the evaluator factory
-    (trust models), to the builder (registry models) or to the entry point's callable.
+    Looked up in the model registry (the model its trust assessment evaluates) and in the
+    installed ``seatwin.models`` entry points; ``kwargs`` go to the builder (a plain system),
+    to the evaluator factory (a model with its own evaluator, e.g. the engine's) or to the
+    entry point's callable.
 
     Raises
     ------
@@ -137,15 +132,16 @@ def model_from_name(name: str, kwargs: Mapping[str, Any] | None = None, model_ha
         Unknown name: the message lists the known names and the closest ones.
     """
     kwargs = dict(kwargs or {})
-    if name in TRUST_EVALUATORS:
-        factory, base = TRUST_EVALUATORS[name]
-        return ModelSpec(factory, {**base, **kwargs}, model_hash)
     reg = _registry()
     if name in reg:
-        builder, base, _ = reg[name]
+        e = reg[name]
+        ev = e.study_evaluator or e.evaluator
+        if ev is not None:
+            factory, base = ev
+            return ModelSpec(factory, {**dict(base), **kwargs}, model_hash)
         return ModelSpec(
             _MODEL_EVALUATOR,
-            {"builder": builder, "builder_kwargs": {**base, **kwargs}},
+            {"builder": e.builder, "builder_kwargs": {**dict(e.kwargs), **kwargs}},
             model_hash,
         )
     if name in entry_point_names():
@@ -194,7 +190,7 @@ def _wrap(obj: Any, outputs: Sequence[str] | None, what: str):
         return ModelEvaluator(obj, outputs=None if outputs is None else list(outputs))
     raise StudyError(
         f"{what} returned a {type(obj).__name__}; expected a System, a built model "
-        "(System.build()) or an evaluator of the batch runner (seatwin.assembly.study.Evaluator)"
+        "(System.build()) or an evaluator of the batch runner (seatwin.studies.Evaluator)"
     )
 
 

@@ -53,7 +53,7 @@ def study_skeleton(model: Any, name: str | None = None, model_option: str | None
         How the command line names a model that is not registered (``--model pkg.mod:build``);
         written as a comment instead of a ``[model]`` table.
     """
-    from seatwin.assembly.study import get_evaluator
+    from seatwin.studies import get_evaluator
 
     from .models import model_for
 
