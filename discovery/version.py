@@ -25,7 +25,13 @@ def base_system(setup, parameter_file=None):
     """The set-up's model as a System, with the parameter file applied (if any)."""
     system = resolve(setup.builder)(**setup.builder_kwargs)
     if parameter_file is not None:
-        apply_parameters(system, read_parameter_file(parameter_file), str(parameter_file))
+        # a partial file (the commissioning values of some parameters) keeps the defaults
+        apply_parameters(
+            system,
+            read_parameter_file(parameter_file),
+            str(parameter_file),
+            defaults_for_missing=True,
+        )
     return system
 
 
@@ -93,7 +99,7 @@ def build_version(version: str | Path, **_ignored):
     system = resolve(data["builder"])(**data.get("builder_kwargs", {}))
     if data.get("base_parameter_file"):
         f = data["base_parameter_file"]
-        apply_parameters(system, read_parameter_file(f), f)
+        apply_parameters(system, read_parameter_file(f), f, defaults_for_missing=True)
     for h in hypotheses_of(data):
         apply(system, h, 0.0)
     for c in data.get("closures", []):
