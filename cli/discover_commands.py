@@ -61,7 +61,9 @@ def cmd_discover(args) -> int:
         {k: ho[k] for k in ("chi2_before", "chi2_after", "rms_before", "rms_after")} if ho else None
     )
     if args.json:
-        print(json.dumps(short, default=lambda o: None if o != o else str(o)))
+        from seatwin.discovery.pipeline import jsonable
+
+        print(json.dumps(jsonable(short), default=str, allow_nan=False))
     else:
         print(f"verdict: {result['verdict']} (chi2 {result['chi2']:.1f} on {result['dof']} values)")
         if result.get("adopted"):

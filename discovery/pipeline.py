@@ -535,10 +535,10 @@ def save(result: dict, out: str | Path, parameter_file=None) -> Path:
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "result.json").write_text(json.dumps(result, indent=1, default=_json))
+    (out / "result.json").write_text(json.dumps(jsonable(result), indent=1, default=_json))
     version = result.get("version")
     if version:
-        (out / "version.json").write_text(json.dumps(version, indent=1, default=_json))
+        (out / "version.json").write_text(json.dumps(jsonable(version), indent=1, default=_json))
         rows = list(read_parameter_file(parameter_file)) if parameter_file else []
         by_name = {r.name: r for r in rows}
         strengths = {e["strength"] for e in version["edits"]} | set(version.get("discovered", []))
@@ -580,6 +580,21 @@ def _unit_of(name, version):
     return ""
 
 
+def jsonable(o):
+    """``o`` with non-finite floats as None and numpy values as Python ones (strict JSON)."""
+    if isinstance(o, dict):
+        return {str(k): jsonable(v) for k, v in o.items()}
+    if isinstance(o, list | tuple):
+        return [jsonable(v) for v in o]
+    if isinstance(o, np.ndarray):
+        return jsonable(o.tolist())
+    if isinstance(o, np.generic):
+        o = o.item()
+    if isinstance(o, float) and not np.isfinite(o):
+        return None
+    return o
+
+
 def _json(o):
     if isinstance(o, np.generic):
         return o.item()
@@ -590,4 +605,4 @@ def _json(o):
     return str(o)
 
 
-__all__ = ["discover", "save", "split_holdout", "fit_table", "is_sensor"]
+__all__ = ["discover", "save", "split_holdout", "fit_table", "is_sensor", "jsonable"]
