@@ -183,3 +183,13 @@ class SteadyEvaluator:
         if name in self.params:
             return float(self.params[name])
         return float(self.model.default_p[self.model._pindex[name]])
+
+
+def evaluator(system, setup, links=None, params=None, reference=None):
+    """The evaluator of the set-up's kind: :class:`SteadyEvaluator`, or for ``kind =
+    "engine"`` :class:`seatwin.discovery.engine.EngineEvaluator`."""
+    if setup.kind == "engine":
+        from .engine import EngineEvaluator
+
+        return EngineEvaluator(system, setup, links, params, reference)
+    return SteadyEvaluator(system, setup, links, params, reference)

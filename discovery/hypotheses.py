@@ -143,8 +143,13 @@ def library(system: System, setup, channels: list[str]) -> list[Hypothesis]:
     components) and to the recorded ``channels``, at zero strength (nothing is edited)."""
     out: list[Hypothesis] = []
     exclude = set(setup.exclude)
+
+    def excluded(name: str) -> bool:
+        top = name.split(".")[0]
+        return any(fnmatch.fnmatchcase(n, e) for e in exclude for n in (name, top))
+
     for name, comp in _walk(system):
-        if name in exclude or any(fnmatch.fnmatchcase(name, e) for e in exclude):
+        if excluded(name):
             continue
         tname = type(comp).__name__
         if _is_gas_volume(comp) or _is_heat_lump(comp):
@@ -248,7 +253,7 @@ def library(system: System, setup, channels: list[str]) -> list[Hypothesis]:
             continue
         a, b = System._name(ra), System._name(rb)
         ca_, cb_ = ra[0][0] if ra[0] else system.name, rb[0][0] if rb[0] else system.name
-        if ca_ in exclude and cb_ in exclude:
+        if excluded(ca_) or excluded(cb_):
             continue
         out.append(
             Hypothesis(

@@ -36,7 +36,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
-from .evaluate import SteadyEvaluator, is_sensor
+from .evaluate import evaluator, is_sensor
 from .fit import fit
 from .hypotheses import apply_closure, closure_insertable, library
 from .locate import discriminating_point, score_tests
@@ -175,8 +175,8 @@ def discover(
     testable = [h for h in hyps if h.testable]
     physical = [h for h in testable if not h.is_sensor]
     aug_sys, links = edited_system(setup, physical, parameter_file, _typical_flow(setup))
-    base = SteadyEvaluator(probe, setup)
-    aug = SteadyEvaluator(aug_sys, setup, links, reference=base)
+    base = evaluator(probe, setup)
+    aug = evaluator(aug_sys, setup, links, reference=base)
     theta0 = {p.name: aug.value(p.name) for p in setup.calibration}
     cal_names = [p.name for p in setup.calibration]
     strengths = [h.strength for h in testable]
@@ -274,7 +274,7 @@ def discover(
             vs_sys, vs_links = edited_system(
                 setup, [] if h.is_sensor else [h], parameter_file, _typical_flow(setup)
             )
-            ev = SteadyEvaluator(vs_sys, setup, vs_links, reference=base)
+            ev = evaluator(vs_sys, setup, vs_links, reference=base)
             pars = _prior_params(setup, ev) + [_strength_param(h, s.beta, s.uncertainty)]
             try:
                 fr = fit(ev, train, pars)
@@ -332,7 +332,7 @@ def discover(
                     vs_sys, vs_links = edited_system(
                         setup, [h2], parameter_file, _typical_flow(setup)
                     )
-                    ev2 = SteadyEvaluator(vs_sys, setup, vs_links, reference=base)
+                    ev2 = evaluator(vs_sys, setup, vs_links, reference=base)
                     pars = _prior_params(setup, ev2) + [
                         _strength_param(h2, cand.beta, cand.uncertainty)
                     ]
@@ -384,7 +384,7 @@ def discover(
                     # the closure written into the model: the new version to show on held-out
                     sysc = base_system(setup, parameter_file)
                     names = apply_closure(sysc, h, used, cl["m_ref"])
-                    evc = SteadyEvaluator(sysc, setup, {}, reference=base)
+                    evc = evaluator(sysc, setup, {}, reference=base)
                     # refit the closure's coefficients (free) with the existing parameters
                     # (priors) by least squares; start: the sparse regression's values
                     pars = _prior_params(setup, evc, fr.values) + [
@@ -437,7 +437,7 @@ def discover(
                 vs_sys, vs_links = edited_system(
                     setup, adopted_h, parameter_file, _typical_flow(setup)
                 )
-                ev = SteadyEvaluator(vs_sys, setup, vs_links, reference=base)
+                ev = evaluator(vs_sys, setup, vs_links, reference=base)
             else:
                 ev = aug
             after = ev.predict(hold.conditions, channels, new_values)

@@ -92,6 +92,8 @@ class DiscoverySetup:
     exclude: list[str] = field(default_factory=list)
     builder_kwargs: dict = field(default_factory=dict)
     source: str = ""
+    kind: str = "steady"
+    engine_folder: str | None = None
 
     @property
     def condition_names(self) -> list[str]:
@@ -206,6 +208,9 @@ def read_setup(path: str | Path) -> DiscoverySetup:
             raise SetupError(f"{w}: need prior_sigma > 0 and lower < upper")
         cal.append(p)
     hyp = raw.get("hypotheses", {})
+    kwargs = dict(model.get("kwargs", {}))
+    if model.get("kind") == "engine" and "folder" in model:
+        kwargs.setdefault("spec", str((path.parent / model["folder"]).resolve()))
     return DiscoverySetup(
         name=model.get("name", path.stem.replace("_discovery", "")),
         builder=builder,
@@ -215,8 +220,12 @@ def read_setup(path: str | Path) -> DiscoverySetup:
         environment=dict(raw.get("environment", {})),
         schedules=list(hyp.get("schedules", [])),
         exclude=list(hyp.get("exclude", [])),
-        builder_kwargs=dict(model.get("kwargs", {})),
+        builder_kwargs=kwargs,
         source=src,
+        kind=model.get("kind", "steady"),
+        engine_folder=(
+            str((path.parent / model["folder"]).resolve()) if "folder" in model else None
+        ),
     )
 
 

@@ -15,7 +15,7 @@ import itertools
 import numpy as np
 import pandas as pd
 
-from .evaluate import SteadyEvaluator
+from .evaluate import evaluator
 from .version import base_system
 
 
@@ -42,10 +42,10 @@ def make_recordings(
     ``{channel: (bias, gain)}`` applied to the readings."""
     from seatwin.models.recordings import recordings_from_frame
 
-    ref = SteadyEvaluator(base_system(setup, parameter_file), setup)
+    ref = evaluator(base_system(setup, parameter_file), setup)
     system = base_system(setup, parameter_file)
     links = conceal(system) if conceal is not None else {}
-    ev = SteadyEvaluator(system, setup, links or {}, reference=ref)
+    ev = evaluator(system, setup, links or {}, reference=ref)
     channels = setup.channel_names
     true = ev.predict(conditions, channels, dict(params or {}))
     for ch, (bias, gain) in (sensor or {}).items():

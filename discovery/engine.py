@@ -1,0 +1,109 @@
+"""Discovery on an in-line engine: its operating points are periodic steady states.
+
+:class:`EngineEvaluator` has the interface of :class:`~seatwin.discovery.evaluate.
+SteadyEvaluator` (``solve``, ``predict``, ``value``, ``model``) over
+:class:`seatwin.models.engine_model.Engine`: a point is ``Engine.steady(load_pct,
+ambient_temperature, overrides)`` (collocation over one cycle), its channels the engine's
+outputs (array outputs numbered, :func:`seatwin.models.recordings.flatten_outputs`), its
+sensitivities ``Engine.sensitivity`` (implicit function theorem on the collocation equations).
+An edited engine (hypotheses inserted) is started from the unedited one's solved points
+(``Engine(system=..., parent=...)``).
+
+The set-up (``[model] kind = "engine"``, ``folder``) names the conditions ``load_pct`` [%] and
+``ambient_T`` [K] (``parameter = "@load_pct"`` and ``"amb.T"``); channels are engine outputs
+(``variable`` = the output's name, e.g. ``TC_RPM``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from .evaluate import is_sensor
+
+
+class EngineEvaluator:
+    """Engine operating points of the recorded conditions (see the module docstring)."""
+
+    def __init__(self, system, setup, links=None, params=None, reference=None):
+        from seatwin.models.engine_model import Engine
+
+        self.system = system
+        self.setup = setup
+        self.links = dict(links or {})
+        self.params = dict(params or {})
+        self.reference = reference
+        parent = reference.engine if reference is not None else None
+        self.engine = Engine(setup.engine_folder, system=system, parent=parent)
+        self.model = self.engine.model
+        self.n_solves = 0
+        self._ops: dict = {}
+
+    def _load_ambient(self, row):
+        load = amb = None
+        for c in self.setup.conditions:
+            if c.parameter == "@load_pct":
+                load = float(row[c.name])
+            elif c.parameter == "amb.T":
+                amb = float(row[c.name])
+        return load, amb
+
+    def point_parameters(self, row: dict, params: dict) -> dict:
+        p = {k: v for k, v in {**self.params, **params}.items() if not is_sensor(k)}
+        for c in self.setup.conditions:
+            if not c.parameter.startswith("@") and c.parameter != "amb.T":
+                p[c.parameter] = float(row[c.name])
+        for par, key in self.links.items():
+            p[par] = self.setup.environment_value(key, row)
+        return p
+
+    def solve(self, key, row: dict, params: dict):
+        load, amb = self._load_ambient(row)
+        pt = self.engine.steady(load, amb, self.point_parameters(row, params))
+        self._ops[key] = pt
+        self.n_solves += 1
+        return pt
+
+    def predict(self, conditions: pd.DataFrame, channels, params=None, wrt=()):
+        from seatwin.models.recordings import flatten_outputs
+
+        params = dict(params or {})
+        wrt = list(wrt)
+        outs = [self.setup.channel(c).variable for c in channels]
+        phys = [w for w in wrt if not is_sensor(w)]
+        Y = np.empty((len(conditions), len(channels)))
+        D = np.zeros((len(conditions), len(channels), len(wrt)))
+        done: dict = {}
+        for i, (_, row) in enumerate(conditions.iterrows()):
+            key = tuple(round(float(row[c]), 9) for c in self.setup.condition_names)
+            if key not in done:
+                pt = self.solve(key, row.to_dict(), params)
+                flat = flatten_outputs(pt.outputs)
+                y = np.array([flat[o] for o in outs])
+                S = self.engine.sensitivity(pt, phys) if phys else {}
+                done[key] = (y, S)
+            y, S = done[key]
+            Y[i] = y
+            for j, w in enumerate(wrt):
+                if not is_sensor(w):
+                    D[i, :, j] = [S[o][w] for o in outs]
+        Yp = Y.copy()
+        for k, ch in enumerate(channels):
+            g = float(params.get(f"sensor:gain:{ch}", 0.0))
+            b = float(params.get(f"sensor:bias:{ch}", 0.0))
+            Yp[:, k] = (1.0 + g) * Y[:, k] + b
+            D[:, k, :] *= 1.0 + g
+            for j, w in enumerate(wrt):
+                if w == f"sensor:bias:{ch}":
+                    D[:, k, j] = 1.0
+                elif w == f"sensor:gain:{ch}":
+                    D[:, k, j] = Y[:, k]
+        frame = pd.DataFrame(Yp, index=conditions.index, columns=list(channels))
+        return (frame, D) if wrt else frame
+
+    def value(self, name: str, params=None) -> float:
+        if params and name in params:
+            return float(params[name])
+        if name in self.params:
+            return float(self.params[name])
+        return float(self.model.default_p[self.model._pindex[name]])
