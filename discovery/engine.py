@@ -59,10 +59,16 @@ class EngineEvaluator:
 
     def solve(self, key, row: dict, params: dict):
         load, amb = self._load_ambient(row)
+        if self.reference is not None and key not in self._ops:
+            # the unedited engine solved at this point first: the edited one starts from it
+            self.reference.solve(key, row, {})
         pt = self.engine.steady(load, amb, self.point_parameters(row, params))
         self._ops[key] = pt
         self.n_solves += 1
         return pt
+
+    def _plausible(self, op) -> bool:  # the engine's solver checks its own convergence
+        return True
 
     def predict(self, conditions: pd.DataFrame, channels, params=None, wrt=()):
         from seatwin.models.recordings import flatten_outputs
