@@ -587,7 +587,8 @@ def test_toy_assessment_end_to_end(tmp_path):
         kinds, rows, checks, ratios, vv20=vv, label=s.version, envelope=env
     )
     assert table.verdict() == "trustworthy"
-    assert "V&V 20: model error real for speed@75" in table.cell("Validation", "environment").reason
+    reason = table.cell("Validation", "environment").reason
+    assert "V&V 20: 9/12 rows within" in reason and "model error real for 3: speed@75" in reason
     literal = tt.build_trust_table(kinds, rows, checks, lit, label=s.version)
     # under per-load Eq. 4 the affine responses give R = 1 whatever the slope: those rows are
     # flagged and not judged (before, they failed robustness by construction)
