@@ -28,8 +28,13 @@ Modules
     The driver: :func:`~seatwin.trust.assess.assess` runs validation, verification, robustness
     and the trust table of any model from a study file, every evaluation through the batch
     runner (parallel, resumable); not imported here (it needs :mod:`seatwin.assembly`).
+:mod:`seatwin.trust.models`
+    Which model an assessment evaluates: a model name (registry or ``seatwin.models`` entry
+    point), a System, a built model, a builder function; study files never name code.
+:mod:`seatwin.trust.skeleton`
+    A complete, commented study file for a model (``seatwin trust init``).
 
-The ``seatwin trust MODEL`` and ``seatwin trust-compare OLD NEW`` commands are in the command
+The ``seatwin trust``, ``seatwin trust init`` and ``seatwin trust-compare OLD NEW`` commands are in the command
 line's package (``cli/trust_commands.py``, module ``seatwin.trust_commands``).
 
 Nothing here knows about a particular model: results come in as DataFrames of inputs and
