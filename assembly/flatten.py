@@ -55,6 +55,7 @@ class FlatSystem:
     equations: list[FlatEquation] = field(default_factory=list)
     der: dict[str, ca.SX] = field(default_factory=dict)  # state name -> derivative symbol
     time: ca.SX = TIME
+    signal_ports: set[str] = field(default_factory=set)  # variables of RealInput/RealOutput ports
 
 
 def _walk(comp: Component, prefix: str, out: list[tuple[str, Component]]) -> None:
@@ -79,10 +80,7 @@ def flatten(system: Component, check_only: bool = False) -> FlatSystem:
         for pname, par in comp._parameters.items():
             fname = prefix + pname
             if not par.in_bounds(par.value):
-                problems.append(
-                    f"parameter {fname} = {par.value:g} {par.unit} is outside its bounds "
-                    f"{_fmt_bounds(par.bounds)}: change the value or the bounds"
-                )
+                problems.append(par.range_error(fname, par.value))
             flat.parameters[fname] = par
         for vname, var in comp._variables.items():
             fname = prefix + vname
@@ -117,6 +115,8 @@ def flatten(system: Component, check_only: bool = False) -> FlatSystem:
                     v.nominal,
                     port.symbols[v.name],
                 )
+                if port.connector.domain == "signal":
+                    flat.signal_ports.add(fname)
                 pkey = port.symbols[v.name].element_hash()
                 if pkey in comp._der:
                     flat.der[fname] = comp._der[pkey]
@@ -178,11 +178,6 @@ def flatten(system: Component, check_only: bool = False) -> FlatSystem:
     if not flat.equations:
         raise AssemblyError(f"system {system.name!r}", ["it has no equations"])
     return flat
-
-
-def _fmt_bounds(b) -> str:
-    lo, hi = b
-    return f"[{'-inf' if lo is None else f'{lo:g}'}, {'inf' if hi is None else f'{hi:g}'}]"
 
 
 def _connection_equations(members, flat: FlatSystem, problems: list[str], full_name) -> None:
