@@ -461,3 +461,30 @@ def test_cli_model_option_and_set(tmp_path, monkeypatch, capsys):
     # a name that is none of the model's says what it may have meant
     assert cli(*argv, "--set", "sea.TT=1.0", "--no-progress") == 2
     assert "did you mean sea.T" in capsys.readouterr().err
+
+
+def test_resolution_keyword_of_a_named_model_is_its_builders():
+    from seatwin.trust.assess import (
+        _builder_path,
+        _check_keyword,
+        _production_level,
+        model_from_spec,
+    )
+
+    text = (
+        '[model]\nname = "chain"\n'
+        + HEAD
+        + '[verification.numerical]\nkeyword = "n"\nlevels = [5, 10, 20]\n'
+        + "gci_max_pct = 1.0\nconditions = [{ x = 1.0 }]\n"
+    )
+    spec = parse_spec(text, source="chain.toml")
+    model = model_from_spec(spec)
+    spec = _builder_path(spec, model)
+    # the study names the chain's own keyword; the evaluator that wraps it has it in its
+    # builder_kwargs, where the registry sets the production level (chain: n = 10)
+    assert spec.numerical.keyword == "builder_kwargs.n"
+    _check_keyword(spec, model)
+    assert _production_level(spec, model) == (10, "model kwargs")
+    bad = _builder_path(parse_spec(text.replace('"n"', '"nn"'), source="c.toml"), model)
+    with pytest.raises(AssessError, match="'nn' is not a keyword argument of the model's builder"):
+        _check_keyword(bad, model)

@@ -34,8 +34,8 @@ Modules
 :mod:`seatwin.trust.skeleton`
     A complete, commented study file for a model (``seatwin trust init``).
 
-The ``seatwin trust``, ``seatwin trust init`` and ``seatwin trust-compare OLD NEW`` commands are in the command
-line's package (``cli/trust_commands.py``, module ``seatwin.trust_commands``).
+The ``seatwin trust``, ``seatwin trust init`` and ``seatwin trust-compare OLD NEW`` commands are
+in the command line's package (``cli/trust_commands.py``, module ``seatwin.trust_commands``).
 
 Nothing here knows about a particular model: results come in as DataFrames of inputs and
 outputs (from any batch runner) and go out as DataFrames and tables.  See ``docs/trust.md``.

@@ -888,11 +888,54 @@ def _production_level(spec: StudySpec, model: ModelSpec) -> tuple[Any, str]:
         default = sig.parameters[kw].default
         if default is not inspect.Parameter.empty and default is not None:
             return default, f"default of {model.factory}"
+    inner = _builder_keyword(model, kw)
+    if inner is not None:
+        builder, name = inner
+        from seatwin.assembly.evaluation import resolve
+
+        try:
+            p = inspect.signature(resolve(builder)).parameters.get(name)
+        except (ImportError, AttributeError, TypeError, ValueError):
+            p = None
+        if p is not None and p.default is not inspect.Parameter.empty and p.default is not None:
+            return p.default, f"default of {builder}"
     raise AssessError(
         f"{spec.source}: numerical verification cannot tell which {kw} the other steps use "
         f"(not in the model kwargs, no default in {model.factory}); set "
         "[verification.numerical] production to it"
     )
+
+
+def _builder_keyword(model: ModelSpec, kw: str) -> tuple[str, str] | None:
+    """``(builder, keyword)`` when ``kw`` is ``builder_kwargs.<keyword>`` of the model
+    evaluator (a registry model's builder, as ``[model] name`` makes it)."""
+    head, _, name = kw.partition(".")
+    if (
+        model.factory == "seatwin.assembly.evaluation:model_evaluator"
+        and head == "builder_kwargs"
+        and name
+        and "." not in name
+        and isinstance(model.kwargs.get("builder"), str)
+    ):
+        return model.kwargs["builder"], name
+    return None
+
+
+def _builder_path(spec: StudySpec, model: ModelSpec) -> StudySpec:
+    """A resolution keyword of a registry model's builder given by its own name (``n``) is
+    the model evaluator's ``builder_kwargs.n``: the study names the model, not the
+    evaluator that wraps it."""
+    from dataclasses import replace
+
+    ns = spec.numerical
+    if ns is None or ns.keyword is None or "." in ns.keyword:
+        return spec
+    if model.factory != "seatwin.assembly.evaluation:model_evaluator":
+        return spec
+    sig = _factory_signature(model)
+    if sig is not None and ns.keyword in sig.parameters:
+        return spec
+    return replace(spec, numerical=replace(ns, keyword=f"builder_kwargs.{ns.keyword}"))
 
 
 def _check_keyword(spec: StudySpec, model: ModelSpec) -> None:
@@ -901,6 +944,24 @@ def _check_keyword(spec: StudySpec, model: ModelSpec) -> None:
     if sig is None:
         return
     params = sig.parameters
+    inner = _builder_keyword(model, spec.numerical.keyword)
+    if inner is not None:
+        from seatwin.assembly.evaluation import resolve
+
+        builder, name = inner
+        try:
+            bparams = inspect.signature(resolve(builder)).parameters
+        except (ImportError, AttributeError, TypeError, ValueError):
+            return
+        if name in bparams or any(
+            q.kind == inspect.Parameter.VAR_KEYWORD for q in bparams.values()
+        ):
+            return
+        raise AssessError(
+            f"{spec.source}: [verification.numerical] keyword {name!r} is not a keyword "
+            f"argument of the model's builder {builder} (its keywords: "
+            f"{', '.join(bparams) or 'none'}); set keyword to the one that sets the resolution"
+        )
     if top in params or any(q.kind == inspect.Parameter.VAR_KEYWORD for q in params.values()):
         return
     raise AssessError(
@@ -1669,6 +1730,7 @@ def assess(
             "importable builder function (defined at module level, not in __main__)"
         )
     model = _offer_outputs(spec, model)
+    spec = _builder_path(spec, model)
     fixed_all = dict(fixed or {})
     spec, fixed = _set_nominals(spec, fixed)
     if workers is not None and (not isinstance(workers, int) or workers < 0):

@@ -341,8 +341,9 @@ FIELDS: dict[str, tuple[str, tuple[Field, ...]]] = {
                 "keyword",
                 "string",
                 "none",
-                "the model factory's keyword that sets the resolution (n_intervals); a dotted "
-                "path reaches into a nested table of [model] kwargs",
+                "the model factory's keyword that sets the resolution (n_intervals), or for a "
+                "registry model built by its builder the builder's keyword; a dotted path "
+                "reaches into a nested table of [model] kwargs",
             ),
             Field("levels", "array of >= 3 numbers > 0", "required with keyword", "its values"),
             Field(
