@@ -234,6 +234,17 @@ def study_skeleton(model: Any, name: str | None = None, model_option: str | None
             "seed = 2",
             "",
         ]
+    out += [
+        "# Numerical verification, for a model with a resolution keyword (intervals, cells) or",
+        "# balance residuals among its outputs (docs/trust_study.md, [verification.numerical]):",
+        "# [verification.numerical]",
+        '# keyword = "n"              # the builder keyword that sets the resolution',
+        "# levels = [10, 20, 40]",
+        "# gci_max_pct = 0.5",
+        "# [verification.numerical.conservation]",
+        "# energy_balance_error = 1.0e-6",
+        "",
+    ]
     return "\n".join(out)
 
 
