@@ -28,8 +28,10 @@ them: Jansen's first-order estimator (the default: non-negative in expectation a
 smaller error than Saltelli's for small indices, Saltelli et al. 2010, Sec. 4), percentile
 bootstrap intervals (SALib gives a normal approximation, ``1.96 sd`` of its resamples, which
 is symmetric where the index is near 0 or 1) and the design as a table for any batch runner.
-The percentile bootstrap itself is :func:`seatwin.trust.verification.bootstrap_ci` (see there
-for why it is not ``scipy.stats.bootstrap``).
+The percentile bootstrap intervals of the ratios are ``scipy.stats.bootstrap``'s (points
+resampled jointly, one vectorised call); those of the Sobol indices are
+:func:`seatwin.trust.verification.bootstrap_ci`'s, whose statistic takes the three Saltelli
+blocks of unequal shape in one batch (see there for why it is kept).
 """
 
 from __future__ import annotations
@@ -42,6 +44,7 @@ import numpy as np
 import pandas as pd
 from SALib.analyze import sobol as salib_sobol
 from SALib.sample import sobol as salib_sobol_sample
+from scipy import stats
 
 from ._util import NOT_ASSESSED, as_rng, fmt_num, verdict_from_flags
 from .verification import bootstrap_ci
@@ -132,6 +135,42 @@ def _normalise(
     span = hi - lo
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.where(span > 0, (a - lo) / span, 0.0)
+
+
+def _ratio_ci(
+    xa: np.ndarray, ya: np.ndarray, ranges: tuple, n_boot: int, level: float, rng
+) -> tuple[np.ndarray, np.ndarray]:
+    """Percentile bootstrap CI of every ratio ``R[i, j]`` by ``scipy.stats.bootstrap`` (points
+    resampled jointly; fixed ranges held, a group's own min/max recomputed per resample)."""
+    xlo, xhi, ylo, yhi = ranges
+
+    def norm(a: np.ndarray, lo, hi) -> np.ndarray:
+        # a: (k, ..., n), the sample on the last axis
+        if lo is None:
+            return minmax(a, axis=-1)
+        shape = (-1,) + (1,) * (a.ndim - 1)
+        return _normalise(a, np.reshape(lo, shape), np.reshape(hi, shape), -1)
+
+    def stat(a: np.ndarray, b: np.ndarray, axis: int = -1) -> np.ndarray:
+        vi = np.var(norm(a, xlo, xhi), axis=-1, ddof=1)  # (k_in, ...)
+        vo = np.var(norm(b, ylo, yhi), axis=-1, ddof=1)  # (k_out, ...)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return vo[None, :] / vi[:, None]  # (k_in, k_out, ...)
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # constant resamples: NaN ratios, not an error
+        res = stats.bootstrap(
+            (xa, ya),
+            stat,
+            paired=True,
+            vectorized=True,
+            axis=0,
+            n_resamples=int(n_boot),
+            confidence_level=level,
+            method="percentile",
+            rng=rng,
+        )
+    return np.asarray(res.confidence_interval.low), np.asarray(res.confidence_interval.high)
 
 
 def uncertainty_ratios(
@@ -229,17 +268,7 @@ def uncertainty_ratios(
         vout = np.var(yn, axis=0, ddof=1)
         lo = hi = None
         if n_boot > 0:
-
-            def stat(a: np.ndarray, b: np.ndarray, xlo=xlo, xhi=xhi, ylo=ylo, yhi=yhi):
-                vi = np.var(_normalise(a, xlo, xhi, 1), axis=1, ddof=1)
-                vo = np.var(_normalise(b, ylo, yhi, 1), axis=1, ddof=1)
-                with np.errstate(invalid="ignore", divide="ignore"):
-                    return vo[:, None, :] / vi[:, :, None]
-
-            res = bootstrap_ci(
-                stat, [xa, ya], n_boot=n_boot, level=level, method="percentile", seed=rng
-            )
-            lo, hi = res.low, res.high
+            lo, hi = _ratio_ci(xa, ya, (xlo, xhi, ylo, yhi), n_boot, level, rng)
         for i, inp in enumerate(X.columns):
             for j, out in enumerate(Y.columns):
                 ratio = vout[j] / vin[i] if vin[i] > 0 else np.nan
