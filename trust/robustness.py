@@ -151,7 +151,12 @@ def _ratio_ci(
         shape = (-1,) + (1,) * (a.ndim - 1)
         return _normalise(a, np.reshape(lo, shape), np.reshape(hi, shape), -1)
 
-    def stat(a: np.ndarray, b: np.ndarray, axis: int = -1) -> np.ndarray:
+    k_in = xa.shape[1]
+
+    def stat(z: np.ndarray, axis: int = -1) -> np.ndarray:
+        # one sample of the inputs and outputs side by side (scipy broadcasts several samples
+        # against each other, which k_in != k_out columns cannot): rows resampled jointly
+        a, b = z[:k_in], z[k_in:]
         vi = np.var(norm(a, xlo, xhi), axis=-1, ddof=1)  # (k_in, ...)
         vo = np.var(norm(b, ylo, yhi), axis=-1, ddof=1)  # (k_out, ...)
         with np.errstate(invalid="ignore", divide="ignore"):
@@ -160,9 +165,8 @@ def _ratio_ci(
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # constant resamples: NaN ratios, not an error
         res = stats.bootstrap(
-            (xa, ya),
+            (np.hstack([xa, ya]),),
             stat,
-            paired=True,
             vectorized=True,
             axis=0,
             n_resamples=int(n_boot),
