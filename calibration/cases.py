@@ -18,7 +18,7 @@ A case file (TOML; reading it runs nothing) describes one or more named cases of
     upper = 0.49
     unit = "1"
 
-:meth:`CalibrationCase.problem` makes the :class:`~seatwin.calibration.core.CalibrationProblem`
+:meth:`CalibrationCase.problem` makes the :class:`~seatwin.calibration.problem.CalibrationProblem`
 of a case for a model (a :class:`~seatwin.assembly.evaluation.ModelSpec`) and a start: each
 tuned parameter starts at its current value when that lies strictly inside the bounds, else at
 the middle of the bounds.
@@ -36,7 +36,7 @@ from pathlib import Path
 
 from seatwin.assembly.evaluation import ModelSpec
 
-from .core import CalibrationError, CalibrationProblem, TunedParameter, read_targets
+from .problem import CalibrationError, CalibrationProblem, TunedParameter, read_targets
 
 __all__ = ["SCHEMA", "CalibrationCase", "read_calibration_cases"]
 

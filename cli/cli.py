@@ -56,28 +56,30 @@ def build_parser() -> argparse.ArgumentParser:
 MAX_LINES = 6
 
 
-def _bad_input_types() -> tuple[type[BaseException], ...]:
-    """The seatwin errors that mean the input is wrong (imported when an error occurs)."""
-    from seatwin.assembly.errors import ModelDefinitionError
-    from seatwin.assembly.evaluation import StudyError
-    from seatwin.calibration import CalibrationError
-    from seatwin.components.turbomachinery.maps import MapFormatError
-    from seatwin.models.parameters import ParameterFileError
-    from seatwin.models.recordings import RecordingsError
-    from seatwin.trust.compare import AssessmentFileError
-    from seatwin.trust.spec import SpecError
+#: the seatwin errors that mean the input is wrong: (module, class name)
+BAD_INPUT_ERRORS = (
+    ("seatwin.assembly.errors", "ModelDefinitionError"),  # also AssemblyError, ParameterError
+    ("seatwin.assembly.evaluation", "StudyError"),  # also DesignError, RunMismatchError
+    ("seatwin.calibration", "CalibrationError"),
+    ("seatwin.components.turbomachinery.maps", "MapFormatError"),
+    ("seatwin.models.parameters", "ParameterFileError"),
+    ("seatwin.models.recordings", "RecordingsError"),
+    ("seatwin.trust.compare", "AssessmentFileError"),
+    ("seatwin.trust.spec", "SpecError"),
+)
 
-    return (
-        ModelDefinitionError,
-        StudyError,
-        CalibrationError,
-        MapFormatError,
-        ParameterFileError,
-        RecordingsError,
-        AssessmentFileError,
-        SpecError,
-        ValueError,  # the library's own checks raise ValueError subclasses naming the culprit
-    )
+
+def _bad_input_types() -> tuple[type[BaseException], ...]:
+    """The classes of :data:`BAD_INPUT_ERRORS` (imported when an error occurs; a module that
+    cannot be imported is skipped), and ValueError: the library's own checks raise ValueError
+    subclasses naming the culprit."""
+    found: list[type[BaseException]] = []
+    for module, name in BAD_INPUT_ERRORS:
+        try:
+            found.append(getattr(importlib.import_module(module), name))
+        except (ImportError, AttributeError):
+            continue
+    return (*found, ValueError)
 
 
 def _short(text: str) -> str:

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import json
 import re
-import time
 import warnings
 from pathlib import Path
 
@@ -365,9 +364,8 @@ def test_evaluations_on_a_local_dask_cluster():
     targets = synthetic_targets(TRUE, LOADS, ["y1", "y2"], rng=np.random.default_rng(11))
     problem = CalibrationProblem(FACTORY, ab_parameters(), targets)
     local = calibrate_least_squares(problem, progress=False)
-    t0 = time.perf_counter()
+    # (its speed is measured by benchmarks/bench_study.py, not here: the machine is shared)
     dask = calibrate_least_squares(problem, workers=2, chunk_size=1, progress=False)
-    assert time.perf_counter() - t0 < 30
     # same points, same arithmetic: identical results
     assert dask.parameters == local.parameters
     assert dask.uncertainties == local.uncertainties

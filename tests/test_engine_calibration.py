@@ -6,6 +6,7 @@ the reported uncertainty."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from seatwin.calibration import (
     CalibrationProblem,
     Target,
@@ -14,6 +15,10 @@ from seatwin.calibration import (
 )
 from seatwin.models.engine_model import Engine
 from seatwin.models.engine_study import engine_spec
+
+# a least-squares calibration of the engine (a dozen engine points with sensitivities): 96 s on
+# the shared 2-core machine (pytest --durations), so it runs with `pytest -m slow`
+pytestmark = pytest.mark.slow
 
 #: the "true" engine: turbine flow and efficiency scale factors away from the file's 0.41, 1.0
 TRUE = {"turb.flow_scale": 0.395, "turb.eff_scale": 0.965}

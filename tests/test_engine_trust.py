@@ -18,6 +18,10 @@ from seatwin.models.engine_model import W8L50DF
 from seatwin.trust.assess import assess
 from seatwin.trust.spec import parse_spec
 
+# a study of about 30 engine points after a cold start: 212 s of fixture on the shared 2-core
+# machine (pytest --durations), so it runs with `pytest -m slow`, not in the default run
+pytestmark = pytest.mark.slow
+
 
 def _reduced_study() -> str:
     text = (W8L50DF / "trust.toml").read_text()

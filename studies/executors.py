@@ -1,0 +1,232 @@
+"""Where chunks run: in this process, on a local Dask cluster the runner starts and closes, or on
+a running Dask scheduler, with retries of crashing chunks and the progress line.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import sys
+import time
+import uuid
+
+from seatwin.assembly.evaluation import StudyError
+
+from .workers import _evaluate_chunk
+
+__all__ = [
+    "local_cluster",
+]
+
+
+# --------------------------------------------------------------------------------------------
+# Progress
+# --------------------------------------------------------------------------------------------
+
+
+def _fmt_duration(s: float) -> str:
+    if not math.isfinite(s):
+        return "?"
+    s = int(round(s))
+    if s < 60:
+        return f"{s}s"
+    if s < 3600:
+        return f"{s // 60}m{s % 60:02d}s"
+    return f"{s // 3600}h{(s % 3600) // 60:02d}m"
+
+
+class _Progress:
+    """One status line on stderr: points done, rate, time left (rewritten in place on a TTY)."""
+
+    def __init__(self, total: int, done: int, enabled: bool, stream=None):
+        self.total, self.done, self.enabled = total, done, enabled
+        self.stream = stream or sys.stderr
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.interval = 0.25 if self.tty else 10.0
+        self.t0 = time.monotonic()
+        self.session_done = 0
+        self.failed = 0
+        self.last = -math.inf
+        self.width = 0
+
+    def add(self, n: int, failed: int) -> None:
+        self.done += n
+        self.session_done += n
+        self.failed += failed
+        if time.monotonic() - self.last >= self.interval:
+            self._show()
+
+    def _line(self) -> str:
+        el = time.monotonic() - self.t0
+        rate = self.session_done / el if el > 0 else 0.0
+        eta = (self.total - self.done) / rate if rate > 0 else math.inf
+        pct = 100.0 * self.done / self.total if self.total else 100.0
+        return (
+            f"study: {self.done}/{self.total} points ({pct:.0f}%), {rate:.1f} points/s, "
+            f"ETA {_fmt_duration(eta)}, {self.failed} not converged"
+        )
+
+    def _show(self, final: bool = False) -> None:
+        if not self.enabled:
+            return
+        self.last = time.monotonic()
+        line = self._line()
+        if self.tty:
+            self.stream.write("\r" + line.ljust(self.width) + ("\n" if final else ""))
+            self.width = len(line)
+        else:
+            self.stream.write(line + "\n")
+        self.stream.flush()
+
+    def note(self, text: str) -> None:
+        if self.enabled:
+            self.stream.write(f"study: {text}\n")
+            self.stream.flush()
+
+    def close(self) -> None:
+        self._show(final=True)
+
+
+# --------------------------------------------------------------------------------------------
+# Executors
+# --------------------------------------------------------------------------------------------
+
+
+class _InProcess:
+    name = "in-process"
+
+    def __init__(self):
+        self.address = None
+        self.n_workers = 0
+
+    def run(self, tasks, retries, on_done):
+        for k, args in tasks:
+            exc = None
+            for _ in range(retries + 1):
+                try:
+                    res = _evaluate_chunk(*args)
+                    exc = None
+                    break
+                except Exception as e:  # a crashing chunk is retried, then recorded as failed
+                    exc = e
+            if exc is None:
+                on_done(k, res, None)
+            else:
+                on_done(k, None, f"chunk failed after {retries + 1} attempt(s): {_exc_text(exc)}")
+
+    def close(self):
+        pass
+
+
+def local_cluster(workers: int):
+    """A Dask ``LocalCluster`` of ``workers`` single-threaded worker processes on 127.0.0.1 and
+    its ``Client``: ``(cluster, client)``; close both when done. No dashboard: the scheduler's
+    small HTTP server (health, metrics) goes to a free loopback port instead of 8787, which
+    another cluster may hold."""
+    from distributed import Client, LocalCluster
+
+    cluster = LocalCluster(
+        n_workers=workers,
+        threads_per_worker=1,
+        processes=True,
+        host="127.0.0.1",
+        dashboard_address=None,
+        scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
+        silence_logs=logging.ERROR,
+    )
+    return cluster, Client(cluster)
+
+
+class _Dask:
+    def __init__(self, workers: int | None, scheduler):
+        from distributed import Client
+
+        self.cluster = None
+        self.own_client = True
+        if scheduler is not None:
+            if isinstance(scheduler, Client):
+                self.client, self.own_client = scheduler, False
+            else:
+                try:
+                    self.client = Client(scheduler, timeout="20s")
+                except OSError as exc:
+                    raise StudyError(
+                        f"cannot connect to the Dask scheduler at {scheduler!r}: {exc}; check the "
+                        "address (tcp://host:port) and that the scheduler is running"
+                    ) from exc
+            self.name = "scheduler"
+        else:
+            self.cluster, self.client = local_cluster(workers)
+            self.name = "local-cluster"
+        self.address = self.client.scheduler.address
+        self.n_workers = len(self.client.scheduler_info(n_workers=-1).get("workers", {}))
+
+    def run(self, tasks, retries, on_done):
+        """Evaluate all chunks; chunks whose workers died are run again alone at the end.
+
+        When a worker dies, Dask counts a failure against every task assigned to it, also the
+        ones only queued behind the crashing chunk; so a chunk given up with ``KilledWorker`` is
+        not necessarily guilty.  Those chunks are submitted again one at a time after the rest
+        (a quarantine), and only a chunk that still kills its worker when running alone is
+        recorded as failed.
+        """
+        token = uuid.uuid4().hex[:8]
+        args_of = dict(tasks)
+        killed = self._run_batch(list(args_of.items()), retries, on_done, token, True)
+        for k in killed:
+            self._run_batch([(k, args_of[k])], retries, on_done, f"{token}-alone", False)
+
+    def _run_batch(self, tasks, retries, on_done, token, defer_killed) -> list[int]:
+        from distributed import as_completed
+
+        futures = {}
+        for k, args in tasks:
+            fut = self.client.submit(
+                _evaluate_chunk,
+                *args,
+                key=f"seatwin-study-{token}-chunk-{k}",
+                retries=retries,
+                pure=False,
+            )
+            futures[fut] = k
+        killed = []
+        try:
+            done = as_completed(list(futures), with_results=True, raise_errors=False)
+            for fut, res in done:
+                k = futures.pop(fut)
+                if fut.status == "finished":
+                    on_done(k, res, None)
+                elif fut.status == "error":
+                    exc = res if isinstance(res, BaseException) else fut.exception()
+                    if type(exc).__name__ == "KilledWorker":
+                        if defer_killed:
+                            killed.append(k)
+                        else:
+                            msg = (
+                                "chunk lost: the worker process evaluating it died each time it "
+                                f"was tried, also when run alone (crash or out of memory): {exc}"
+                            )
+                            on_done(k, None, msg)
+                    else:
+                        msg = f"chunk failed after {retries + 1} attempt(s): {_exc_text(exc)}"
+                        on_done(k, None, msg)
+                else:
+                    raise StudyError(
+                        f"chunk {k} was {fut.status} (lost connection to the Dask scheduler?); "
+                        "finished chunks are kept: run the same command again to resume"
+                    )
+                fut.release()
+        finally:
+            if futures:
+                self.client.cancel(list(futures))
+        return sorted(killed)
+
+    def close(self):
+        if self.own_client:
+            self.client.close()
+        if self.cluster is not None:
+            self.cluster.close()
+
+
+def _exc_text(exc: BaseException) -> str:
+    return f"{type(exc).__name__}: {exc}"
