@@ -48,7 +48,16 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMAND_MODULES:
-        importlib.import_module(name).register(sub)
+        try:
+            module = importlib.import_module(name)
+        except ImportError as exc:  # a missing dependency: the other commands still work
+            print(
+                f"seatwin: the commands of {name} are not available: {exc} (pip install -e . "
+                "installs the dependencies)",
+                file=sys.stderr,
+            )
+            continue
+        module.register(sub)
     return parser
 
 

@@ -242,6 +242,10 @@ def test_cli_rejects_unknown_parameter_names(capsys):
     assert main(["steady", "w8l50df", "--load", "75", "--set", "unit3.ev.leak_lft=1e-4"]) == 2
     err = capsys.readouterr().err
     assert "close matches: unit3.ev.leak_lift" in err and "Traceback" not in err
+    # a residual valve lift is not negative (admissible range [0, inf)): refused before a solve
+    assert main(["steady", "w8l50df", "--set", "unit3.ev.leak_lift=-0.001"]) == 2
+    err = capsys.readouterr().err
+    assert "unit3.ev.leak_lift" in err and "range" in err and "Traceback" not in err
 
 
 def test_chord_warm_start_agrees_with_full_newton(engine, point75):
