@@ -36,9 +36,21 @@ COMMAND_MODULES = (
 )
 
 
+class Parser(argparse.ArgumentParser):
+    """An argument parser whose usage errors are one line (the option and what is wrong, and
+    where the options are listed) with exit status 2, as every other bad input."""
+
+    def error(self, message: str):
+        print(
+            f"{self.prog}: error: {message} (`{self.prog} --help` lists the options)",
+            file=sys.stderr,
+        )
+        raise SystemExit(EXIT_BAD_INPUT)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``seatwin`` argument parser with every command of :data:`COMMAND_MODULES`."""
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="seatwin",
         description="equation-based modelling of marine machinery, with trust assurance",
     )
@@ -139,7 +151,10 @@ def main(argv: list[str] | None = None) -> int:
     debug = debug_requested(argv)
     argv = [a for a in argv if a != "--debug"]
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help, --version (0) or a usage error (2, already printed)
+        return int(exc.code or 0) if not isinstance(exc.code, str) else EXIT_BAD_INPUT
     if args.command is None:
         parser.print_help()
         return EXIT_OK
