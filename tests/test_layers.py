@@ -396,3 +396,16 @@ def test_the_check_accepts_the_allowed_directions(tmp_path):
     }
     problems, _ = violations(_tree(tmp_path, files), allowed={})
     assert problems == []
+
+
+def test_an_allowed_exception_covers_exactly_its_arrow(tmp_path):
+    files = {
+        "assembly/a.py": "",
+        "models/m.py": "from seatwin.assembly.a import _f\n",
+        "models/n.py": "from seatwin.assembly.a import _g\n",
+    }
+    key = ("seatwin.models.m", "seatwin.assembly.a._f")
+    problems, used = violations(_tree(tmp_path, files), allowed={key: ("owner", "reason")})
+    # m's arrow is allowed and reported as used (so a stale entry is noticed); n's is not
+    assert used == {key}
+    assert len(problems) == 1 and "'_g'" in problems[0]
