@@ -48,17 +48,28 @@ def cmd_describe(args) -> int:
     return 0
 
 
-def _engine(name: str, params_file=None):
+def _engine(name: str, params_file=None, defaults_for_missing: bool = False):
     from seatwin.models.engine_model import Engine
     from seatwin.models.registry import ENGINES
 
-    return Engine(ENGINES[name], parameter_file=params_file)
+    if not defaults_for_missing:
+        return Engine(ENGINES[name], parameter_file=params_file)
+    from seatwin.models.inline_engine import build_engine
+
+    system = build_engine(ENGINES[name], params_file, defaults_for_missing=True)
+    if system.parameter_defaults:  # the report of the values the file did not set
+        print(
+            f"{len(system.parameter_defaults)} parameter(s) at their component defaults (not in "
+            f"the parameter file): {', '.join(system.parameter_defaults)}",
+            file=sys.stderr,
+        )
+    return Engine(ENGINES[name], parameter_file=params_file, system=system)
 
 
 def cmd_steady_engine(args) -> int:
     from seatwin.assembly.errors import SolverError
 
-    engine = _engine(args.model, args.params)
+    engine = _engine(args.model, args.params, getattr(args, "defaults_for_missing", False))
     sets = parse_sets(args.set)
     try:
         engine.check_names(sets)
@@ -226,6 +237,12 @@ def register(sub) -> None:
     p.add_argument("--load", nargs="*", type=float, help="engines: loads [%% of rated power]")
     p.add_argument("--ambient-temperature", type=float, help="engines: ambient temperature [K]")
     p.add_argument("--params", help="engines: parameter file (default: the model's own)")
+    p.add_argument(
+        "--defaults-for-missing",
+        action="store_true",
+        help="engines: parameters without a row in the file keep their component defaults "
+        "(listed on stderr) instead of an error",
+    )
     p.add_argument("--progress", action="store_true", help="engines: report each point")
     p.set_defaults(func=cmd_steady)
 

@@ -22,6 +22,12 @@ from seatwin.cli import main
 
 FACTORY = "seatwin.studies.testing:make_evaluator"  # analytic model: inputs x, y, load_pct
 ROOT = Path(__file__).resolve().parents[1]
+# the reference parameter file without its charge-air cooler conductance row
+_W8L_WITHOUT_UA = "".join(
+    ln
+    for ln in (ROOT / "models" / "w8l50df" / "parameters.csv").read_text().splitlines(True)
+    if not ln.startswith("cac.UA_nominal,")
+)
 
 
 @dataclass
@@ -45,9 +51,19 @@ CASES = [
     Case("unknown model, parameters", ["parameters", "nosuch"], 2, "nosuch"),
     Case("unknown model, describe", ["describe", "nosuch"], 2, "nosuch"),
     Case("unknown parameter", ["steady", "two_masses", "--set", "mass1.CC=1"], 2, "mass1.CC"),
-    # a heat capacity is positive (HeatCapacitor: C in [0, inf))
+    # a heat capacity is positive (HeatCapacitor: C in (0, inf))
     Case("parameter out of bounds", ["steady", "two_masses", "--set", "mass1.C=-1"], 2, "mass1.C"),
     Case("parameter not a number", ["steady", "two_masses", "--set", "mass1.C=big"], 2, "big"),
+    # zero is outside the open range too (it reached the solver before ranges were declared)
+    Case("zero heat capacity", ["steady", "two_masses", "--set", "mass1.C=0"], 2, "(0, inf)"),
+    Case(
+        "parameter file without a row",
+        ["steady", "w8l50df", "--params", "{tmp}/p.csv"],
+        2,
+        "cac.UA_nominal",
+        {"p.csv": _W8L_WITHOUT_UA},
+    ),
+    Case("ambient at 0 K", ["steady", "w8l50df", "--ambient-temperature", "0"], 2, "amb.T"),
     Case("--set without =", ["steady", "two_masses", "--set", "mass1.C"], 2, "mass1.C"),
     Case(
         "--load-step on a system",
