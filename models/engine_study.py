@@ -76,6 +76,7 @@ class EngineEvaluator:
             [k for k in OUTPUTS if k not in PER_CYLINDER]
             + [f"{o}{k}" for o in PER_CYLINDER for k in range(1, n + 1)]
             + list(BALANCES)
+            + list(engine.declared_outputs)
         )
         # every input is a number; parameters within their declared bounds, a shared
         # unit*.NAME within those of its cylinders' parameter (checked before any solve)

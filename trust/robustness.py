@@ -20,6 +20,16 @@
    Saltelli (2010) sampling with Jansen estimators and bootstrap CIs
    (:func:`saltelli_sample`, :func:`saltelli_design`, :func:`sobol_indices`,
    :func:`sobol_analyze`).
+
+Libraries: the Saltelli sample is SALib's (``SALib.sample.sobol``), the Saltelli first-order and
+Jansen total-effect estimators are SALib's (``SALib.analyze.sobol.first_order`` /
+``total_order``, applied to whole bootstrap batches at once). Kept here, because SALib lacks
+them: Jansen's first-order estimator (the default: non-negative in expectation and with a
+smaller error than Saltelli's for small indices, Saltelli et al. 2010, Sec. 4), percentile
+bootstrap intervals (SALib gives a normal approximation, ``1.96 sd`` of its resamples, which
+is symmetric where the index is near 0 or 1) and the design as a table for any batch runner.
+The percentile bootstrap itself is :func:`seatwin.trust.verification.bootstrap_ci` (see there
+for why it is not ``scipy.stats.bootstrap``).
 """
 
 from __future__ import annotations
@@ -30,7 +40,8 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-from scipy.stats import qmc
+from SALib.analyze import sobol as salib_sobol
+from SALib.sample import sobol as salib_sobol_sample
 
 from ._util import NOT_ASSESSED, as_rng, fmt_num, verdict_from_flags
 from .verification import bootstrap_ci
@@ -39,7 +50,29 @@ from .verification import bootstrap_ci
 #: that a ratio equal to 1 in exact arithmetic (any affine map) cannot pass by rounding.
 _RATIO_RTOL = 1e-9
 
+#: R within this relative distance of 1, with an affine response, is R = 1 by construction.
+_AFFINE_RTOL = 1e-9
+
+#: Why a ratio of exactly 1 says nothing (reason text of the verdict).
+BY_CONSTRUCTION = (
+    "R = 1 by construction: the output is an affine function of the input and is normalised "
+    "over its own sample range, where Eqs. 4-6 give R = 1 whatever the slope, so the ratio "
+    "cannot judge it (not counted; with several groups ratio_normalisation = 'pooled' "
+    "normalises over all of them, or use a Sobol design)"
+)
+
+
+def _affine(x: np.ndarray, y: np.ndarray) -> bool:
+    """Whether normalised ``y`` is ``x`` or ``1 - x`` to rounding (an affine response)."""
+    ok = np.isfinite(x) & np.isfinite(y)
+    if ok.sum() < 3:
+        return False
+    d = min(np.max(np.abs(y[ok] - x[ok])), np.max(np.abs(y[ok] - (1.0 - x[ok]))))
+    return bool(d <= 1e-7)
+
+
 __all__ = [
+    "BY_CONSTRUCTION",
     "elasticity",
     "elasticity_regression",
     "minmax",
@@ -148,7 +181,10 @@ def uncertainty_ratios(
     pandas.DataFrame
         Columns ``group`` (only with ``groups``), ``input``, ``output``, ``n``, ``var_in``,
         ``var_out`` (normalised variances), ``ratio``, ``ci_low``/``ci_high`` (NaN without
-        bootstrap), ``threshold``, ``passed`` and ``normalise`` (how Eq. 4 was applied).
+        bootstrap), ``threshold``, ``passed``, ``normalise`` (how Eq. 4 was applied) and
+        ``by_construction`` (R = 1 because the response is affine and normalised over its own
+        range: not a judgement of the model, see :data:`BY_CONSTRUCTION`; ``passed`` is false
+        and :func:`robustness_verdict` leaves the row out).
     """
     if len(X) != len(Y):
         raise ValueError("X and Y need the same number of rows")
@@ -187,8 +223,10 @@ def uncertainty_ratios(
         ya = Y_all[m]
         xlo, xhi = bounds(X, X_all, xa)
         ylo, yhi = bounds(Y, Y_all, ya)
-        vin = np.var(_normalise(xa, xlo, xhi, 0), axis=0, ddof=1)
-        vout = np.var(_normalise(ya, ylo, yhi, 0), axis=0, ddof=1)
+        xn = _normalise(xa, xlo, xhi, 0)
+        yn = _normalise(ya, ylo, yhi, 0)
+        vin = np.var(xn, axis=0, ddof=1)
+        vout = np.var(yn, axis=0, ddof=1)
         lo = hi = None
         if n_boot > 0:
 
@@ -205,6 +243,11 @@ def uncertainty_ratios(
         for i, inp in enumerate(X.columns):
             for j, out in enumerate(Y.columns):
                 ratio = vout[j] / vin[i] if vin[i] > 0 else np.nan
+                affine = bool(
+                    np.isfinite(ratio)
+                    and abs(ratio - 1.0) <= _AFFINE_RTOL
+                    and _affine(xn[:, i], yn[:, j])
+                )
                 rec = {
                     "input": inp,
                     "output": out,
@@ -215,8 +258,11 @@ def uncertainty_ratios(
                     "ci_low": np.nan if lo is None else float(lo[i, j]),
                     "ci_high": np.nan if hi is None else float(hi[i, j]),
                     "threshold": float(threshold),
-                    "passed": bool(np.isfinite(ratio) and ratio < threshold * (1 - _RATIO_RTOL)),
+                    "passed": bool(
+                        np.isfinite(ratio) and ratio < threshold * (1 - _RATIO_RTOL) and not affine
+                    ),
                     "normalise": how,
+                    "by_construction": affine,
                 }
                 if g is not None:
                     rec = {"group": lab, **rec}
@@ -264,34 +310,49 @@ def robustness_verdict(
 
     A parameter (output) passes when all its ratios (over the selected inputs and groups) are
     below the threshold; ``"pass"`` if all parameters pass, ``"fail"`` if none, ``"partial"``
-    otherwise; no rows gives ``"not assessed"``.
+    otherwise; no rows gives ``"not assessed"``.  Rows with ``by_construction`` (R = 1 of an
+    affine response normalised over its own range) are not judged and are named with the
+    reason; when no row is left the verdict is ``"not assessed"``.
     """
     if ratios is None or len(ratios) == 0:
         return NOT_ASSESSED, "no Monte Carlo study"
     r = ratios if inputs is None else ratios[ratios["input"].isin(list(inputs))]
     if len(r) == 0:
         return NOT_ASSESSED, "no Monte Carlo study for these inputs"
-    per_out = r.groupby("output", sort=False)["passed"].all()
+    has_group = "group" in r.columns
+
+    def where(b) -> str:
+        return f"{b.input}->{b.output}" + (f"@{b.group}" if has_group else "")
+
+    flagged = (
+        r["by_construction"].fillna(False).astype(bool).to_numpy()
+        if "by_construction" in r.columns
+        else np.zeros(len(r), dtype=bool)
+    )
+    judged = r[~flagged]
+    notes = []
+    if flagged.any():
+        notes.append(f"{BY_CONSTRUCTION}: " + ", ".join(where(b) for b in r[flagged].itertuples()))
+    if len(judged) == 0:
+        return NOT_ASSESSED, "; ".join(notes)
+    per_out = judged.groupby("output", sort=False)["passed"].all()
     verdict = verdict_from_flags(per_out)
-    thr = float(r["threshold"].iloc[0])
-    i = int(np.nanargmax(r["ratio"].to_numpy())) if r["ratio"].notna().any() else 0
-    worst = r.iloc[i]
+    thr = float(judged["threshold"].iloc[0])
+    i = int(np.nanargmax(judged["ratio"].to_numpy())) if judged["ratio"].notna().any() else 0
+    worst = judged.iloc[i]
     parts = [
         f"{int(per_out.sum())}/{len(per_out)} parameters with all uncertainty ratios < {thr:g}",
         f"max R {fmt_num(worst['ratio'])} ({worst['input']}->{worst['output']}"
-        + (f" @{worst['group']}" if "group" in r.columns else "")
+        + (f" @{worst['group']}" if has_group else "")
         + ")",
     ]
-    bad = r[~r["passed"]]
+    unjudged = sorted(set(r.loc[flagged, "output"]) - set(judged["output"]))
+    if unjudged:
+        parts[0] += f" ({', '.join(unjudged)}: not assessable)"
+    bad = judged[~judged["passed"]]
     if len(bad):
-        parts.append(
-            "R >= threshold: "
-            + ", ".join(
-                f"{b.input}->{b.output}" + (f"@{b.group}" if "group" in r.columns else "")
-                for b in bad.itertuples()
-            )
-        )
-    return verdict, "; ".join(parts)
+        parts.append("R >= threshold: " + ", ".join(where(b) for b in bad.itertuples()))
+    return verdict, "; ".join(parts + notes)
 
 
 # --------------------------------------------------------------------------------------------
@@ -398,14 +459,23 @@ def saltelli_sample(
         Shapes ``(n, d)``, ``(n, d)``, ``(d, n, d)``.
     """
     rng = as_rng(seed)
+    n, d = int(n), int(d)
     if method == "sobol":
-        sampler = qmc.Sobol(d=2 * d, scramble=True, rng=rng)
-        m = int(n).bit_length() - 1
-        base = sampler.random_base2(m) if (1 << m) == int(n) else sampler.random(int(n))
-    elif method == "random":
-        base = rng.random((int(n), 2 * d))
-    else:
+        # SALib's Saltelli sampler (scrambled Sobol' sequence of dimension 2d, rows
+        # [A_j, AB_1j, ..., AB_dj, B_j]); it warns when n is not a power of 2
+        problem = {"num_vars": d, "names": [f"x{i}" for i in range(d)], "bounds": [[0.0, 1.0]] * d}
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            X = salib_sobol_sample.sample(
+                problem, n, calc_second_order=False, scramble=True, seed=rng
+            )
+        X = X.reshape(n, d + 2, d)
+        A, B = X[:, 0, :].copy(), X[:, -1, :].copy()
+        AB = np.ascontiguousarray(X[:, 1:-1, :].transpose(1, 0, 2))
+        return A, B, AB
+    if method != "random":
         raise ValueError(f"method must be 'sobol' or 'random', got {method!r}")
+    base = rng.random((n, 2 * d))
     A, B = base[:, :d], base[:, d:]
     AB = np.repeat(A[None], d, axis=0)
     for i in range(d):
@@ -461,15 +531,22 @@ def saltelli_design(
 
 def _sobol_stat(first_order: str) -> Callable[..., np.ndarray]:
     def stat(fa: np.ndarray, fb: np.ndarray, fab: np.ndarray) -> np.ndarray:
-        # fa, fb: (m, n); fab: (m, n, d) -> (m, 2, d): [S1, ST]
-        v = np.var(np.concatenate([fa, fb], axis=1), axis=1, ddof=1)[:, None]
-        if first_order == "jansen":
-            vi = v - 0.5 * np.mean((fb[:, :, None] - fab) ** 2, axis=1)
-        else:
-            vi = np.mean(fb[:, :, None] * (fab - fa[:, :, None]), axis=1)
-        vt = 0.5 * np.mean((fa[:, :, None] - fab) ** 2, axis=1)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            return np.stack([vi / v, vt / v], axis=1)
+        # fa, fb: (m, n); fab: (m, n, d) -> (m, 2, d): [S1, ST]. SALib's estimators take the
+        # sample along axis 0: (n, m, d) here, one column per batch and input
+        m, n, d = fab.shape
+        A = np.broadcast_to(fa.T[:, :, None], (n, m, d))
+        B = np.broadcast_to(fb.T[:, :, None], (n, m, d))
+        AB = fab.transpose(1, 0, 2)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # SALib warns on a constant output (indices 0)
+            st = salib_sobol.total_order(A, AB, B)
+            if first_order == "saltelli":
+                s1 = salib_sobol.first_order(A, AB, B)
+            else:  # Jansen (1999): not in SALib
+                v = np.var(np.concatenate([fa, fb], axis=1), axis=1)[:, None]
+                with np.errstate(invalid="ignore", divide="ignore"):
+                    s1 = (v - 0.5 * np.mean((fb[:, :, None] - fab) ** 2, axis=1)) / v
+        return np.stack([s1, st], axis=1)
 
     return stat
 
@@ -490,11 +567,13 @@ def sobol_indices(
     ``AB_i`` (:func:`saltelli_sample`):
 
     * total effect, Jansen (1999) estimator (Saltelli et al. 2010, Table 2):
-      ``V_Ti = 1/(2n) sum_j (f(A)_j - f(AB_i)_j)^2``, ``S_Ti = V_Ti / V``;
+      ``V_Ti = 1/(2n) sum_j (f(A)_j - f(AB_i)_j)^2``, ``S_Ti = V_Ti / V`` (SALib's
+      ``total_order``);
     * first order, ``first_order="jansen"`` (default; Jansen 1999, as listed in Saltelli et al.
-      2010, Table 2): ``V_i = V - 1/(2n) sum_j (f(B)_j - f(AB_i)_j)^2``; or
+      2010, Table 2): ``V_i = V - 1/(2n) sum_j (f(B)_j - f(AB_i)_j)^2`` (not in SALib); or
       ``first_order="saltelli"`` (Saltelli et al. 2010, Table 2):
-      ``V_i = 1/n sum_j f(B)_j (f(AB_i)_j - f(A)_j)``.  ``S_i = V_i / V``.
+      ``V_i = 1/n sum_j f(B)_j (f(AB_i)_j - f(A)_j)`` (SALib's ``first_order``).
+      ``S_i = V_i / V``, ``V`` the variance (1/(2n)) of ``f(A)`` and ``f(B)`` pooled.
 
     CIs: percentile bootstrap over the ``n`` rows (``A_j``, ``B_j``, ``AB_ij`` resampled
     together; Archer, Saltelli & Sobol 1997).  With a Sobol'-sequence design the rows are not
