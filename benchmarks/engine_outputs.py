@@ -29,7 +29,6 @@ def solve(loads=LOADS) -> dict:
     for load in loads:
         t0 = time.perf_counter()
         engine = Engine()
-        engine._solved.clear()
         point = engine.steady(load, guess="transient", chord=False)
         out[f"{load:g}"] = point.outputs
         print(f"{load:g} %: {time.perf_counter() - t0:.1f} s", file=sys.stderr)

@@ -56,7 +56,14 @@ from seatwin.assembly.periodic_outputs import (
 )
 from seatwin.components.sensors import Sensor
 
-from .inline_engine import CYCLE, EngineSpec, build_engine, read_engine_spec
+from .inline_engine import (
+    CYCLE,
+    EngineSpec,
+    build_engine,
+    cycle_balances,
+    layout_symmetry,
+    read_engine_spec,
+)
 
 W8L50DF = Path(__file__).parent / "w8l50df"
 
@@ -232,19 +239,9 @@ class Engine:
                 "each firing interval holds a whole number of collocation intervals"
             )
         self.n_intervals, self.stages = int(n_intervals), int(stages)
-        w = self.spec.omega
-        rep = f"unit{self.spec.firing_order[0]}"
-        copies = {
-            f"unit{k}": (self.spec.firing_offset(k) - self.spec.firing_offset(int(rep[4:]))) / w
-            for k in range(1, n + 1)
-            if f"unit{k}" != rep
-        }
-        # equal firing intervals: the manifolds, turbocharger and crankshaft repeat every firing
-        # interval in a symmetric cycle and are solved over one (Symmetry.shared_period)
-        interval = self.spec.period / n
-        phases = sorted(round((v % self.spec.period) / interval, 9) for v in copies.values())
-        even = phases == [float(k) for k in range(1, n)]
-        symmetry = [Symmetry(rep, copies, ("cyl.firing_offset",), shared_period=even)]
+        # the layout's cylinder symmetry: one group per bank, with the shared firing interval
+        # of equal intervals (inline_engine.layout_symmetry)
+        symmetry = layout_symmetry(self.spec)
         # every cylinder's crank angle grows by one cycle per period (copies and solved alike)
         shift = {
             f"unit{k}.cyl.theta": CYCLE
@@ -265,6 +262,8 @@ class Engine:
             home={"crank.load_torque": self.load_torque(75.0)},
             parent=None if parent is None else parent.service,
         )
+        if len(self.spec.banks) > 1:  # the rotation of one-cylinder anomalies is in line only
+            self.rotate_anomalies = False
         # the distance between operating points counts 25 % of load and 30 K of ambient
         # temperature as one (the tangent predictor covers about that much)
         self.change_scale.update({"load_pct": 25.0, "ambient_temperature": 30.0})
@@ -705,82 +704,22 @@ class Engine:
     def balances(self, point: EnginePoint) -> dict[str, float]:
         """Whole-engine mass and energy balances over the solved cycle [W, kg/s and -].
 
-        Control volume: ambient air in, exhaust out (turbine and waste gate to their stacks);
-        over a periodic cycle every volume, cylinder and shaft returns to its state, so
+        Control volume: ambient air in, exhaust out (every ``Ambient`` of the layout is a
+        boundary); over a periodic cycle every volume, cylinder and shaft returns to its state,
+        so
 
             mass:    m_air + sum_k m_fb,k = m_exhaust
             energy:  LHV sum_k m_fb,k + H_air = H_exhaust + P_brake + P_friction + Q_wall
                      + Q_cac + (P_turbine - P_compressor) + Q_manifolds
 
-        with enthalpy flows H = mean(m_flow h) of the boundary streams (h of the medium, zero at
-        its reference temperature), P_brake + P_friction = the pistons' work sum_k mean(p dV/dt),
-        Q_wall the gas-to-wall heat of the cylinders (Woschni), Q_cac the charge-air cooler's
-        heat, P_turbine - P_compressor the turbocharger's bearing losses. Cycle means by the
-        collocation quadrature. Returns every term and the relative residuals
+        summed over the banks of the layout (:func:`~seatwin.models.inline_engine.cycle_balances`,
+        which finds the terms from the component types, so an edited engine's added boundaries
+        and heat paths are counted too). Returns every term and the relative residuals
         ``mass_balance_error`` (of the exhaust flow) and ``energy_balance_error`` (of the fuel
         energy).
         """
-        sol = point.solution
-        n = self.spec.cylinders
-        units = [f"unit{k}.cyl" for k in range(1, n + 1)]
-        boundaries = ["amb.port", "stack_t.port", "stack_wg.port"]
-        names = [*self.fuel_names, "crank.w", "cac.Q_flow", "comp.power", "turb.power"]
-        names += ["rec.heat_port.Q_flow", "exh.heat_port.Q_flow", "crank.tau_friction"]
-        names += [f"{u}.{v}" for u in units for v in ("Q_wall", "flange.tau")]
-        for b in boundaries:
-            names += [f"{b}.m_flow", f"{b}.h_outflow", f"inStream({b}.h_outflow)"]
-        df = sol.values(names)
-        w = sol.weights / sol.period
+        return cycle_balances(self.system, point.solution)
 
-        def mean(a) -> float:
-            return float(w @ np.asarray(a, float))
-
-        def into(b):  # mass and enthalpy flow into boundary b (upwind enthalpy)
-            mf = df[f"{b}.m_flow"].to_numpy()
-            h = np.where(mf > 0, df[f"inStream({b}.h_outflow)"], df[f"{b}.h_outflow"])
-            return mean(mf), mean(mf * h)
-
-        m_in, h_in = into("amb.port")  # m_in < 0: air leaves the ambient into the engine
-        m_out_t, h_out_t = into("stack_t.port")
-        m_out_wg, h_out_wg = into("stack_wg.port")
-        lhv = np.array([sol.parameter(f"{u}.lower_heating_value") for u in units])
-        burnt = np.array([mean(df[f]) for f in self.fuel_names])
-        omega = df["crank.w"].to_numpy()
-        terms = {
-            "air_mass_flow": -m_in,
-            "fuel_burn_rate": float(burnt.sum()),
-            "exhaust_mass_flow": m_out_t + m_out_wg,
-            "fuel_energy": float(lhv @ burnt),
-            "air_enthalpy": -h_in,
-            "exhaust_enthalpy": h_out_t + h_out_wg,
-            "piston_work": sum(mean(-df[f"{u}.flange.tau"].to_numpy() * omega) for u in units),
-            "brake_power": sol.parameter("crank.load_torque") * mean(omega),
-            "friction_power": mean(df["crank.tau_friction"].to_numpy() * omega),
-            "wall_heat": sum(mean(df[f"{u}.Q_wall"]) for u in units),
-            "charge_air_cooler_heat": mean(df["cac.Q_flow"]),
-            "turbocharger_losses": -mean(df["turb.power"]) - mean(df["comp.power"]),
-            "manifold_heat": -mean(df["rec.heat_port.Q_flow"]) - mean(df["exh.heat_port.Q_flow"]),
-        }
-        t = terms
-        mass_res = t["air_mass_flow"] + t["fuel_burn_rate"] - t["exhaust_mass_flow"]
-        energy_res = (
-            t["fuel_energy"]
-            + t["air_enthalpy"]
-            - t["exhaust_enthalpy"]
-            - t["piston_work"]
-            - t["wall_heat"]
-            - t["charge_air_cooler_heat"]
-            - t["turbocharger_losses"]
-            - t["manifold_heat"]
-        )
-        terms["mass_balance_error"] = mass_res / t["exhaust_mass_flow"]
-        terms["energy_balance_error"] = energy_res / t["fuel_energy"]
-        terms["crank_work_error"] = (t["piston_work"] - t["brake_power"] - t["friction_power"]) / t[
-            "piston_work"
-        ]
-        return {k: float(v) for k, v in terms.items()}
-
-    # ------------------------------------------------------------------ sensitivities
     def sensitivity(self, point: EnginePoint, wrt: list[str]) -> dict[str, dict[str, float]]:
         """Exact derivatives d output / d parameter at a solved point, {output: {param: value}}.
 

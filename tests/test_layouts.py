@@ -87,8 +87,7 @@ def _steady(folder):
     from seatwin.models.engine_model import Engine
 
     engine = Engine(folder)
-    engine.symmetry = layout_symmetry(engine.spec)  # one group per bank
-    engine.rotate_anomalies = False  # the rotation of one-cylinder anomalies assumes one bank
+    assert engine.symmetry == layout_symmetry(engine.spec)  # one group per bank
     return engine, engine.steady(75.0, chord=False)
 
 
@@ -109,19 +108,19 @@ def test_w6l50df_steady_75_percent_balances():
     engine, pt = _steady(W6L)
     assert pt.outputs["brake_power"] == pytest.approx(0.75 * 5850.0, rel=1e-9)
     assert pt.outputs["speed_rpm"] == pytest.approx(514.0, rel=1e-4)  # the governor's set point
-    b = cycle_balances(engine.system, pt.solution)
-    _check_balances(b)
-    # the layout-generic balance is the reference engine's bookkeeping (same terms)
-    ref = engine.balances(pt)
-    for key in ("fuel_energy", "exhaust_enthalpy", "wall_heat", "turbocharger_losses"):
-        assert b[key] == pytest.approx(ref[key], rel=1e-12)
+    _check_balances(engine.balances(pt))
 
 
 @pytest.mark.slow
 def test_w12v50df_steady_75_percent_balances_and_bank_symmetry():
     engine, pt = _steady(W12V)
     assert pt.outputs["brake_power"] == pytest.approx(0.75 * 11700.0, rel=1e-9)
-    _check_balances(cycle_balances(engine.system, pt.solution))
+    assert not engine.rotate_anomalies  # the rotation of one-cylinder anomalies is in line only
+    b = cycle_balances(engine.system, pt.solution)
+    _check_balances(b)
+    # both banks are in the balance: the two charge-air coolers' heat (quadrature: round-off)
+    coolers = pt.solution.mean(["cac.Q_flow", "cac_b.Q_flow"])
+    assert b["charge_air_cooler_heat"] == pytest.approx(float(coolers.sum()), rel=1e-12)
     # identical banks: both turbochargers turn at the same mean speed and both receivers hold
     # the same pressure (Newton tolerance on the whole-period solve)
     mean = pt.solution.mean(["shaft.w", "shaft_b.w", "rec.p", "rec_b.p"])
