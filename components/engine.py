@@ -461,6 +461,9 @@ class Cylinder(Component):
 
         Within a system use ``System.replace("unit3.cyl.combustion", DoubleWiebe())``, which
         calls this and puts the new cylinder in place (connections and exposed ports kept).
+        The new cylinder is built from its constructor: equations changed on this one with
+        :meth:`~seatwin.components.base.Component.substitute` are not carried over (swap the
+        sub-models first, then substitute).
         """
         unknown = sorted(set(submodels) - set(self.submodels))
         if unknown:

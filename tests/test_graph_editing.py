@@ -274,3 +274,79 @@ def test_heat_port_heat_enters_the_gas_energy_balance():
     dU = df["cyl.m"].iloc[0] * cv * (df["cyl.T"].iloc[-1] - df["cyl.T"].iloc[0])
     # first law over a closed cycle with constant cv: m cv dT = Q t - W (integration tolerance)
     assert dU == pytest.approx(Q * CYCLE_TIME - df["cyl.W_ind"].iloc[-1], rel=1e-6)
+
+
+# ------------------------------------------------------------------------------ the hypotheses
+def _every_hypothesis(eng):
+    """The hypothesis kinds of docs/core.md §2a at their no-effect values, on one engine."""
+    from seatwin.components.fluid import Volume  # noqa: F401 (the spare port's owner type)
+    from seatwin.components.sensors import Sensor
+    from seatwin.components.thermal import FixedTemperature, ThermalConductor
+
+    n = eng.spec.cylinders
+    loss = eng.add(ThermalConductor("exh_heat_loss", G=0.0))
+    room = eng.add(FixedTemperature("engine_room", T=318.0))
+    eng.connect(eng["exh"].heat_port, loss.port_a)
+    eng.connect(loss.port_b, room.port)
+    for k in range(1, n + 1):  # per cylinder, inside each unit: the units stay copies
+        unit = eng[f"unit{k}"]
+        g = unit.add(ThermalConductor("extra_wall_loss", G=0.0))
+        jacket = unit.add(FixedTemperature("jacket", T=360.0))
+        unit.connect(unit["cyl"].heat_port, g.port_a)
+        unit.connect(g.port_b, jacket.port)
+        blowby = unit.add(Restriction("blowby", GAS, Cd=0.7, A=0.0, T_start=700.0))
+        crankcase = unit.add(Ambient("crankcase", GAS, p=1.0e5, T=330.0))
+        unit.connect(unit["cyl"].leak, blowby.port_a)
+        unit.connect(blowby.port_b, crankcase.port)
+    cac = eng["cac"]
+    Rf = cac.parameter("fouling_resistance", 0.0, "K/W", "fouling resistance", "[0, inf)")
+    UA = cac["UA_nominal"]
+    cac.substitute(UA, UA / (1.0 + Rf * UA))
+    eng.insert(
+        QuadraticLoss("filter_fouling", GAS, dp_nominal=0.0, m_flow_nominal=15.0,
+                      rho_nominal=1.17),
+        between=(eng["filter"].port_b, eng["comp"].port_a),
+    )  # fmt: skip
+    leak = eng.add(Restriction("exh_leak", GAS, Cd=0.7, A=0.0, T_start=700.0))
+    room_air = eng.add(Ambient("room_air", GAS, p=1.0e5, T=318.0))
+    eng.connect(eng["exh"][f"port_{n + 3}"], leak.port_a)
+    eng.connect(leak.port_b, room_air.port)
+    turb = eng["turb"]
+    d_eta = turb.parameter("efficiency_loss", 0.0, "1", "relative efficiency loss", "[0, 0.5]")
+    turb.substitute("eff_scale", turb["eff_scale"] * (1.0 - d_eta))
+    vic = eng["vic"]
+    du = vic.parameter("schedule_shift", 0.0, "kg", "shift of the schedule's input points")
+    vic.substitute("u_low", vic["u_low"] + du)
+    vic.substitute("u_high", vic["u_high"] + du)
+    sensor = eng.insert(
+        Sensor("pca_error", tau=0.5, unit="Pa", x_start=3e5),
+        between=(eng["pca"].p, eng["wgc"].u_m),
+        ports=("u", "y"),
+    )
+    gain = sensor.parameter("gain", 1.0, "1", "sensor gain", "(0, inf)")
+    sensor.substitute(sensor.u.u, gain * sensor.u.u)
+    return eng
+
+
+@pytest.mark.slow
+def test_every_hypothesis_at_its_no_effect_value_keeps_the_engine_and_its_symmetry():
+    from seatwin.models.engine_model import Engine
+
+    plain = Engine()
+    base = plain.steady(75.0, chord=False)
+    edited = Engine(system=_every_hypothesis(build_engine(W8L50DF)), parent=plain)
+    pt = edited.steady(75.0, chord=False)
+    # the per-cylinder hypotheses sit inside the units: the cylinders are still solved once
+    # (the solution's key holds the active copies: all seven of the first cylinder)
+    assert len(pt.solution.key[4]) == len(base.solution.key[4]) == 7
+    b = edited.balances(pt)
+    assert abs(b["mass_balance_error"]) < 1e-7  # as tests/test_engine.py (Newton tolerance)
+    assert abs(b["energy_balance_error"]) < 1e-3
+    for k in ("TC_RPM", "Exh_T", "Pmax", "CA_P", "CA_T", "FOC", "air_mass_flow"):
+        # zero conductances, areas, losses and shifts change nothing; the lagged sensor passes
+        # the receiver pressure's cycle mean unchanged (first-order lag of a periodic signal):
+        # equal to the Newton tolerance of the two solves
+        assert pt.outputs[k] == pytest.approx(base.outputs[k], rel=1e-6), k
+    # and the hypotheses act: a fouled cooler leaves the charge air warmer
+    fouled = edited.steady(75.0, overrides={"cac.fouling_resistance": 1e-5}, guess=pt)
+    assert fouled.outputs["CA_T"] > pt.outputs["CA_T"]
