@@ -14,7 +14,8 @@ point:
 - optional ``<channel>_sigma`` columns: the standard uncertainty of each value [channel unit],
   positive; otherwise the channel's declared sensor uncertainty;
 - optional label columns the schema declares (``condition``, ``fault``, ``cylinder``, ...:
-  what a generated dataset knows about each row) and ``<channel>_true`` (noise-free values).
+  what a generated dataset knows about each row) and ``<channel>_true`` (noise-free values);
+  these and ``time`` are kept in :attr:`Recordings.labels`.
 
 Anything else is an error that names the column. A NaN, a text value in a numeric column, a
 duplicated ``id`` or ``time``, an empty file or a value far outside a channel's plausible range
@@ -125,8 +126,12 @@ class RecordingSchema:
 
 
 def _did_you_mean(name: str, known: Sequence[str]) -> str:
-    close = difflib.get_close_matches(name, list(known), n=3)
-    return f" (did you mean {', '.join(close)}?)" if close else ""
+    """Close known names, compared without case (``TC_rpm`` -> ``TC_RPM``)."""
+    by_lower: dict[str, str] = {}
+    for k in known:
+        by_lower.setdefault(k.lower(), k)
+    close = difflib.get_close_matches(name.lower(), list(by_lower), n=3)
+    return f" (did you mean {', '.join(by_lower[c] for c in close)}?)" if close else ""
 
 
 @dataclass
@@ -222,10 +227,14 @@ def recordings_from_frame(
             + ", ".join(f"{c.name} [{c.unit}]" for c in schema.conditions)
         )
     present = [c for c in channel_names if c in cols]
-    if not present:
+    orphans = [c for c in cols if c.endswith("_sigma") and c[: -len("_sigma")] not in present]
+    if orphans:
         raise RecordingsError(
-            f"{source}: no output channel; give at least one of {channel_names}"
+            f"{source}: column(s) {orphans} give uncertainties of channels the table does not "
+            f"hold: add the channel column(s) {[c[: -len('_sigma')] for c in orphans]} or drop them"
         )
+    if not present:
+        raise RecordingsError(f"{source}: no output channel; give at least one of {channel_names}")
     # row labels
     if "id" in cols:
         ids = df["id"]
@@ -234,7 +243,9 @@ def recordings_from_frame(
             raise RecordingsError(f"{source}: column 'id' is empty in row {row + 1}")
         dup = ids[ids.duplicated()]
         if len(dup):
-            raise RecordingsError(f"{source}: column 'id' repeats {dup.iloc[0]!r}; ids must be unique")
+            raise RecordingsError(
+                f"{source}: column 'id' repeats {dup.iloc[0]!r}; ids must be unique"
+            )
         index = pd.Index(ids.to_numpy(), name="id")
     else:
         index = pd.RangeIndex(len(df), name="id")
@@ -261,8 +272,9 @@ def recordings_from_frame(
         nan = ~np.isfinite(v.to_numpy(float))
         if nan.any():
             i = int(np.flatnonzero(nan)[0])
+            what = "empty (NaN)" if np.isnan(v.iloc[i]) else v.iloc[i]
             raise RecordingsError(
-                f"{source}: column {name!r} row {i + 1} is {'empty (NaN)' if np.isnan(v.iloc[i]) else v.iloc[i]}"
+                f"{source}: column {name!r} row {i + 1} is {what}"
                 f"; {int(nan.sum())} such row(s): drop the rows or the column"
             )
         return v.astype(float)
@@ -303,7 +315,8 @@ def recordings_from_frame(
             sigma[name] = s.to_numpy()
         else:
             sigma[name] = ch.sigma_for(conditions)
-    extra = [c for c in cols if c in schema.labels or c.endswith("_true")]
+    # label columns, noise-free values and the recording time travel with the rows
+    extra = [c for c in cols if c in schema.labels or c.endswith("_true") or c == "time"]
     labels = df[extra].copy() if extra else pd.DataFrame(index=index)
     for c in extra:
         if c.endswith("_true"):
@@ -335,7 +348,9 @@ def read_recordings(path: str | os.PathLike, schema: RecordingSchema) -> Recordi
         try:
             df = pd.read_parquet(p)
         except Exception as exc:
-            raise RecordingsError(f"recordings file {str(p)!r} is not valid Parquet: {exc}") from None
+            raise RecordingsError(
+                f"recordings file {str(p)!r} is not valid Parquet: {exc}"
+            ) from None
     else:
         raise RecordingsError(
             f"recordings file {str(p)!r}: unknown format {p.suffix!r}; use .csv or .parquet"
