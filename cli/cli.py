@@ -279,6 +279,9 @@ def main(argv: list[str] | None = None) -> int:
 
     add_trust_parser(sub)
     add_engine_parsers(sub)
+    from .diagnose_commands import register as register_diagnose
+
+    register_diagnose(sub)
 
     args = parser.parse_args(argv)
     if args.command is None:

@@ -331,9 +331,18 @@ def read_recordings(path: str | os.PathLike, schema: RecordingSchema) -> Recordi
         raise RecordingsError(f"recordings file {str(p)!r} does not exist")
     if p.is_dir():
         # a partitioned Parquet dataset (as written by seatwin dataset) is a folder
+        # (its .parquet files only: metadata and design files may sit beside them)
+        files = sorted(str(q) for q in p.rglob("*") if q.suffix.lower() in (".parquet", ".pq"))
+        if not files:
+            raise RecordingsError(f"recordings folder {str(p)!r} holds no .parquet files")
         try:
-            df = pd.read_parquet(p)
-        except Exception as exc:  # pragma: no cover - pyarrow's message is kept
+            import pyarrow.dataset as ds
+
+            table = ds.dataset(
+                files, format="parquet", partitioning="hive", partition_base_dir=str(p)
+            ).to_table()
+            df = table.to_pandas()
+        except Exception as exc:  # pyarrow's message is kept
             raise RecordingsError(f"{p}: not a Parquet dataset ({exc})") from None
     elif p.suffix.lower() == ".csv":
         if p.stat().st_size == 0:
