@@ -108,5 +108,11 @@ class EngineFaultModel:
         changes: Mapping[str, float],
         parameters: Sequence[str],
     ) -> dict:
-        """Exact d channel / d parameter there (the channels the engine differentiates)."""
-        return self.engine.sensitivity(self._point(conditions, changes), list(parameters))
+        """Exact d channel / d parameter there (the channels the engine differentiates);
+        kept with the point (one full-cycle factorisation per point and parameter set)."""
+        pt = self._point(conditions, changes)
+        key = tuple(parameters)
+        cache = pt.meta.setdefault("diagnosis_sensitivity", {})
+        if key not in cache:
+            cache[key] = self.engine.sensitivity(pt, list(parameters))
+        return cache[key]

@@ -223,17 +223,21 @@ class ModelDiagnoser:
     ``alpha``: false-alarm probability of the detection test per row; ``refine``: how many
     hypotheses (the best by their linear fit) are fitted nonlinearly, and only those within
     ``refine_margin`` of the best score; ``max_iterations`` and ``tol`` [severity unit]: the
-    Gauss-Newton/Broyden fit.
+    Gauss-Newton/Broyden fit. ``reuse_signatures``: {condition: largest difference} within
+    which the signatures of an earlier row are reused (the healthy prediction is always solved
+    at the row's own conditions; a signature only starts the fits and ranks the hypotheses, the
+    nonlinear fits evaluate the model itself); None computes them for every row.
     """
 
     def __init__(
         self,
         model: FaultModel,
         alpha: float = 0.01,
-        refine: int = 3,
+        refine: int = 2,
         refine_margin: float = 25.0,
         max_iterations: int = 8,
         tol: float = 1e-3,
+        reuse_signatures: Mapping[str, float] | None = None,
     ):
         self.model = model
         self.hypotheses = list(model.hypotheses)
@@ -252,6 +256,8 @@ class ModelDiagnoser:
         self.max_iterations = int(max_iterations)
         self.tol = float(tol)
         self.parameters = list(dict.fromkeys(p for h in self.hypotheses for p in h.parameters))
+        self.reuse_signatures = dict(reuse_signatures) if reuse_signatures else None
+        self._signature_cache: list[tuple[dict, tuple, dict]] = []
 
     # ------------------------------------------------------------------ signatures
     def signatures(
@@ -263,7 +269,20 @@ class ModelDiagnoser:
         missing = [c for c in channels if c not in y0]
         if missing:
             raise KeyError(f"the model does not predict the recorded channel(s) {missing}")
-        sens = self.model.sensitivity(conditions, {}, self.parameters)
+        sens = None
+        if self.reuse_signatures is not None:
+            for cond, _, cached in self._signature_cache:
+                if all(
+                    abs(float(conditions[k]) - float(cond[k])) <= self.reuse_signatures.get(k, 0.0)
+                    for k in conditions
+                ):
+                    sens = cached
+                    break
+        if sens is None:
+            sens = self.model.sensitivity(conditions, {}, self.parameters)
+            if self.reuse_signatures is not None:
+                self._signature_cache.append((dict(conditions), tuple(channels), sens))
+                del self._signature_cache[:-32]
         D = np.full((len(channels), len(self.parameters)), np.nan)
         for i, c in enumerate(channels):
             row = sens.get(c)
@@ -480,3 +499,47 @@ def isolability(
                 }
             )
     return pd.DataFrame(rows)
+
+
+def isolability_table(
+    diagnoser: ModelDiagnoser,
+    conditions: Mapping[str, float],
+    channels: Sequence[str],
+    candidates: Sequence[str] = (),
+    severity: float = 0.3,
+    threshold: float = 3.0,
+    secant: bool = False,
+) -> pd.DataFrame:
+    """:func:`isolability` of the diagnoser's hypotheses at ``conditions`` for the recorded
+    ``channels`` (each channel's declared uncertainty), naming for each pair that is not
+    isolable the channel of ``candidates`` that separates it most. A channel without an exact
+    sensitivity gets its signature from the model at ``severity`` (a secant, one solve per
+    hypothesis) when ``secant``, else it is left out (and listed in ``attrs["left_out"]``)."""
+    schema = diagnoser.model.schema
+    cond_frame = pd.DataFrame({k: [v] for k, v in conditions.items()})
+    every = list(dict.fromkeys([*channels, *candidates]))
+    sigma = np.array([schema.channel(c).sigma_for(cond_frame)[0] for c in every])
+    y0, sig = diagnoser.signatures(conditions, every, sigma)
+    unknown = [i for i, c in enumerate(every) if not np.all(np.isfinite(sig[next(iter(sig))][i]))]
+    left_out = []
+    if unknown and secant:
+        for h in diagnoser.hypotheses:
+            s = np.full(h.n_components, severity)
+            pred = diagnoser.model.predict(conditions, h.parameter_values(s))
+            dy = np.array([pred[every[i]] for i in unknown]) - y0[unknown]
+            # one secant for all components alike (exact for one component)
+            sig[h.id][unknown] = np.outer(dy / sigma[unknown], s) / (s @ s)
+    elif unknown:
+        left_out = [every[i] for i in unknown]
+    keep = [i for i, c in enumerate(every) if c not in left_out]
+    rec_idx = [i for i in keep if every[i] in channels]
+    cand_idx = [i for i in keep if every[i] not in channels]
+    table = isolability(
+        {h: S[rec_idx] for h, S in sig.items()},
+        [every[i] for i in rec_idx],
+        severity,
+        threshold,
+        {every[i]: {h: S[i] for h, S in sig.items()} for i in cand_idx},
+    )
+    table.attrs["left_out"] = left_out
+    return table

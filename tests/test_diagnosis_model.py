@@ -46,6 +46,7 @@ class LinearModel:
         return dict(zip(CHANNELS, y, strict=True))
 
     def sensitivity(self, cond, changes, parameters):
+        self.sensitivity_calls = getattr(self, "sensitivity_calls", 0) + 1
         out = {}
         for i, c in enumerate(CHANNELS):
             if c in self.hidden:
@@ -204,3 +205,38 @@ def test_combined_fault_needs_both_components():
     # a single fault is not taken for the combined one (the extra component costs c_extra)
     y, s = _row(model, cond, "p1", 0.4)
     assert diag.diagnose_row(cond, y, s).best.hypothesis.fault == "leak"
+
+
+def test_reused_signatures_start_the_fit_only():
+    model = LinearModel(SEPARATE, quadratic=1.0)
+    diag = ModelDiagnoser(model, tol=1e-6, max_iterations=20, reuse_signatures={"load_pct": 10})
+    for load in (50.0, 55.0, 70.0):  # 55 reuses 50's signatures, 70 is too far
+        cond = {"load_pct": load}
+        y, s = _row(model, cond, "p2", 0.5)
+        d = diag.diagnose_row(cond, y, s)
+        # the healthy point and the fit are the row's own: the severity is still exact
+        assert d.best.hypothesis.location == 2
+        assert d.best.severity[0] == pytest.approx(0.5, abs=1e-4)
+    assert model.sensitivity_calls == 2
+
+
+def test_isolability_table_names_the_channel_that_separates():
+    from seatwin.diagnosis.model_based import isolability_table
+
+    # p1 and p2 differ only on y5, which is not recorded and has no exact sensitivity
+    D = {"p1": [40000.0, 0, 0, 0, 0], "p2": [40000.0, 0, 0, 0, 80000.0], "p3": SEPARATE["p3"]}
+    model = LinearModel(D, hidden=("y5",))
+    diag = ModelDiagnoser(model)
+    cond = {"load_pct": 75.0}
+    rec = ["y1", "y2", "y3", "y4"]
+    left = isolability_table(diag, cond, rec, candidates=["y5"], severity=0.3)
+    assert left.attrs["left_out"] == ["y5"]  # no sensitivity and no secant asked for
+    row = left[(left.a == "leak@1") & (left.b == "leak@2")].iloc[0]
+    assert not row.isolable and pd.isna(row.extra_channel)
+    table = isolability_table(diag, cond, rec, candidates=["y5"], severity=0.3, secant=True)
+    row = table[(table.a == "leak@1") & (table.b == "leak@2")].iloc[0]
+    # the secant gives y5's exact column (linear model, scaled: p1 (40, 0), p2 (40, 20) per
+    # mm on y1, y5); p2 explaining p1's 0.3 mm response leaves 0.3 x 40 x 20 / |(40, 20)| =
+    # 5.367 (the smaller direction; p1 explaining p2's leaves 0.3 x 20 = 6)
+    assert not row.isolable and row.extra_channel == "y5"
+    assert row.distance_with_extra == pytest.approx(0.3 * 40 * 20 / np.hypot(40, 20), rel=1e-9)
