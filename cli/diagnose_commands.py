@@ -5,7 +5,7 @@ evaluation (docs/diagnosis.md).
 
     seatwin diagnose w8l50df --recordings FILE [--method svm|model|both] [--json]
                              [--report DIR] [--classifiers DIR] [--params FILE]
-    seatwin diagnose train w8l50df --dataset DIR --out DIR [--seed S] [--jobs N]
+    seatwin diagnose train w8l50df --dataset DIR --out DIR [--seed S] [--jobs N] [--grid quick]
     seatwin diagnose evaluate --model DIR --dataset DIR [--json] [--report DIR]
 
 With ``--json`` the diagnosis prints ``{"method", "rows": [{"id", "condition", "fault",
@@ -139,13 +139,16 @@ def cmd_train(args) -> int:
     from seatwin.models.engine_recordings import engine_recording_schema
 
     rec, version = _read(args.dataset, engine_recording_schema(folder), dataset=True)
+    from seatwin.diagnosis.svm import PARAM_GRID, QUICK_GRID
+
     service.train_all(
         rec,
         version,
         _tasks(folder),
         args.out,
         seed=args.seed,
-        n_jobs=args.jobs,
+        n_jobs=min(args.jobs, 2),
+        param_grid=QUICK_GRID if args.grid == "quick" else PARAM_GRID,
         progress=lambda s: print(s, file=sys.stderr),
     )
     print(f"classifiers written to {Path(args.out).resolve()}")
@@ -199,4 +202,10 @@ def register(subparsers) -> None:
     p.add_argument("--model", dest="model_dir", help="evaluate: folder of trained classifiers")
     p.add_argument("--seed", type=int, default=0, help="train: split and fold seed")
     p.add_argument("--jobs", type=int, default=1, help="train: grid-search processes (max 2)")
+    p.add_argument(
+        "--grid",
+        choices=("paper", "quick"),
+        default="paper",
+        help="train: the 4 x 4 grid of C and gamma (paper) or C = 10, gamma = scale (quick)",
+    )
     p.set_defaults(func=cmd_diagnose)

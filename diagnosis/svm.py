@@ -29,6 +29,8 @@ from seatwin.models.recordings import Recordings, RecordingSchema, read_recordin
 #: hyperparameter grid of the 5-fold search (C and the RBF width gamma = 1 / (2 sigma^2),
 #: Eq. 7 of the paper; "scale" is 1 / (n_features var(X)) = 1 / n_features after scaling)
 PARAM_GRID = {"svc__C": [1.0, 10.0, 100.0, 1000.0], "svc__gamma": ["scale", 0.01, 0.1, 1.0]}
+#: one point of it, for smoke runs (``seatwin diagnose train --grid quick``)
+QUICK_GRID = {"svc__C": [10.0], "svc__gamma": ["scale"]}
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,301 @@
+"""Diagnosis benchmark: the model-based method's time per recording, and both methods'
+accuracies in distribution and on shifted data (issue 22 section 3).
+
+    python benchmarks/bench_diagnosis.py [--work DIR] [--draws K] [--model-rows N]
+                                         [--dataset DIR] [--json]
+
+Without ``--dataset`` it generates a REDUCED engine dataset itself (resumable: the solved
+noise-free points are appended to ``WORK/points.csv`` as they come):
+
+- in distribution: loads 50 / 75 / 100 %, ambient 298.15 / 308.15 K (25 / 35 degC), healthy
+  and exhaust / intake valve leaks of 0.1 / 0.3 / 0.5 mm on each of the 8 cylinders (the leak
+  of cylinder k is the rotated leak of the first cylinder in the firing order:
+  ``Engine.steady``);
+- shifted: ambient 313.15 K (40 degC) at 75 % with 0.3 mm leaks; severities 0.2 / 0.4 / 0.7 mm
+  at 75 % and 303.15 K; loads 60 and 90 % at 303.15 K with 0.3 mm leaks;
+
+then ``K`` noise draws per point at each sensor's declared uncertainty (healthy points get
+more draws so that the detection classes are balanced). The 25 % load (the slow case of
+docs/engine.md), the combined leak and the paper's Latin hypercube in ambient temperature are
+left out: the full dataset of ``seatwin dataset`` (``--dataset DIR``) replaces it for the SVM
+part. The classifiers are trained on the in-distribution rows (the paper's tasks with a
+quarter of the rows as test set, reduced) and evaluated on the held-out rows and on each
+shifted set; the model-based method diagnoses ``N`` rows of each set (isolation: fault and
+cylinder right; severity error for leaks of 0.3 mm and more).
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+os.environ.setdefault("SEATWIN_COMPILE_MAX_OPS", "100000")
+
+CHANNELS = [
+    "TC_RPM",
+    "Exh_T",
+    "Exh_T_after_turbine",
+    "CA_P",
+    "CA_T",
+    "FOC",
+    *(f"Pmax_cyl{k}" for k in range(1, 9)),
+    *(f"Exh_T_cyl{k}" for k in range(1, 9)),
+]
+IN_LOADS, IN_AMB, IN_SEV = (50.0, 75.0, 100.0), (298.15, 308.15), (0.1, 0.3, 0.5)
+SHIFTS = {
+    "ambient_40C": [(75.0, 313.15, (0.3,))],
+    "severity_0.2_0.4_0.7": [(75.0, 303.15, (0.2, 0.4, 0.7))],
+    "load_60_90": [(60.0, 303.15, (0.3,)), (90.0, 303.15, (0.3,))],
+}
+VALVES = {"ev_leak": "ev.leak_lift", "iv_leak": "iv.leak_lift"}
+
+
+def design() -> list[dict]:
+    """Every noise-free point: set, load, ambient, fault, cylinder, severity [mm]."""
+    pts = []
+    blocks = [("in", load, amb, IN_SEV) for load in IN_LOADS for amb in IN_AMB]
+    blocks += [(name, *b) for name, bs in SHIFTS.items() for b in bs]
+    for set_name, load, amb, sevs in blocks:
+        pts.append(dict(set=set_name, load_pct=load, ambient_T=amb, fault="", cylinder=0, mm=0.0))
+        for fault in VALVES:
+            for mm in sevs:
+                for k in range(1, 9):
+                    pts.append(
+                        dict(
+                            set=set_name,
+                            load_pct=load,
+                            ambient_T=amb,
+                            fault=fault,
+                            cylinder=k,
+                            mm=mm,
+                        )
+                    )
+    return pts
+
+
+def key(p) -> str:
+    return f"{p['set']}|{p['load_pct']}|{p['ambient_T']}|{p['fault']}|{p['cylinder']}|{p['mm']}"
+
+
+def generate(engine, work: Path) -> pd.DataFrame:
+    """Solve every design point not yet in ``work/points.csv`` (appended one by one)."""
+    from seatwin.models.recordings import flatten_outputs
+    from tqdm import tqdm
+
+    path = work / "points.csv"
+    done = pd.read_csv(path) if path.exists() else pd.DataFrame()
+    have = set(done["key"]) if len(done) else set()
+    todo = [p for p in design() if key(p) not in have]
+    t0 = time.perf_counter()
+    for p in tqdm(todo, desc="engine points", file=sys.stderr):
+        over = {f"unit{p['cylinder']}.{VALVES[p['fault']]}": p["mm"] * 1e-3} if p["fault"] else {}
+        t = time.perf_counter()
+        pt = engine.steady(p["load_pct"], p["ambient_T"], over)
+        out = flatten_outputs(pt.outputs)
+        row = {
+            "key": key(p),
+            **p,
+            "seconds": time.perf_counter() - t,
+            **{c: out[c] for c in CHANNELS},
+        }
+        pd.DataFrame([row]).to_csv(path, mode="a", header=not path.exists(), index=False)
+    if todo:
+        print(f"solved {len(todo)} points in {time.perf_counter() - t0:.0f} s", file=sys.stderr)
+    return pd.read_csv(path)
+
+
+def noisy(points: pd.DataFrame, schema, draws: int, seed: int) -> pd.DataFrame:
+    """Recordings rows: ``draws`` noise draws per point (healthy: 16 x as many, the leaks of
+    one condition being 2 valves x 8 cylinders x the severities), seeded by the point's key."""
+    rows = []
+    for p in points.itertuples(index=False):
+        n = draws * (16 if not isinstance(p.fault, str) or not p.fault else 1)
+        h = int(hashlib.sha256(f"{seed}|{p.key}".encode()).hexdigest()[:12], 16)
+        rng = np.random.default_rng(h)
+        cond = pd.DataFrame({"load_pct": [p.load_pct]})
+        sig = np.array([schema.channel(c).sigma_for(cond)[0] for c in CHANNELS])
+        true = np.array([getattr(p, c) for c in CHANNELS])
+        healthy = not isinstance(p.fault, str) or not p.fault
+        for d in range(n):
+            y = true + rng.normal(0.0, sig)
+            for case in ("DG1", "DG2", "DG3"):
+                if case == "DG3" and healthy:
+                    continue
+                rows.append(
+                    {
+                        "id": f"{p.key}|{d}|{case}",
+                        "load_pct": p.load_pct,
+                        "ambient_T": p.ambient_T,
+                        **dict(zip(CHANNELS, y, strict=True)),
+                        "condition": "healthy" if healthy else "anomalous",
+                        "fault": None if healthy else p.fault,
+                        "cylinder": None if healthy else int(p.cylinder),
+                        "ev_leak_mm": p.mm if p.fault == "ev_leak" else 0.0,
+                        "iv_leak_mm": p.mm if p.fault == "iv_leak" else 0.0,
+                        "case": case,
+                        "class": "healthy" if healthy else f"{p.fault}@{int(p.cylinder)}",
+                        "sample": d,
+                        "seed": seed,
+                        "converged": True,
+                        "message": p.set,  # which set the row belongs to (reduced dataset)
+                    }
+                )
+    return pd.DataFrame(rows)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--work", default="benchmarks/out/diagnosis")
+    ap.add_argument("--draws", type=int, default=3)
+    ap.add_argument("--model-rows", type=int, default=12, help="rows per set, model-based")
+    ap.add_argument("--dataset", help="a full dataset for the SVM part (seatwin dataset)")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args(argv)
+    from seatwin.diagnosis.engine_faults import EngineFaultModel
+    from seatwin.diagnosis.engine_tasks import engine_tasks
+    from seatwin.diagnosis.model_based import ModelDiagnoser
+    from seatwin.diagnosis.service import train_all
+    from seatwin.diagnosis.svm import confusion_png, evaluate_task, load_model
+    from seatwin.models.engine_model import W8L50DF, Engine
+    from seatwin.models.recordings import recordings_from_frame
+
+    work = Path(args.work)
+    work.mkdir(parents=True, exist_ok=True)
+    params = W8L50DF / "parameters_calibrated.csv"
+    t = time.perf_counter()
+    engine = Engine(W8L50DF, parameter_file=params if params.exists() else None)
+    print(f"engine built in {time.perf_counter() - t:.1f} s", file=sys.stderr)
+    fm = EngineFaultModel(engine, W8L50DF)
+    schema = fm.schema
+    points = generate(engine, work)
+    report: dict = {"reduced": args.dataset is None, "points": len(points)}
+    leak_pts = points[points["fault"].fillna("") != ""]
+    report["seconds_per_point_median"] = float(np.median(points["seconds"]))
+    report["seconds_per_leak_point_median"] = float(np.median(leak_pts["seconds"]))
+    frame = noisy(points, schema, args.draws, args.seed)
+    rec_all = recordings_from_frame(frame, schema, "reduced dataset")
+    sets = frame["message"]
+
+    # ---------------------------------------------------------------- SVM
+    tasks = engine_tasks(8)
+    models = work / "classifiers"
+    if args.dataset:
+        from seatwin.diagnosis.svm import load_dataset
+
+        train_rec, version = load_dataset(args.dataset, schema)
+    else:
+        train_rec, version = rec_all.subset((sets == "in").to_numpy()), "reduced-bench"
+    t = time.perf_counter()
+    summary = train_all(
+        train_rec,
+        version,
+        tasks,
+        models,
+        seed=args.seed,
+        progress=lambda s: print(s, file=sys.stderr),
+    )
+    report["svm_train_seconds"] = time.perf_counter() - t
+    report["svm"] = {"in_distribution": {s["task"]: s.get("accuracy") for s in summary}}
+    report["svm_paper"] = {n: t.paper_accuracy for n, t in tasks.items()}
+    report["svm_test_rows"] = {s["task"]: s.get("n_test") for s in summary}
+    for name in SHIFTS:
+        sub = rec_all.subset((sets == name).to_numpy())
+        accs = {}
+        for tname, task in tasks.items():
+            try:
+                pipe, meta = load_model(models, tname)
+                r = evaluate_task(pipe, sub, task, meta["features"])
+            except (FileNotFoundError, KeyError, ValueError) as err:
+                accs[tname] = f"skipped: {err}"
+                continue
+            accs[tname] = r.accuracy
+            confusion_png(r, work / f"shift_{name}_{tname}.png")
+        report["svm"][name] = accs
+
+    # ---------------------------------------------------------------- model-based
+    diag = ModelDiagnoser(fm, reuse_signatures={"ambient_T": 10.0})
+    rng = np.random.default_rng(args.seed)
+    mb = {}
+    times = []
+    res_path = work / "model_based.csv"
+    done = pd.read_csv(res_path) if res_path.exists() else pd.DataFrame()
+    done_ids = set(done["id"]) if len(done) else set()
+    for name in ("in", *SHIFTS):
+        ids = frame.index[(sets == name) & (frame["case"] == "DG3")].to_numpy()
+        pick = rng.choice(ids, size=min(args.model_rows, len(ids)), replace=False)
+        healthy_ids = frame.index[
+            (sets == name) & (frame["case"] == "DG1") & (frame["condition"] == "healthy")
+        ].to_numpy()
+        pick = np.concatenate(
+            [pick, rng.choice(healthy_ids, size=min(2, len(healthy_ids)), replace=False)]
+        )
+        for i in pick:
+            row = frame.loc[i]
+            if row["id"] in done_ids:
+                continue
+            cond = {"load_pct": float(row.load_pct), "ambient_T": float(row.ambient_T)}
+            d = diag.diagnose_row(
+                cond, row[CHANNELS].astype(float), rec_all.sigma.loc[row["id"], CHANNELS], row["id"]
+            )
+            js = d.as_dict("cylinder", "mm")
+            true_mm = row.ev_leak_mm + row.iv_leak_mm
+            out = {
+                "id": row["id"],
+                "set": name,
+                "true_fault": row["fault"] or "",
+                "true_cylinder": row["cylinder"],
+                "true_mm": true_mm,
+                "condition": js["condition"],
+                "fault": js["fault"] or "",
+                "cylinder": js["cylinder"],
+                "severity_mm": js["severity_mm"],
+                "severity_sigma_mm": js["severity_sigma_mm"],
+                "confidence": js["confidence"],
+                "seconds": d.seconds,
+            }
+            pd.DataFrame([out]).to_csv(
+                res_path, mode="a", header=not res_path.exists(), index=False
+            )
+            print(f"{name}: {out}", file=sys.stderr)
+    res = pd.read_csv(res_path)
+    for name, g in res.groupby("set"):
+        anom = g[g["true_fault"].fillna("") != ""]
+        ok = (anom["fault"].fillna("") == anom["true_fault"]) & (
+            anom["cylinder"] == anom["true_cylinder"]
+        )
+        big = anom[anom["true_mm"] >= 0.3]
+        err = (big["severity_mm"].astype(float) - big["true_mm"]).abs()
+        healthy = g[g["true_fault"].fillna("") == ""]
+        mb[name] = {
+            "rows": len(g),
+            "isolation_accuracy": float(ok.mean()) if len(anom) else None,
+            "healthy_correct": f"{int((healthy['condition'] == 'healthy').sum())}/{len(healthy)}",
+            "severity_abs_error_max_mm": float(err.max()) if len(err) else None,
+            "severity_within_0.05mm": float((err <= 0.05).mean()) if len(err) else None,
+        }
+        times.extend(g["seconds"].tolist())
+    report["model_based"] = mb
+    report["model_seconds_per_row"] = {
+        "median": float(np.median(times)),
+        "min": float(np.min(times)),
+        "max": float(np.max(times)),
+    }
+    (work / "report.json").write_text(json.dumps(report, indent=2, default=float))
+    if args.json:
+        print(json.dumps(report, default=float))
+    else:
+        print(json.dumps(report, indent=2, default=float))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

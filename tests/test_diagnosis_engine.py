@@ -1,0 +1,68 @@
+"""Model-based diagnosis of the reference engine on a few solved points (slow: each leak point
+solves the eight-cylinder cycle; about a minute on a quiet 2-core machine)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+from seatwin.diagnosis.engine_faults import EngineFaultModel
+from seatwin.diagnosis.model_based import ModelDiagnoser
+from seatwin.models.recordings import flatten_outputs
+
+pytestmark = pytest.mark.slow
+
+#: the paper's inputs (Section 7.2) and the per-cylinder exhaust temperatures
+CHANNELS = [
+    "TC_RPM",
+    "Exh_T",
+    "CA_P",
+    "CA_T",
+    "FOC",
+    *(f"Pmax_cyl{k}" for k in range(1, 9)),
+    *(f"Exh_T_cyl{k}" for k in range(1, 9)),
+]
+
+
+@pytest.fixture(scope="module")
+def model():
+    return EngineFaultModel()
+
+
+def _recording(model, load, amb, overrides, rng=None):
+    out = flatten_outputs(model.engine.steady(load, amb, overrides).outputs)
+    cond = pd.DataFrame({"load_pct": [load]})
+    sigma = pd.Series({c: model.schema.channel(c).sigma_for(cond)[0] for c in CHANNELS})
+    y = pd.Series({c: out[c] for c in CHANNELS})
+    if rng is not None:
+        y = y + rng.normal(0.0, sigma)
+    return y, sigma
+
+
+def test_engine_leak_isolated_with_its_severity(model):
+    diag = ModelDiagnoser(model, tol=1e-4)
+    cond = {"load_pct": 75.0, "ambient_T": 303.15}
+    y, s = _recording(model, 75.0, 303.15, {"unit5.ev.leak_lift": 3e-4})
+    d = diag.diagnose_row(cond, y, s)
+    assert d.condition == "anomalous"
+    assert (d.best.hypothesis.fault, d.best.hypothesis.location) == ("ev_leak", 5)
+    # noise-free recording of the model itself: the nonlinear fit returns the applied 0.3 mm
+    # to the fit tolerance and the steady solves' agreement (3e-5 relative, docs/engine.md)
+    assert d.best.severity[0] == pytest.approx(0.3, abs=2e-3)
+    # the Gauss-Newton uncertainty at the paper's sensor uncertainties is a few hundredths
+    assert 0.0 < d.best.severity_sigma[0] < 0.05
+    js = d.as_dict("cylinder", "mm")
+    assert js["cylinder"] == 5 and js["fault"] == "ev_leak"
+
+
+def test_engine_intake_leak_with_noise_and_healthy_row(model):
+    rng = np.random.default_rng(7)
+    diag = ModelDiagnoser(model)
+    cond = {"load_pct": 75.0, "ambient_T": 303.15}
+    y, s = _recording(model, 75.0, 303.15, {"unit2.iv.leak_lift": 4e-4}, rng)
+    d = diag.diagnose_row(cond, y, s)
+    assert (d.best.hypothesis.fault, d.best.hypothesis.location) == ("iv_leak", 2)
+    # within four standard uncertainties of the applied 0.4 mm
+    assert abs(d.best.severity[0] - 0.4) < 4 * d.best.severity_sigma[0]
+    y, s = _recording(model, 75.0, 303.15, {}, rng)
+    assert diag.diagnose_row(cond, y, s).condition == "healthy"
