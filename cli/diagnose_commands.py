@@ -33,19 +33,26 @@ def _engine_folder(name: str) -> Path:
     return Path(FOLDERS[name])
 
 
-def _params_file(folder: Path, given: str | None) -> Path | None:
-    """The parameter file: the given one, else the folder's calibrated file when it exists."""
-    if given:
-        return Path(given)
+def _default_params(folder: Path) -> Path | None:
+    """The project's calibrated parameter file when it exists (as ``seatwin validate``)."""
     cal = folder / "parameters_calibrated.csv"
     return cal if cal.exists() else None
 
 
-def _tasks(folder: Path):
-    from seatwin.diagnosis.engine_tasks import engine_tasks
-    from seatwin.models.inline_engine import read_engine_spec
+def _params_file(folder: Path, given: str | None) -> Path | None:
+    """The parameter file: the given one, else the folder's calibrated file when it exists."""
+    if given:
+        return Path(given)
+    return _default_params(folder)
 
-    return engine_tasks(read_engine_spec(folder).cylinders)
+
+def _tasks(folder: Path):
+    import tomllib
+
+    from seatwin.diagnosis.engine_tasks import engine_tasks
+
+    with open(folder / "engine.toml", "rb") as f:  # the cylinder count only
+        return engine_tasks(int(tomllib.load(f)["engine"]["cylinders"]))
 
 
 def _read(path: str, schema, dataset: bool = False):

@@ -76,7 +76,8 @@ class EngineFaultModel:
         self._cache: OrderedDict = OrderedDict()
         self._cache_size = int(cache)
         m = self.engine.model
-        self._base = {p: float(m.default_p[m._pindex[p]]) for h in hyps for p in h.parameters}
+        where = {name: i for i, name in enumerate(m.param_names)}
+        self._base = {p: float(m.default_p[where[p]]) for h in hyps for p in h.parameters}
 
     def _point(self, conditions: Mapping[str, float], changes: Mapping[str, float]):
         overrides = {

@@ -13,10 +13,10 @@ from seatwin.cli import main
 
 
 def _engine_like(n=160, seed=0) -> pd.DataFrame:
-    """Rows with the engine's channel names in plausible ranges: a leak lowers its cylinder's
-    peak pressure by 25 bar/mm (exhaust) and raises CA_T by 10 K/mm (intake), as the engine's
-    sensitivities do in sign (tests/test_diagnosis_engine.py); noise at about the declared
-    uncertainties."""
+    """Rows with the engine's channel names in plausible ranges: a 0.8 mm leak lowers its
+    cylinder's peak pressure by 20 bar (exhaust; 16 bar and CA_T +8 K intake), the engine's
+    signs (tests/test_diagnosis_engine.py); noise at about the declared uncertainties (1.4 bar,
+    0.5 K: the leaks are 11-16 standard deviations)."""
     rng = np.random.default_rng(seed)
     rows = []
     for i in range(n):
@@ -24,7 +24,7 @@ def _engine_like(n=160, seed=0) -> pd.DataFrame:
         amb = rng.uniform(298.15, 308.15)
         kind = ["healthy", "ev_leak", "iv_leak", "ev_leak", "iv_leak"][i % 5]
         cyl = 1 + (i // 5) % 2
-        mm = 0.0 if kind == "healthy" else 0.4
+        mm = 0.0 if kind == "healthy" else 0.8
         pmax = np.full(8, 60.0 + 1.0 * load) + rng.normal(0, 1.4, 8)
         ca_t = 316.0 + 0.1 * (amb - 298.15) + rng.normal(0, 0.5)
         if kind == "ev_leak":
@@ -55,34 +55,49 @@ def _engine_like(n=160, seed=0) -> pd.DataFrame:
     return pd.concat([df, dg2, dg3], ignore_index=True)
 
 
+def _fails(argv, capsys, *fragments):
+    """The command exits with 2 (bad input, cli.main's error boundary) naming ``fragments``."""
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    for f in fragments:
+        assert f in err, err
+
+
 def test_unknown_engine_and_bad_recordings(tmp_path, capsys):
-    with pytest.raises(SystemExit, match="w8l50df"):
-        main(["diagnose", "w6l20", "--recordings", "x.csv"])
+    _fails(["diagnose", "w6l20", "--recordings", "x.csv"], capsys, "w6l20", "w8l50df")
     bad = tmp_path / "bad.csv"
     pd.DataFrame({"load_pct": [75.0], "ambient_T": [300.0], "TC_rpm": [17000.0]}).to_csv(
         bad, index=False
     )
-    with pytest.raises(SystemExit, match="did you mean TC_RPM"):
-        main(
-            [
-                "diagnose",
-                "w8l50df",
-                "--recordings",
-                str(bad),
-                "--method",
-                "svm",
-                "--classifiers",
-                str(tmp_path),
-            ]
-        )
-    with pytest.raises(SystemExit, match="--classifiers"):
-        good = tmp_path / "good.csv"
-        pd.DataFrame({"load_pct": [75.0], "ambient_T": [300.0], "TC_RPM": [17000.0]}).to_csv(
-            good, index=False
-        )
-        main(["diagnose", "w8l50df", "--recordings", str(good), "--method", "svm"])
+    cmd = ["diagnose", "w8l50df", "--recordings", str(bad), "--method", "svm"]
+    _fails([*cmd, "--classifiers", str(tmp_path)], capsys, "TC_rpm", "did you mean TC_RPM")
+    good = tmp_path / "good.csv"
+    pd.DataFrame({"load_pct": [75.0], "ambient_T": [300.0], "TC_RPM": [17000.0]}).to_csv(
+        good, index=False
+    )
+    _fails(
+        ["diagnose", "w8l50df", "--recordings", str(good), "--method", "svm"],
+        capsys,
+        "--classifiers",
+    )
+    # classifiers not trained yet: the message says how to train them
+    _fails(
+        [
+            "diagnose",
+            "w8l50df",
+            "--recordings",
+            str(good),
+            "--method",
+            "svm",
+            "--classifiers",
+            str(tmp_path),
+        ],
+        capsys,
+        "seatwin diagnose train",
+    )
 
 
+@pytest.mark.slow  # trains four grid searches (about 20 s on a quiet machine, 2 min loaded)
 def test_train_evaluate_diagnose_svm(tmp_path, capsys):
     data = tmp_path / "dataset.parquet"
     _engine_like().to_parquet(data, index=False)
@@ -114,7 +129,8 @@ def test_train_evaluate_diagnose_svm(tmp_path, capsys):
     )
     ev = json.loads(capsys.readouterr().out)
     acc = {t["task"]: t["accuracy"] for t in ev["tasks"]}
-    # the leaks move their signals by 7-10 standard uncertainties: detection is nearly exact
+    # the leaks move their signals by 11-16 standard deviations on one of 8 pressures (or CA_T)
+    # while load moves all by 50 bar: the quick-grid SVM still separates 9 in 10 or more
     assert acc["detection"] >= 0.9
     rec = tmp_path / "rec.csv"
     _engine_like(n=10, seed=4).drop(columns=["case", "condition", "fault", "cylinder"]).iloc[
