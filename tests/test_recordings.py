@@ -227,3 +227,14 @@ def test_column_named_twice(schema):
     df.insert(4, "Exh_T_x", 1.0)
     df.columns = [*df.columns[:4], "Exh_T", *df.columns[5:]]
     _error(df, schema, "columns named twice", "Exh_T")
+
+
+def test_docs_example_runs(tmp_path, monkeypatch, capsys):
+    import re
+    from pathlib import Path
+
+    doc = Path(__file__).resolve().parents[1] / "docs" / "recordings.md"
+    code = "\n".join(re.findall(r"```python\n(.*?)```", doc.read_text(), flags=re.S))
+    monkeypatch.chdir(tmp_path)  # the example writes points.csv
+    exec(compile(code, str(doc), "exec"), {"__name__": "__doc_example__"})
+    assert (tmp_path / "points.csv").exists()
