@@ -151,6 +151,43 @@ def noisy(points: pd.DataFrame, schema, draws: int, seed: int) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+PAPER_CHANNELS = ["TC_RPM", "Exh_T", "CA_P", "CA_T", "FOC", *(f"Pmax_cyl{k}" for k in range(1, 9))]
+
+
+def isolability_report(fm, work: Path, as_json: bool) -> int:
+    """Which valve leaks of 0.3 mm the paper's channels tell apart at 75 % and 308.15 K, and
+    which further channel separates the pairs they cannot (threshold 3: a 3-sigma residual)."""
+    from seatwin.diagnosis.model_based import ModelDiagnoser, isolability_table
+
+    diag = ModelDiagnoser(fm)
+    t = time.perf_counter()
+    cands = [c for c in CHANNELS if c not in PAPER_CHANNELS] + ["air_mass_flow", "Pmax"]
+    table = isolability_table(
+        diag,
+        {"load_pct": 75.0, "ambient_T": 308.15},
+        PAPER_CHANNELS,
+        cands,
+        0.3,
+        3.0,
+        secant=True,
+    )
+    table.to_csv(work / "isolability_75pct.csv", index=False)
+    bad = table[~table["isolable"]]
+    out = {
+        "pairs": len(table),
+        "not_isolable": len(bad),
+        "seconds": time.perf_counter() - t,
+        "not_isolable_pairs": bad[
+            ["a", "b", "cos", "distance", "extra_channel", "distance_with_extra"]
+        ].to_dict(orient="records"),
+        "closest_isolable": table[table["isolable"]]
+        .nsmallest(5, "distance")[["a", "b", "distance"]]
+        .to_dict(orient="records"),
+    }
+    print(json.dumps(out, indent=None if as_json else 2, default=float))
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--work", default="benchmarks/out/diagnosis")
@@ -159,6 +196,12 @@ def main(argv=None) -> int:
     ap.add_argument("--dataset", help="a full dataset for the SVM part (seatwin dataset)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", action="store_true")
+    ap.add_argument(
+        "--isolability",
+        action="store_true",
+        help="only the isolability table at 75 %% and 308.15 K (the paper's channels; the "
+        "per-cylinder exhaust temperatures and the rest as candidate channels)",
+    )
     args = ap.parse_args(argv)
     from seatwin.diagnosis.engine_faults import EngineFaultModel
     from seatwin.diagnosis.engine_tasks import engine_tasks
@@ -176,6 +219,8 @@ def main(argv=None) -> int:
     print(f"engine built in {time.perf_counter() - t:.1f} s", file=sys.stderr)
     fm = EngineFaultModel(engine, W8L50DF)
     schema = fm.schema
+    if args.isolability:
+        return isolability_report(fm, work, args.json)
     points = generate(engine, work)
     report: dict = {"reduced": args.dataset is None, "points": len(points)}
     leak_pts = points[points["fault"].fillna("") != ""]
