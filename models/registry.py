@@ -140,6 +140,30 @@ for _entry in (
         "seatwin.models.cooling_circuit:build_cooling_circuit",
         study=HERE / "cooling_circuit_trust.toml",
     ),
+    ModelEntry(
+        "central_cooling",
+        "ship central cooling system: SW, LT and HT circuits, central cooler, thermostatic "
+        "valves, loaded by the W8L50DF heat rejection",
+        "seatwin.models.central_cooling:build_central_cooling",
+        {"load": 100.0},
+        study=HERE / "central_cooling_trust.toml",
+    ),
+    ModelEntry(
+        "shaft_line",
+        "ship shaft line: governed engine, clutch, gear, bearings, Wageningen B4-70 propeller",
+        "seatwin.models.shaft_line:build_shaft_line",
+        study=HERE / "shaft_line_trust.toml",
+    ),
+    ModelEntry(
+        "pump_and_valve",
+        "Modelica.Thermal.FluidHeatFlow.Examples.PumpAndValve (liquid library)",
+        "seatwin.models.msl_liquid:build_pump_and_valve",
+    ),
+    ModelEntry(
+        "three_tanks",
+        "Modelica.Fluid.Examples.Tanks.ThreeTanks (liquid library)",
+        "seatwin.models.msl_liquid:build_three_tanks",
+    ),
 ):
     register(_entry)
 
