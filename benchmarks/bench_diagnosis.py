@@ -196,6 +196,7 @@ def main(argv=None) -> int:
     ap.add_argument("--dataset", help="a full dataset for the SVM part (seatwin dataset)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--skip-model", action="store_true", help="the classifiers only")
     ap.add_argument(
         "--isolability",
         action="store_true",
@@ -267,6 +268,10 @@ def main(argv=None) -> int:
         report["svm"][name] = accs
 
     # ---------------------------------------------------------------- model-based
+    if args.skip_model:
+        (work / "report_svm.json").write_text(json.dumps(report, indent=2, default=float))
+        print(json.dumps(report, indent=None if args.json else 2, default=float))
+        return 0
     diag = ModelDiagnoser(fm, reuse_signatures={"ambient_T": 10.0})
     rng = np.random.default_rng(args.seed)
     mb = {}
