@@ -197,6 +197,10 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--skip-model", action="store_true", help="the classifiers only")
+    ap.add_argument("--skip-svm", action="store_true", help="the model-based method only")
+    ap.add_argument(
+        "--model-sets", nargs="*", help="sets the model-based method diagnoses (default: all)"
+    )
     ap.add_argument(
         "--isolability",
         action="store_true",
@@ -230,42 +234,49 @@ def main(argv=None) -> int:
     frame = noisy(points, schema, args.draws, args.seed)
     rec_all = recordings_from_frame(frame, schema, "reduced dataset")
     sets = frame["message"]
+    for name in ("in", *SHIFTS):  # each set as a dataset (seatwin diagnose evaluate --dataset)
+        target = work / f"rows_{name}.parquet"
+        if not target.exists():
+            frame[sets == name].to_parquet(target, index=False)
 
     # ---------------------------------------------------------------- SVM
     tasks = engine_tasks(8)
     models = work / "classifiers"
-    if args.dataset:
+    if args.skip_svm:
+        pass
+    elif args.dataset:
         from seatwin.diagnosis.svm import load_dataset
 
         train_rec, version = load_dataset(args.dataset, schema)
     else:
         train_rec, version = rec_all.subset((sets == "in").to_numpy()), "reduced-bench"
-    t = time.perf_counter()
-    summary = train_all(
-        train_rec,
-        version,
-        tasks,
-        models,
-        seed=args.seed,
-        progress=lambda s: print(s, file=sys.stderr),
-    )
-    report["svm_train_seconds"] = time.perf_counter() - t
-    report["svm"] = {"in_distribution": {s["task"]: s.get("accuracy") for s in summary}}
-    report["svm_paper"] = {n: t.paper_accuracy for n, t in tasks.items()}
-    report["svm_test_rows"] = {s["task"]: s.get("n_test") for s in summary}
-    for name in SHIFTS:
-        sub = rec_all.subset((sets == name).to_numpy())
-        accs = {}
-        for tname, task in tasks.items():
-            try:
-                pipe, meta = load_model(models, tname)
-                r = evaluate_task(pipe, sub, task, meta["features"])
-            except (FileNotFoundError, KeyError, ValueError) as err:
-                accs[tname] = f"skipped: {err}"
-                continue
-            accs[tname] = r.accuracy
-            confusion_png(r, work / f"shift_{name}_{tname}.png")
-        report["svm"][name] = accs
+    if not args.skip_svm:
+        t = time.perf_counter()
+        summary = train_all(
+            train_rec,
+            version,
+            tasks,
+            models,
+            seed=args.seed,
+            progress=lambda s: print(s, file=sys.stderr),
+        )
+        report["svm_train_seconds"] = time.perf_counter() - t
+        report["svm"] = {"in_distribution": {s["task"]: s.get("accuracy") for s in summary}}
+        report["svm_paper"] = {n: t.paper_accuracy for n, t in tasks.items()}
+        report["svm_test_rows"] = {s["task"]: s.get("n_test") for s in summary}
+        for name in SHIFTS:
+            sub = rec_all.subset((sets == name).to_numpy())
+            accs = {}
+            for tname, task in tasks.items():
+                try:
+                    pipe, meta = load_model(models, tname)
+                    r = evaluate_task(pipe, sub, task, meta["features"])
+                except (FileNotFoundError, KeyError, ValueError) as err:
+                    accs[tname] = f"skipped: {err}"
+                    continue
+                accs[tname] = r.accuracy
+                confusion_png(r, work / f"shift_{name}_{tname}.png")
+            report["svm"][name] = accs
 
     # ---------------------------------------------------------------- model-based
     if args.skip_model:
@@ -279,7 +290,7 @@ def main(argv=None) -> int:
     res_path = work / "model_based.csv"
     done = pd.read_csv(res_path) if res_path.exists() else pd.DataFrame()
     done_ids = set(done["id"]) if len(done) else set()
-    for name in ("in", *SHIFTS):
+    for name in args.model_sets or ("in", *SHIFTS):
         ids = frame.index[(sets == name) & (frame["case"] == "DG3")].to_numpy()
         pick = rng.choice(ids, size=min(args.model_rows, len(ids)), replace=False)
         healthy_ids = frame.index[
