@@ -32,6 +32,7 @@ COMMAND_MODULES = (
     "seatwin.trust_commands",  # trust, trust-compare
     # scenarios (issue 21): dataset, fmeca
     # diagnosis (issue 22): diagnose
+    "seatwin.diagnose_commands",
     # discovery (issue 23): discover
 )
 
