@@ -391,7 +391,9 @@ def _require_gas(medium, component: str) -> None:
     if missing:
         raise ModelDefinitionError(
             f"component {component!r} needs a gas medium (ideal gas with R, h, u, cp, gamma); "
-            f"{type(medium).__name__} has no {', '.join(missing)}"
+            f"{type(medium).__name__} has no {', '.join(missing)}. For liquid circuits use "
+            "seatwin.components.liquid (MixingVolume, OpenTank, Pipe, Pump, Valve, ...) with a "
+            "medium of seatwin.components.liquid_media"
         )
 
 
