@@ -738,6 +738,8 @@ class Pump(TwoPort):
     (``r_small``, ``m_flow_small``). Static: the liquid passes at unchanged enthalpy (the
     hydraulic power is taken as lost to the circuit, as in FluidHeatFlow). ``eta`` [-] the
     pump efficiency for the shaft power. Outputs ``dp_pump`` [Pa], ``power`` [W] (shaft).
+    ``m_flow_start`` [kg/s] the flow guess, by default where the curve gives half its shut-off
+    rise (a circuit in series with the pump shares the guess).
     """
 
     def __init__(
@@ -753,8 +755,10 @@ class Pump(TwoPort):
         r_small=1e-6,
         m_flow_small=M_FLOW_SMALL,
         T_start=293.15,
-        m_flow_start=0.0,
+        m_flow_start=None,
     ):
+        if m_flow_start is None:
+            m_flow_start = float(medium.density(T_start)) * _mid_curve_flow(c0, c1, c2)
         super().__init__(name, medium, m_flow_small, T_start, m_flow_start)
         c0_ = self.parameter("c0", c0, "Pa", "shut-off pressure rise at nominal speed")
         c1_ = self.parameter("c1", c1, "Pa.s/m3", "linear coefficient of the curve")
@@ -795,6 +799,17 @@ class Pump(TwoPort):
         b = np.array([dp_nominal - dp_shutoff, -dp_shutoff])
         c1, c2 = np.linalg.solve(A, b)
         return float(dp_shutoff), float(c1), float(c2)
+
+
+def _mid_curve_flow(c0, c1, c2) -> float:
+    """Volume flow [m3/s] where the curve c0 + c1 V + c2 V^2 gives half the shut-off rise (the
+    pump's default flow guess: its connected circuit starts from a flow, not from rest, where
+    the quadratic losses have no slope); 0 when the curve has no such point."""
+    import numpy as np
+
+    roots = np.roots([c2, c1, 0.5 * c0]) if c2 != 0.0 else ([-0.5 * c0 / c1] if c1 else [])
+    positive = [float(r.real) for r in np.atleast_1d(roots) if abs(r.imag) < 1e-12 and r.real > 0]
+    return min(positive) if positive else 0.0
 
 
 class FlowSource(TwoPort):

@@ -126,19 +126,8 @@ def _open_circuit(medium, Q=0.0, opening=1.0, speed=1.0):
     s = System("open_circuit")
     src = s.add(Boundary("src", medium, p=1e5, T=300.0))
     c0, c1, c2 = Pump.curve_from_points(3e5, 0.01, 2e5, 0.015)
-    pump = s.add(
-        Pump(
-            "pump",
-            medium,
-            c0,
-            c1,
-            c2,
-            w_nominal=1.0,
-            speed_input=True,
-            T_start=300,
-            m_flow_start=10.0,
-        )
-    )
+    # no flow guess: the pump's default (half its shut-off rise on the curve) starts the circuit
+    pump = s.add(Pump("pump", medium, c0, c1, c2, speed_input=True, T_start=300))
     n = s.add(Constant("n", k=speed))
     y = s.add(Constant("y", k=opening))
     valve = s.add(Valve("valve", medium, Kv1=0.01, dp_nominal=1e5, kv0=0.01, T_start=300.0))
@@ -271,7 +260,7 @@ def test_closed_loop_with_thermostatic_valve():
     s = System("loop")
     n = s.add(Constant("n", k=1.0))
     c0, c1, c2 = Pump.curve_from_points(3e5, 0.02, 2e5, 0.03)
-    pump = s.add(Pump("pump", w, c0, c1, c2, speed_input=True, T_start=310, m_flow_start=20))
+    pump = s.add(Pump("pump", w, c0, c1, c2, speed_input=True, T_start=310))
     vol = s.add(MixingVolume("load", w, V=0.5, T_start=320.0))
     heat = s.add(FixedHeatFlow("heat", Q_flow=3e5))
     line = s.add(
