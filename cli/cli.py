@@ -34,6 +34,7 @@ COMMAND_MODULES = (
     # diagnosis (issue 22): diagnose
     "seatwin.diagnose_commands",
     # discovery (issue 23): discover
+    "seatwin.discover_commands",  # discover
 )
 
 
