@@ -480,8 +480,8 @@ def validate_design(
             bad = [(p, v) for p, v in zip(idx, s, strict=True) if not _is_number(v)][:3]
             said = ", ".join(f"{v!r} at point {p}" for p, v in bad)
             raise DesignError(
-                f"design column {c!r} of {model} must hold numbers, got {said}; give the "
-                "value in the input's SI unit"
+                f"design column {c!r} of {model} must hold numbers, got {said}; give a "
+                "number in the input's unit"
             )
     for c, (lo, hi) in (bounds or {}).items():
         if c not in cols:

@@ -243,6 +243,22 @@ CASES = [
         2,
         "base parameter file",
     ),
+    # issue 24's two study designs on the engine: refused when the design is read, before any
+    # solve (the evaluator is built once for both: about 9 s of CPU)
+    Case(
+        "engine design: text in the load column",
+        ["study", "w8l50df", "--design", "{tmp}/d.csv", "--workers", "0", "--out", "{tmp}/s.pq"],
+        2,
+        "'warm'",
+        {"d.csv": "load_pct,unit3.ev.leak_lift\nwarm,0\nwarm,0.0001\n"},
+    ),
+    Case(
+        "engine design: leak lift out of range",
+        ["study", "w8l50df", "--design", "{tmp}/d.csv", "--workers", "0", "--out", "{tmp}/s.pq"],
+        2,
+        "'unit3.ev.leak_lift': -0.001",
+        {"d.csv": "load_pct,unit3.ev.leak_lift\n75,-0.001\n75,0.0001\n"},
+    ),
     # the engine's system is assembled before its parameter file is read (about 9 s of CPU)
     Case(
         "validate: missing parameter file",
