@@ -45,6 +45,9 @@ def design(n: int = 120, seed: int = 3) -> pd.DataFrame:
     return cross_design(d, {"load_pct": [50, 100]})
 
 
+#: seconds to wait for a killed worker to be back (a wait, not a measured speed)
+WORKER_RESTART_S = 180
+
 REGIONS = {"fail_region": {"x": [0.0, 0.25]}, "stop_region": {"x": [1.9, 2.0], "y": [0.0, 1.0]}}
 
 
@@ -269,7 +272,9 @@ def test_worker_killed_mid_run_loses_no_points(client, tmp_path):
         )
     finally:
         t.join()
-    client.wait_for_workers(2, timeout=30)
+    # the nanny restarts the killed worker; a new worker process imports numpy, pandas and
+    # pyarrow, which took over 30 s on the shared 2-core machine under load
+    client.wait_for_workers(2, timeout=WORKER_RESTART_S)
     assert killed, "the run finished before a worker could be killed"
     assert pids[0] not in _worker_pids(client)
     ref, _ = run_study(spec(), d, out=tmp_path / "ref.parquet", workers=0, progress=False)
@@ -290,7 +295,9 @@ def test_chunk_killing_its_worker_recorded_as_failed(client, tmp_path):
         scheduler=client.scheduler.address,
         progress=False,
     )
-    client.wait_for_workers(2, timeout=30)
+    # the nanny restarts the killed worker; a new worker process imports numpy, pandas and
+    # pyarrow, which took over 30 s on the shared 2-core machine under load
+    client.wait_for_workers(2, timeout=WORKER_RESTART_S)
     assert meta["chunks"]["failed"] == [1]
     lost = res.iloc[10:20]
     assert (lost["status"] == "failed").all()
