@@ -492,10 +492,6 @@ def _integrator(model, grid_rel: tuple[float, ...], rtol, atol, max_step, init_x
         "calc_ic": True,
         "suppress_algebraic": True,
         "max_num_steps": 100000,
-        # forward sensitivities (simulate_sensitivity) under the same error control as the
-        # states: without it their error is not bounded by rtol (4e-6 of the scale seen on the
-        # shaft line at rtol 1e-10)
-        "fsens_err_con": True,
     }
     if max_step:
         opts["max_step_size"] = max_step
@@ -504,7 +500,7 @@ def _integrator(model, grid_rel: tuple[float, ...], rtol, atol, max_step, init_x
         opts["init_xdot"] = [float(v) for v in init_xdot]
     if model.n_unknowns == 0:
         del dae["z"], dae["alg"]
-        opts = {"abstol": atol, "reltol": rtol, "max_num_steps": 100000, "fsens_err_con": True}
+        opts = {"abstol": atol, "reltol": rtol, "max_num_steps": 100000}
         plugin = "cvodes"
     else:
         plugin = "idas"
