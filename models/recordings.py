@@ -14,7 +14,8 @@ point:
 - optional ``<channel>_sigma`` columns: the standard uncertainty of each value [channel unit],
   positive; otherwise the channel's declared sensor uncertainty;
 - optional label columns the schema declares (``condition``, ``fault``, ``cylinder``, ...:
-  what a generated dataset knows about each row) and ``<channel>_true`` (noise-free values).
+  what a generated dataset knows about each row) and ``<channel>_true`` (noise-free values);
+  these and ``time`` are kept in :attr:`Recordings.labels`.
 
 Anything else is an error that names the column. A NaN, a text value in a numeric column, a
 duplicated ``id`` or ``time``, an empty file or a value far outside a channel's plausible range
@@ -125,8 +126,12 @@ class RecordingSchema:
 
 
 def _did_you_mean(name: str, known: Sequence[str]) -> str:
-    close = difflib.get_close_matches(name, list(known), n=3)
-    return f" (did you mean {', '.join(close)}?)" if close else ""
+    """Close known names, compared without case (``TC_rpm`` -> ``TC_RPM``)."""
+    by_lower: dict[str, str] = {}
+    for k in known:
+        by_lower.setdefault(k.lower(), k)
+    close = difflib.get_close_matches(name.lower(), list(by_lower), n=3)
+    return f" (did you mean {', '.join(by_lower[c] for c in close)}?)" if close else ""
 
 
 @dataclass
@@ -222,6 +227,12 @@ def recordings_from_frame(
             + ", ".join(f"{c.name} [{c.unit}]" for c in schema.conditions)
         )
     present = [c for c in channel_names if c in cols]
+    orphans = [c for c in cols if c.endswith("_sigma") and c[: -len("_sigma")] not in present]
+    if orphans:
+        raise RecordingsError(
+            f"{source}: column(s) {orphans} give uncertainties of channels the table does not "
+            f"hold: add the channel column(s) {[c[: -len('_sigma')] for c in orphans]} or drop them"
+        )
     if not present:
         raise RecordingsError(f"{source}: no output channel; give at least one of {channel_names}")
     # row labels
@@ -261,8 +272,9 @@ def recordings_from_frame(
         nan = ~np.isfinite(v.to_numpy(float))
         if nan.any():
             i = int(np.flatnonzero(nan)[0])
+            what = "empty (NaN)" if np.isnan(v.iloc[i]) else v.iloc[i]
             raise RecordingsError(
-                f"{source}: column {name!r} row {i + 1} is {'empty (NaN)' if np.isnan(v.iloc[i]) else v.iloc[i]}"
+                f"{source}: column {name!r} row {i + 1} is {what}"
                 f"; {int(nan.sum())} such row(s): drop the rows or the column"
             )
         return v.astype(float)
@@ -303,7 +315,8 @@ def recordings_from_frame(
             sigma[name] = s.to_numpy()
         else:
             sigma[name] = ch.sigma_for(conditions)
-    extra = [c for c in cols if c in schema.labels or c.endswith("_true")]
+    # label columns, noise-free values and the recording time travel with the rows
+    extra = [c for c in cols if c in schema.labels or c.endswith("_true") or c == "time"]
     labels = df[extra].copy() if extra else pd.DataFrame(index=index)
     for c in extra:
         if c.endswith("_true"):
@@ -318,9 +331,18 @@ def read_recordings(path: str | os.PathLike, schema: RecordingSchema) -> Recordi
         raise RecordingsError(f"recordings file {str(p)!r} does not exist")
     if p.is_dir():
         # a partitioned Parquet dataset (as written by seatwin dataset) is a folder
+        # (its .parquet files only: metadata and design files may sit beside them)
+        files = sorted(str(q) for q in p.rglob("*") if q.suffix.lower() in (".parquet", ".pq"))
+        if not files:
+            raise RecordingsError(f"recordings folder {str(p)!r} holds no .parquet files")
         try:
-            df = pd.read_parquet(p)
-        except Exception as exc:  # pragma: no cover - pyarrow's message is kept
+            import pyarrow.dataset as ds
+
+            table = ds.dataset(
+                files, format="parquet", partitioning="hive", partition_base_dir=str(p)
+            ).to_table()
+            df = table.to_pandas()
+        except Exception as exc:  # pyarrow's message is kept
             raise RecordingsError(f"{p}: not a Parquet dataset ({exc})") from None
     elif p.suffix.lower() == ".csv":
         if p.stat().st_size == 0:
