@@ -270,7 +270,7 @@ def confusion_png(result: TaskResult, path: str | Path, title: str | None = None
 
     cm = np.asarray(result.confusion)
     n = len(result.classes)
-    fig, ax = plt.subplots(figsize=(1.2 + 0.55 * n, 1.0 + 0.5 * n))
+    fig, ax = plt.subplots(figsize=(max(4.0, 1.2 + 0.55 * n), max(3.2, 1.0 + 0.5 * n)))
     ax.imshow(cm, cmap="Blues")
     ax.set_xticks(range(n), result.classes, rotation=45, ha="right")
     ax.set_yticks(range(n), result.classes)
