@@ -8,8 +8,8 @@ Format (header required, one parameter per row; ``#`` starts a comment line)::
 - ``name``: dotted parameter name in the assembled system (``seatwin parameters MODEL`` lists
   them); a name may use ``*`` as a wildcard for one level (``cyl*.bore``) to set every match;
 - ``value``: a number in SI units (checked against ``unit``, which must match the component's);
-- ``status``: ``published``, ``derived``, ``estimated``, ``calibrated`` or ``assumed``;
-  ``source``: free text.
+- ``status``: ``published``, ``derived``, ``estimated``, ``calibrated``, ``assumed`` or
+  ``discovered`` (found by ``seatwin discover``); ``source``: free text.
 
 A file is complete: every parameter of the system has a row (or is set by the layout), unless
 the defaults are asked for (:func:`apply_parameters`).
@@ -28,7 +28,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
-STATUSES = ("published", "derived", "estimated", "calibrated", "assumed")
+STATUSES = ("published", "derived", "estimated", "calibrated", "assumed", "discovered")
 REQUIRED = ("name", "value", "unit", "status", "source")
 
 

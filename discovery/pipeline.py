@@ -1,0 +1,608 @@
+"""The discovery chain: detect, re-tune, locate, name, model, show the fit improve.
+
+:func:`discover` takes a model's set-up (:mod:`seatwin.discovery.setup`) and recordings in the
+one recordings format (:mod:`seatwin.models.recordings`) and never sees how they were made.
+
+1. **Split**: a fraction ``holdout`` of the distinct operating conditions (fixed ``seed``) is
+   held out of every fit and used only for the before/after comparison.
+2. **Detect**: whitened residuals ``r = (m - y(theta0)) / s`` of the model at its commissioning
+   parameters; ``chi2 = sum r^2`` against the chi-square distribution with ``dof = n`` (the
+   number of recorded values): detected when ``chi2 > chi2_{1-alpha}(n)``. On recordings that
+   hold only noise of the stated uncertainties this fires with probability alpha.
+3. **Re-tune**: the existing calibration parameters refit within their priors
+   (:mod:`seatwin.discovery.fit`); if the refit leaves ``chi2 <= chi2_{1-alpha}(n)`` (data plus
+   prior terms) the verdict is "parameter drift", naming the parameters that moved by more
+   than twice their posterior uncertainty.
+4. **Locate and name**: score tests of every library hypothesis at zero strength on one
+   augmented model holding them all (:mod:`seatwin.discovery.locate`), aliased hypotheses and a
+   discriminating experiment.
+5. **Model it**: the best ``confirm`` hypotheses are each inserted alone as a new model version
+   and refit (strength free, existing parameters held near their commissioning values by their
+   priors); the one with the smallest chi-square is adopted. Explained when ``chi2 <=
+   chi2_{1-alpha}(n - 1)``; the verdict is "sensor fault" for a sensor hypothesis, "missing
+   physics" otherwise. When nothing explains the residual, a sparse closure is fitted at the
+   best physical location (:mod:`seatwin.discovery.closure`).
+6. **Show the fit improve**: chi-square and RMS of the whitened residuals on the held-out
+   points, before (commissioning model) and after (new version), per channel and per point.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from scipy import stats
+
+from .evaluate import SteadyEvaluator, is_sensor
+from .fit import fit
+from .hypotheses import apply_closure, closure_insertable, library
+from .locate import discriminating_point, score_tests
+from .version import base_system, edited_system, version_dict
+
+ALPHA = 0.01
+
+
+def split_holdout(rec, fraction: float = 0.25, seed: int = 0):
+    """Row labels (train, holdout): ``round(fraction * k)`` of the k distinct operating
+    conditions (at least one when fraction > 0 and k > 1) chosen with ``seed``."""
+    cond = rec.conditions.round(9)
+    keys = [tuple(r) for r in cond.to_numpy()]
+    distinct = sorted(set(keys))
+    k = len(distinct)
+    n_hold = int(round(fraction * k))
+    if fraction > 0 and k > 1:
+        n_hold = min(max(n_hold, 1), k - 1)
+    else:
+        n_hold = 0
+    rng = np.random.default_rng(seed)
+    held = {distinct[i] for i in rng.choice(k, size=n_hold, replace=False)} if n_hold else set()
+    hold = [i for i, key in zip(rec.ids, keys, strict=True) if key in held]
+    train = [i for i, key in zip(rec.ids, keys, strict=True) if key not in held]
+    return train, hold
+
+
+def whitened(rec, pred: pd.DataFrame) -> np.ndarray:
+    ch = rec.channels
+    return (rec.values[ch].to_numpy() - pred[ch].to_numpy()) / rec.sigma[ch].to_numpy()
+
+
+def fit_table(rec, pred) -> dict:
+    """chi2 and RMS of the whitened residuals, overall, per channel and per point."""
+    r = whitened(rec, pred)
+    return {
+        "chi2": float(np.sum(r**2)),
+        "rms": float(np.sqrt(np.mean(r**2))),
+        "n": int(r.size),
+        "per_channel": {
+            c: {"chi2": float(np.sum(r[:, j] ** 2)), "rms": float(np.sqrt(np.mean(r[:, j] ** 2)))}
+            for j, c in enumerate(rec.channels)
+        },
+        "per_point": {
+            str(i): {"chi2": float(np.sum(r[k] ** 2)), "rms": float(np.sqrt(np.mean(r[k] ** 2)))}
+            for k, i in enumerate(rec.ids)
+        },
+        "residuals": r.tolist(),
+        "channels": list(rec.channels),
+        "ids": [str(i) for i in rec.ids],
+        "measured": rec.values[rec.channels].to_numpy().tolist(),
+        "predicted": pred[rec.channels].to_numpy().tolist(),
+        "sigma": rec.sigma[rec.channels].to_numpy().tolist(),
+    }
+
+
+def detect(r: np.ndarray, alpha: float = ALPHA) -> dict:
+    """Chi-square test of whitened residuals ``r`` (any shape): ``chi2 = sum r^2`` against
+    ``chi2_{1-alpha}(dof)`` with ``dof = r.size`` (the model at its commissioning values, no
+    parameter fitted). Under noise of the stated uncertainties it fires with probability
+    ``alpha``."""
+    r = np.asarray(r, float)
+    chi2 = float(np.sum(r**2))
+    dof = int(r.size)
+    thr = float(stats.chi2.ppf(1.0 - alpha, dof))
+    return {
+        "detected": chi2 > thr,
+        "chi2": chi2,
+        "dof": dof,
+        "threshold": thr,
+        "p_value": float(stats.chi2.sf(chi2, dof)),
+    }
+
+
+def _prior_params(setup, evaluator, values=None):
+    out = []
+    for p in setup.calibration:
+        v0 = evaluator.value(p.name)
+        start = v0 if values is None else values.get(p.name, v0)
+        out.append(
+            {
+                "name": p.name,
+                "start": start,
+                "lower": p.lower,
+                "upper": p.upper,
+                "prior": (v0, p.prior_sigma),
+                "scale": p.prior_sigma,
+            }
+        )
+    return out
+
+
+def _strength_param(h, beta, u):
+    scale = abs(beta) if beta else (u if np.isfinite(u) else 1.0)
+    lower = 0.0 if h.sign > 0 else None
+    upper = 0.99 if h.unit == "1" and h.sign > 0 else None
+    start = max(beta, 0.0) if h.sign > 0 else beta
+    return {
+        "name": h.strength,
+        "start": start,
+        "lower": lower,
+        "upper": upper,
+        "prior": None,
+        "scale": scale or 1.0,
+    }
+
+
+def _typical_flow(setup) -> float:
+    return float(setup.environment.get("typical_flow", 1.0))
+
+
+def discover(
+    setup,
+    rec,
+    parameter_file=None,
+    holdout: float = 0.25,
+    seed: int = 0,
+    alpha: float = ALPHA,
+    confirm: int = 2,
+    closure: bool = True,
+    experiments: bool = True,
+    log=None,
+) -> dict:
+    """Run the discovery chain (module docstring) and return the result as a JSON-ready dict
+    (the keys of ``seatwin discover --json`` and the details the report uses)."""
+    t0 = time.perf_counter()
+    say = log or (lambda msg: None)
+    train_ids, hold_ids = split_holdout(rec, holdout, seed)
+    train, hold = rec.subset(train_ids), rec.subset(hold_ids) if hold_ids else None
+    channels = rec.channels
+    n = len(train) * len(channels)
+
+    # the augmented model: every testable hypothesis at zero strength
+    probe = base_system(setup, parameter_file)
+    hyps = library(probe, setup, channels)
+    testable = [h for h in hyps if h.testable]
+    physical = [h for h in testable if not h.is_sensor]
+    aug_sys, links = edited_system(setup, physical, parameter_file, _typical_flow(setup))
+    base = SteadyEvaluator(probe, setup)
+    aug = SteadyEvaluator(aug_sys, setup, links, reference=base)
+    theta0 = {p.name: aug.value(p.name) for p in setup.calibration}
+    cal_names = [p.name for p in setup.calibration]
+    strengths = [h.strength for h in testable]
+    say(
+        f"augmented model: {len(physical)} physical and {len(testable) - len(physical)} sensor "
+        f"hypotheses at zero strength; {len(train)} training, {len(hold_ids)} held-out points"
+    )
+    Y0, D = aug.predict(train.conditions, channels, {}, cal_names + strengths)
+    r0 = whitened(train, Y0)
+    det = detect(r0, alpha)
+    chi2_0, threshold, detected = det["chi2"], det["threshold"], det["detected"]
+    result = {
+        "model": setup.name,
+        "detected": bool(detected),
+        "chi2": chi2_0,
+        "dof": n,
+        "alpha": alpha,
+        "threshold": threshold,
+        "p_value": det["p_value"],
+        "verdict": "consistent",
+        "ranking": [],
+        "adopted": None,
+        "drift": None,
+        "retune": None,
+        "experiment": None,
+        "closure": None,
+        "train_ids": [str(i) for i in train_ids],
+        "holdout_ids": [str(i) for i in hold_ids],
+        "untestable": [
+            {"hypothesis": h.kind, "location": h.location, "reason": h.reason}
+            for h in hyps
+            if not h.testable
+        ],
+    }
+    new_values: dict = {}
+    closure_version = None
+    adopted_h = []
+    adopted_fit = None
+
+    if detected:
+        say(f"detected: chi2 = {chi2_0:.1f} > {threshold:.1f} (dof {n})")
+        # 2. re-tune the existing parameters within their priors
+        rt = fit(aug, train, _prior_params(setup, aug)) if cal_names else None
+        if rt is not None:
+            result["retune"] = rt.as_dict()
+        # "within their priors": every shift inside the prior's two-sided 1 - alpha range
+        # (Bonferroni over the p parameters), and the whole residual down to noise
+        z_prior = (
+            {
+                p.name: abs(rt.values[p.name] - theta0[p.name]) / p.prior_sigma
+                for p in setup.calibration
+            }
+            if rt is not None
+            else {}
+        )
+        z_max = float(stats.norm.ppf(1.0 - alpha / (2.0 * max(len(cal_names), 1))))
+        if rt is not None:
+            result["retune"]["prior_z"] = z_prior
+            result["retune"]["prior_z_limit"] = z_max
+        # 3-4. locate and name: score tests on the augmented model (before the drift verdict:
+        # a drift explains the residual only if no hypothesis beats it significantly)
+        sig = train.sigma[channels].to_numpy()
+        Dw = D / sig[:, :, None]
+        J = Dw[:, :, : len(cal_names)].reshape(n, -1)
+        G = Dw[:, :, len(cal_names) :].reshape(n, -1)
+        Lam = np.array([p.prior_sigma for p in setup.calibration])
+        scores = score_tests(r0.ravel(), J, G, testable, prior_sigma=Lam)
+        result["ranking"] = [
+            {
+                "hypothesis": s.hypothesis.kind,
+                "location": s.hypothesis.location,
+                "score": s.score,
+                "aliased_with": s.aliased_with,
+                "coefficient": s.beta,
+                "uncertainty": s.uncertainty,
+                "unit": s.hypothesis.unit,
+                "verdict_class": s.hypothesis.verdict,
+                "components": list(s.hypothesis.components),
+                "chi2_left": s.chi2_left,
+            }
+            for s in scores
+        ]
+        drift_ok = rt is not None and rt.chi2 <= threshold and max(z_prior.values()) <= z_max
+        say("ranking: " + "; ".join(f"{s.hypothesis.key} {s.score:.1f}" for s in scores[:5]))
+        # 5. model it: confirm the best few by a nonlinear refit of each alone
+        confirmed = []
+        # the best few physical and the best few sensor hypotheses (a sensor signature is
+        # simple and often scores high on a residual it cannot explain)
+        pos = [s for s in scores if s.score > 0]
+        picks = [s for s in pos if not s.hypothesis.is_sensor][:confirm] + [
+            s for s in pos if s.hypothesis.is_sensor
+        ][:confirm]
+        for s in sorted(picks, key=lambda s: -s.score):
+            h = s.hypothesis
+            vs_sys, vs_links = edited_system(
+                setup, [] if h.is_sensor else [h], parameter_file, _typical_flow(setup)
+            )
+            ev = SteadyEvaluator(vs_sys, setup, vs_links, reference=base)
+            pars = _prior_params(setup, ev) + [_strength_param(h, s.beta, s.uncertainty)]
+            try:
+                fr = fit(ev, train, pars)
+            except Exception as err:  # a version that cannot be solved is not adopted
+                say(f"  {h.key}: refit failed ({err})")
+                continue
+            say(f"  {h.key}: refit chi2 = {fr.chi2:.1f}, strength {fr.values[h.strength]:.4g}")
+            confirmed.append((h, fr, ev))
+        confirmed.sort(key=lambda c: c[1].chi2)
+        best = confirmed[0] if confirmed else None
+        thr1 = float(stats.chi2.ppf(1.0 - alpha, n - 1))
+        # drift or new term: the likelihood-ratio test of one more parameter (chi-square with
+        # one dof at level alpha) between the re-tuned model and the best new version
+        lr_thr = float(stats.chi2.ppf(1.0 - alpha, 1))
+        if drift_ok and (best is None or rt.chi2 - best[1].chi2 < lr_thr):
+            moved = {
+                k: (rt.values[k] - theta0[k]) / max(rt.uncertainties[k], 1e-300) for k in cal_names
+            }
+            named = [k for k, z in moved.items() if abs(z) >= 2.0] or [
+                max(moved, key=lambda k: abs(moved[k]))
+            ]
+            result["verdict"] = "parameter drift"
+            result["drift"] = {
+                "parameters": named,
+                "values": {k: rt.values[k] for k in named},
+                "commissioning": {k: theta0[k] for k in named},
+                "uncertainties": {k: rt.uncertainties[k] for k in named},
+                "z": {k: moved[k] for k in named},
+            }
+            new_values = dict(rt.values)
+            adopted_fit = rt
+            say(f"parameter drift: {named}")
+        elif best is not None:
+            h, fr, ev = best
+            explained = fr.chi2 <= thr1
+            closure_at = None
+            if not explained and closure:
+                # no single library term explains the residual: the closure goes to the best
+                # physical location by the two-sided score (a closure may change sign; a
+                # sensor fault is a simple, constant signature)
+                cand = max(
+                    (
+                        s
+                        for s in scores
+                        if not s.hypothesis.is_sensor
+                        and (s.hypothesis.edit[0] == "modify" or s.beta > 0)
+                    ),
+                    key=lambda s: s.two_sided,
+                    default=None,
+                )
+                if cand is not None:
+                    import dataclasses
+
+                    h2 = dataclasses.replace(cand.hypothesis, sign=0)
+                    vs_sys, vs_links = edited_system(
+                        setup, [h2], parameter_file, _typical_flow(setup)
+                    )
+                    ev2 = SteadyEvaluator(vs_sys, setup, vs_links, reference=base)
+                    pars = _prior_params(setup, ev2) + [
+                        _strength_param(h2, cand.beta, cand.uncertainty)
+                    ]
+                    try:
+                        fr2 = fit(ev2, train, pars)
+                        closure_at = (h2, fr2, ev2)
+                        say(f"  closure location {h2.key}: two-sided refit chi2 {fr2.chi2:.1f}")
+                    except Exception as err:
+                        say(f"  closure location {h2.key}: refit failed ({err})")
+            if closure_at is not None:
+                h, fr, ev = closure_at
+            adopted_h = [h]
+            adopted_fit = fr
+            new_values = dict(fr.values)
+            result["verdict"] = h.verdict if explained else "missing physics"
+            result["adopted"] = {
+                "hypothesis": h.kind,
+                "location": h.location,
+                "components": list(h.components),
+                "strength": h.strength,
+                "coefficient": fr.values[h.strength],
+                "uncertainty": fr.uncertainties[h.strength],
+                "unit": h.unit,
+                "chi2": fr.chi2,
+                "threshold": thr1,
+                "explained": bool(explained),
+                "parameters": fr.values,
+                "parameter_uncertainties": fr.uncertainties,
+            }
+            top = scores[0]
+            rivals = [s for s in scores[1:] if s.hypothesis.key in top.aliased_with] or [
+                s for s in scores[1:2] if s.score > 0.5 * top.score
+            ]
+            if experiments and rivals:
+                result["experiment"] = _experiment(aug, setup, channels, train, top, rivals[0])
+            if closure and not explained and not h.is_sensor:
+                from .closure import sparse_closure
+
+                say(f"not explained to noise: sparse closure of {h.key}")
+                try:
+                    result["closure"] = sparse_closure(
+                        setup, ev, train, h, fr.values[h.strength], fr.values, seed=seed
+                    )
+                except Exception as err:  # reported, the adopted version stands
+                    result["closure"] = {"location": h.location, "error": str(err)}
+                cl = result["closure"]
+                used = {f: v for f, v in (cl.get("coefficients") or {}).items() if v != 0.0}
+                if used and closure_insertable(h, used):
+                    # the closure written into the model: the new version to show on held-out
+                    sysc = base_system(setup, parameter_file)
+                    names = apply_closure(sysc, h, used, cl["m_ref"])
+                    evc = SteadyEvaluator(sysc, setup, {}, reference=base)
+                    # refit the closure's coefficients (free) with the existing parameters
+                    # (priors) by least squares; start: the sparse regression's values
+                    pars = _prior_params(setup, evc, fr.values) + [
+                        {
+                            "name": nm,
+                            "start": xi,
+                            "lower": None,
+                            "upper": None,
+                            "prior": None,
+                            "scale": max(abs(xi), 1e-3),
+                        }
+                        for nm, xi in zip(names, used.values(), strict=True)
+                    ]
+                    frc = fit(evc, train, pars)
+                    vals = dict(frc.values)
+                    used = {f: vals[nm] for f, nm in zip(used, names, strict=True)}
+                    cl["refit"] = frc.as_dict()
+                    rc = whitened(train, evc.predict(train.conditions, channels, vals))
+                    thr_c = float(stats.chi2.ppf(1.0 - alpha, n - len(used)))
+                    cl.update(
+                        inserted=True,
+                        parameters=names,
+                        chi2_train=float(np.sum(rc**2)),
+                        threshold=thr_c,
+                        explained=bool(np.sum(rc**2) <= thr_c),
+                    )
+                    cl["form_regression"] = cl["form"]
+                    cl["form"] = f"{h.strength} = " + " + ".join(
+                        f"{v:.4g}" + ("" if f == "1" else f" {f}") for f, v in used.items()
+                    )
+                    result["adopted"].update(
+                        closure=cl["form"],
+                        explained=cl["explained"],
+                        chi2=cl["chi2_train"],
+                        threshold=thr_c,
+                        parameters=vals,
+                        parameter_uncertainties=frc.uncertainties,
+                    )
+                    closure_version = (evc, vals, names, used)
+                    say(f"closure inserted: train chi2 {cl['chi2_train']:.1f} (limit {thr_c:.1f})")
+    result["adopted_parameters"] = new_values
+    # 6. held-out comparison
+    if hold is not None and len(hold):
+        before = aug.predict(hold.conditions, channels, {})
+        if closure_version is not None:
+            evc, vals, _, _ = closure_version
+            after = evc.predict(hold.conditions, channels, vals)
+        elif adopted_h or new_values:
+            if adopted_h and not adopted_h[0].is_sensor:
+                vs_sys, vs_links = edited_system(
+                    setup, adopted_h, parameter_file, _typical_flow(setup)
+                )
+                ev = SteadyEvaluator(vs_sys, setup, vs_links, reference=base)
+            else:
+                ev = aug
+            after = ev.predict(hold.conditions, channels, new_values)
+        else:
+            after = before
+        fb, fa = fit_table(hold, before), fit_table(hold, after)
+        result["holdout"] = {
+            "chi2_before": fb["chi2"],
+            "chi2_after": fa["chi2"],
+            "rms_before": fb["rms"],
+            "rms_after": fa["rms"],
+            "n": fb["n"],
+            "before": fb,
+            "after": fa,
+        }
+        # non-regression on the held-out checks: no channel's chi-square may get worse
+        # beyond what noise allows (a chi-square with k values varies by sqrt(2 k))
+        worse = [
+            c
+            for c in channels
+            if fa["per_channel"][c]["chi2"]
+            > fb["per_channel"][c]["chi2"] + 2.0 * np.sqrt(2.0 * len(hold))
+        ]
+        result["nonregression"] = {
+            "verdict": "pass" if not worse else "fail",
+            "kind": "held-out chi-square per channel",
+            "regressed": worse,
+        }
+    else:
+        result["holdout"] = None
+        result["nonregression"] = None
+    if adopted_fit is not None:
+        result["version"] = version_dict(
+            setup,
+            parameter_file,
+            adopted_h,
+            adopted_fit.values,
+            adopted_fit.uncertainties,
+            note=f"seatwin discover: {result['verdict']}",
+        )
+    if closure_version is not None and "version" in result:
+        _, vals, names, used = closure_version
+        h = adopted_h[0]
+        v = result["version"]
+        v["edits"] = []  # the closure replaces the constant strength
+        v["closures"] = [
+            {
+                "hypothesis": version_dict(setup, None, [h], {}, {})["edits"][0],
+                "coefficients": used,
+                "m_ref": result["closure"]["m_ref"],
+                "parameters": names,
+            }
+        ]
+        v["parameters"] = dict(vals)
+        v["uncertainties"] = dict(result["closure"]["refit"]["uncertainties"])
+        v["discovered"] = names
+    if "version" in result:
+        units = {}
+        for k in result["version"]["parameters"]:
+            # a sensor strength is not a model parameter: its unit is its hypothesis'
+            units[k] = aug.model.unit(k) or next((h.unit for h in adopted_h if h.strength == k), "")
+        result["version"]["units"] = units
+    result["seconds"] = time.perf_counter() - t0
+    result["n_solves"] = aug.n_solves
+    return result
+
+
+def _experiment(aug, setup, channels, train, a, b) -> dict:
+    """A discriminating operating point among the corners and centre of the conditions' ranges
+    (each at the low, middle and high end), for the two hypotheses a and b."""
+    import itertools
+
+    levels = [(c.low, 0.5 * (c.low + c.high), c.high) for c in setup.conditions]
+    rows = [dict(zip(setup.condition_names, v, strict=True)) for v in itertools.product(*levels)]
+    cand = pd.DataFrame(rows, index=[f"candidate{i}" for i in range(len(rows))])
+    sig = np.array([setup.channel(c).sigma for c in channels])
+    try:
+        _, row, val = discriminating_point(
+            aug, channels, lambda df: np.broadcast_to(sig, (len(df), len(sig))), cand, a, b
+        )
+    except Exception as err:  # an operating point the model cannot solve is no suggestion
+        return {"between": [a.hypothesis.key, b.hypothesis.key], "error": str(err)}
+    return {
+        "between": [a.hypothesis.key, b.hypothesis.key],
+        "operating_point": row,
+        "expected_chi2_separation": val,
+    }
+
+
+def save(result: dict, out: str | Path, parameter_file=None) -> Path:
+    """Write ``result.json``, the new version (``version.json``) and its parameter file
+    (``parameters.csv``: the base file's rows, refit ones as ``calibrated``, new strengths as
+    ``discovered`` with their provenance)."""
+    from seatwin.models.parameters import ParameterRow, read_parameter_file, write_parameter_file
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "result.json").write_text(json.dumps(jsonable(result), indent=1, default=_json))
+    version = result.get("version")
+    if version:
+        (out / "version.json").write_text(json.dumps(jsonable(version), indent=1, default=_json))
+        rows = list(read_parameter_file(parameter_file)) if parameter_file else []
+        by_name = {r.name: r for r in rows}
+        strengths = {e["strength"] for e in version["edits"]} | set(version.get("discovered", []))
+        for k, v in version["parameters"].items():
+            u = version["uncertainties"].get(k, float("nan"))
+            if k in strengths:
+                status = "discovered"
+                what = next(
+                    (
+                        f"{e['kind']} at {e['location']}"
+                        for e in version["edits"]
+                        if e["strength"] == k
+                    ),
+                    f"sparse closure at {(result.get('closure') or {}).get('location')}",
+                )
+                src = (
+                    f"seatwin discover ({result['verdict']}): {what}, least squares on "
+                    f"{len(result['train_ids'])} points, u = {u:.3g}"
+                )
+            else:
+                status = "calibrated"
+                src = f"seatwin discover refit with prior, u = {u:.3g}"
+            unit = version.get("units", {}).get(k) or _unit_of(k, version)
+            if k in by_name:
+                unit = by_name[k].unit
+            by_name[k] = ParameterRow(k, float(v), unit, status, src, 0)
+        write_parameter_file(
+            out / "parameters.csv",
+            list(by_name.values()),
+            f"parameters of the discovered version {result['model']} ({result['verdict']})",
+        )
+    return out
+
+
+def _unit_of(name, version):
+    for e in version["edits"]:
+        if e["strength"] == name:
+            return e["unit"]
+    return ""
+
+
+def jsonable(o):
+    """``o`` with non-finite floats as None and numpy values as Python ones (strict JSON)."""
+    if isinstance(o, dict):
+        return {str(k): jsonable(v) for k, v in o.items()}
+    if isinstance(o, list | tuple):
+        return [jsonable(v) for v in o]
+    if isinstance(o, np.ndarray):
+        return jsonable(o.tolist())
+    if isinstance(o, np.generic):
+        o = o.item()
+    if isinstance(o, float) and not np.isfinite(o):
+        return None
+    return o
+
+
+def _json(o):
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, float) and not np.isfinite(o):
+        return None
+    return str(o)
+
+
+__all__ = ["discover", "save", "split_holdout", "fit_table", "is_sensor", "jsonable"]
