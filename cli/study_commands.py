@@ -2,12 +2,14 @@
 
 ::
 
-    seatwin study MODEL (--design FILE.csv | --lhs N --vary NAME=LOW:HIGH ...) [--load PCT ...]
+    seatwin study (MODEL | --model PKG.MOD:CALLABLE)
+                  (--design FILE.csv | --lhs N --vary NAME=LOW:HIGH ...) [--load PCT ...]
                   [--outputs NAME ...] --out FILE.parquet [--workers N | --scheduler ADDRESS]
                   [--chunk-size N] [--seed N] [--kind steady]
 
-``MODEL`` is a name known to :func:`seatwin.models.registry.model_spec` or directly a factory
-``"package.module:callable"`` (keyword arguments with ``--model-arg KEY=VALUE``).  The CLI is
+``MODEL`` is a name known to :func:`seatwin.models.registry.model_spec`; a Python factory is
+imported and run only when given explicitly as ``--model "package.module:callable"`` (keyword
+arguments with ``--model-arg KEY=VALUE``).  The CLI is
 wired into ``seatwin`` by :func:`register`; ``python -m seatwin.study_commands study ...``
 runs it standalone.
 """
@@ -39,12 +41,13 @@ FIRST_REASONS = 3
 
 
 def resolve_model(name: str) -> ModelSpec:
-    """Model spec for ``name``: a registry name or ``"package.module:callable"``.
+    """Model spec of the registered model ``name`` (no code is imported from a name: a Python
+    factory is given as ``--model PKG.MOD:CALLABLE``, see :func:`run_cli`).
 
     Parameters
     ----------
     name:
-        Registered model name (see ``seatwin.models.registry.model_spec``) or factory path.
+        Registered model name (see ``seatwin.models.registry.model_spec``).
 
     Returns
     -------
@@ -53,10 +56,13 @@ def resolve_model(name: str) -> ModelSpec:
     Raises
     ------
     StudyError
-        If the name is unknown or the registry is not available.
+        If the name is unknown (or a factory path), or the registry is not available.
     """
     if ":" in name:
-        return ModelSpec(name, {})
+        raise StudyError(
+            f"MODEL {name!r} is not a registered model; a Python factory is imported and run "
+            f"only when given explicitly: --model {name}"
+        )
     try:
         from seatwin.models.registry import model_spec
     except ModuleNotFoundError as exc:
@@ -137,7 +143,15 @@ def register(subparsers) -> argparse.ArgumentParser:
             "message, seed and the run's metadata."
         ),
     )
-    p.add_argument("model", metavar="MODEL", help="registered model name or 'module:callable'")
+    p.add_argument(
+        "model", metavar="MODEL", nargs="?", help="registered model name (seatwin models)"
+    )
+    p.add_argument(
+        "--model",
+        dest="factory",
+        metavar="PKG.MOD:CALLABLE",
+        help="IMPORTS AND RUNS this Python callable: an evaluator factory (instead of MODEL)",
+    )
     p.add_argument(
         "--model-arg",
         action="append",
@@ -216,7 +230,9 @@ def run_cli(args: argparse.Namespace) -> int:
     arguments or design (nothing run), 4 some points failed or stopped (their count and first
     reasons on stderr; every row is in the result file), 130 interrupted."""
     try:
-        spec = resolve_model(args.model)
+        if (args.model is None) == (args.factory is None):
+            raise StudyError("give MODEL (a registered model) or --model PKG.MOD:CALLABLE")
+        spec = resolve_model(args.model) if args.factory is None else ModelSpec(args.factory, {})
         extra = _parse_model_args(args.model_arg)
         if extra:
             spec = ModelSpec(spec.factory, {**spec.kwargs, **extra}, spec.model_hash)

@@ -42,7 +42,17 @@ class Case:
 
 
 def _study(design: str, *extra: str) -> list[str]:
-    return ["study", FACTORY, "--design", design, "--workers", "0", "--no-progress", *extra]
+    return [
+        "study",
+        "--model",
+        FACTORY,
+        "--design",
+        design,
+        "--workers",
+        "0",
+        "--no-progress",
+        *extra,
+    ]
 
 
 CASES = [
@@ -155,9 +165,23 @@ CASES = [
     ),
     Case(
         "study: malformed --vary",
-        ["study", FACTORY, "--lhs", "4", "--vary", "x=1", "--out", "{tmp}/s.parquet"],
+        ["study", "--model", FACTORY, "--lhs", "4", "--vary", "x=1", "--out", "{tmp}/s.parquet"],
         2,
         "x=1",
+    ),
+    # a factory typed as MODEL is refused before anything is imported (issue 24: code runs
+    # only behind the explicit --model option)
+    Case(
+        "study: factory as MODEL",
+        ["study", "os:system", "--lhs", "4", "--vary", "x=0:1", "--out", "{tmp}/s.parquet"],
+        2,
+        "--model os:system",
+    ),
+    Case(
+        "study: no model",
+        ["study", "--lhs", "4", "--vary", "x=0:1", "--out", "{tmp}/s.parquet"],
+        2,
+        "MODEL",
     ),
     Case(
         "study: unknown model",
@@ -224,6 +248,7 @@ CASES = [
         "study: negative workers",
         [
             "study",
+            "--model",
             FACTORY,
             "--design",
             "{tmp}/d.csv",

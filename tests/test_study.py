@@ -311,7 +311,7 @@ def _cli(out: Path, *extra: str) -> list[str]:
     args = "--lhs 150 --vary x=0:2 --vary y=-1:1 --load 50 100 --model-arg cost=0.005"
     args += " --chunk-size 10 --seed 5 --workers 2"
     return [
-        *(sys.executable, "-m", "seatwin.study_commands", "study", FACTORY),
+        *(sys.executable, "-m", "seatwin.study_commands", "study", "--model", FACTORY),
         *args.split(),
         *("--model-arg", 'fail_region={"x": [0, 0.2]}', "--out", str(out), *extra),
     ]
@@ -452,6 +452,7 @@ def test_cli_in_process_and_errors(tmp_path, capsys):
     out = tmp_path / "c.parquet"
     args = [
         "study",
+        "--model",
         FACTORY,
         "--design",
         str(csv),
@@ -472,7 +473,7 @@ def test_cli_in_process_and_errors(tmp_path, capsys):
     res, meta = load_study(out)
     assert list(res.columns) == ["seed", "x", "y", "load_pct", "f", "g", "status", "message"]
     assert res["load_pct"].tolist() == [25.0, 100.0] * 3 and meta["settings"]["kind"] == "transient"
-    assert study_cli.main(["study", FACTORY, "--lhs", "4", "--out", str(out)]) == 2
+    assert study_cli.main(["study", "--model", FACTORY, "--lhs", "4", "--out", str(out)]) == 2
     assert "--lhs needs at least one --vary" in capsys.readouterr().err
     assert (
         study_cli.main(
