@@ -312,10 +312,15 @@ class OpenTank(PartialVolume):
 
     States ``m`` [kg] and ``U`` [J]; variables ``level`` [m], ``T`` [K]. With port diameters d_i
     the port pressure has the Modelica.Fluid loss terms: A_i = pi d_i^2 / 4, k = (zeta_in - 1 +
-    (A_i/A)^2) / rho into the tank and (zeta_out + 1 - (A_i/A)^2) / rho out of it (blended over
-    ``m_flow_small``), and the enthalpy flow carries the kinetic energy m_i v_i^2 / 2,
-    v_i = m_i / (rho A_i). ``height`` [m] is the tank height (the level is checked against it in
-    :meth:`level_ok`, a helper for monitors).
+    (A_i/A)^2) pen / rho into the tank and (zeta_out + 1 - (A_i/A)^2) / (pen rho) out of it
+    (blended over ``m_flow_small``), and the enthalpy flow carries the kinetic energy
+    m_i v_i^2 / 2, v_i = m_i / (rho A_i). A port at ``port_heights[i]`` h_i sees the static
+    pressure p_ambient + rho g max(level - h_i, 0); the penetration pen = regStep(level - h_i -
+    0.1 d_i, 1, 1e-3, 0.1 d_i) throttles the outflow as the level reaches the port; a port above
+    the surface is a check valve (inflow at the surface pressure, outflow closed), blended in by a
+    smooth step of width 3e-7 m just above the port (Modelica.Fluid.Vessels.BaseClasses.
+    PartialLumpedVessel's port model, with its events made smooth).
+    ``height`` [m] is the tank height (a parameter for reference; the level is not limited).
     """
 
     def __init__(
@@ -333,6 +338,7 @@ class OpenTank(PartialVolume):
         zeta_in=1.04,
         zeta_out=0.5,
         m_flow_small=1e-5,
+        port_heights=None,
     ):
         super().__init__(name, medium, n_ports, m_flow_small, T_start)
         A_ = self.parameter("A", A, "m2", "cross area", (1e-12, None))
@@ -350,7 +356,10 @@ class OpenTank(PartialVolume):
         )
         T = self.algebraic("T", "K", "temperature of the liquid", T_start, 300.0)
         level = self.output("level", "m", "liquid level", level_start, max(level_start, 1.0))
-        self.equation(U, m * self.medium.u(T), "U = m u(T)")
+        # U = m u(T), with the mass bounded below by m_s = 1e-6 kg (smoothly, exact to
+        # (m_s/m)^2) so that T stays defined as a tank runs empty
+        m_pos = 0.5 * (m + ca.sqrt(m * m + 1e-12))
+        self.equation(U, m_pos * self.medium.u(T), "U = m u(T)")
         H_c = self.output("H", "J", "enthalpy of the liquid, m h(T) (equal to U for a liquid)")
         self.equation(H_c, m * self.medium.h(T), "H = m h(T)")
         self.equation(level * self.medium.density(T) * A_, m, "level = m / (rho A)")
@@ -372,13 +381,29 @@ class OpenTank(PartialVolume):
             Ai = math.pi / 4 * d * d
             rho = self.medium.density(T)
             r2 = (Ai / A_) ** 2
+            hi = self.parameter(
+                f"port_height_{i + 1}", (port_heights or [0.0] * n_ports)[i], "m",
+                "port height above the bottom", (0.0, None),
+            )  # fmt: skip
+            # static pressure at the port (the surface's when the port is above it)
+            ps = pa + rho * g_ * ca.fmax(level - hi, 0.0)
+            # Modelica.Fluid's penetration: the outflow is throttled as the level reaches the
+            # port (regStep over 0.1 d above it), so that a vessel can run empty
+            x = (level - hi - 0.1 * d) / (0.1 * d)
+            xc = ca.fmin(ca.fmax(x, -1.0), 1.0)
+            pen = (1 + 1e-3) / 2 + (1 - 1e-3) / 4 * xc * (3 - xc * xc)
             w = forward_weight(mi, self.m_small)
-            k = (w * (zi - 1 + r2) + (1 - w) * (zo + 1 - r2)) / rho
-            self.equation(
-                port.p,
-                p_static + k * signed_square(mi, self.m_small) / (2 * Ai * Ai),
-                f"{port.name}.p = static + port loss",
-            )
+            k = (w * (zi - 1 + r2) * pen + (1 - w) * (zo + 1 - r2) / pen) / rho
+            p_regular = ps + k * signed_square(mi, self.m_small) / (2 * Ai * Ai)
+            # a port above the surface takes inflow at the surface pressure and lets (almost)
+            # nothing out: a check valve, conductance G_in = 100 kg/(s Pa) inwards (0.4 Pa at
+            # 40 kg/s) and G_out = 1e-7 kg/(s Pa) outwards (5e-4 kg/s at 5 kPa)
+            p_dry = ps + mi * (w / 100.0 + (1 - w) / 1e-7)
+            # submerged: 1 above the port; the smooth step lies just above the port (centre
+            # 1e-6 m, width 3e-7 m) so that the port is closed (to 0.5 %) when the level
+            # reaches it, as Modelica.Fluid's switch at level = port height
+            sub = forward_weight(level - hi - 1e-6, 3e-7)
+            self.equation(port.p, sub * p_regular + (1 - sub) * p_dry, f"{port.name}.p: port")
             v = mi / (rho * Ai)
             H = H + self._enthalpy_flow(port, h) + mi * v * v / 2
         self.equation(self.der(m), self._mass_in(), "mass balance dm/dt = sum m_i")

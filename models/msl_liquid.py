@@ -212,8 +212,39 @@ def build_three_tanks() -> System:
     return s
 
 
+def build_empty_tanks() -> System:
+    """Modelica.Fluid.Examples.Tanks.EmptyTanks: a full tank empties through a pipe into a
+    second one whose port, 0.5 m above its bottom, is dry at the start and covered later."""
+    med = MSL_WATER
+    s = System("EmptyTanks")
+    t1 = s.add(
+        OpenTank("tank1", med, A=1.0, height=1.1, level_start=1.0, T_start=T_AMB,
+                 p_ambient=101325.0, port_diameters=[0.1], m_flow_small=0.01)
+    )  # fmt: skip
+    t2 = s.add(
+        OpenTank("tank2", med, A=1.0, height=1.1, level_start=1e-10, T_start=T_AMB,
+                 p_ambient=101325.0, port_diameters=[0.1], port_heights=[0.5],
+                 m_flow_small=0.01)
+    )  # fmt: skip
+    pipe = s.add(
+        Pipe("pipe", med, V=0.0, friction="darcy", length=1.0, diameter=0.1, roughness=2.5e-5,
+             h_g=-1.0, m_flow_small=0.01, dp_small=1.0, m_flow_start=38.0)
+    )  # fmt: skip
+    s.connect(t1.port_1, pipe.port_a)
+    s.connect(pipe.port_b, t2.port_1)
+    return s
+
+
 #: builder and compared columns of each example (reference: shared/conformance/msl/<name>.csv)
 MSL_LIQUID_CASES = {
+    "Modelica.Fluid.Examples.Tanks.EmptyTanks": (
+        build_empty_tanks,
+        {
+            "tank1.level": "tank1.level",
+            "tank2.level": "tank2.level",
+            "tank2.ports[1].m_flow": "tank2.port_1.m_flow",
+        },
+    ),
     "Modelica.Thermal.FluidHeatFlow.Examples.PumpAndValve": (
         build_pump_and_valve,
         ["heatCapacitor.T", "pipe.T", "speed.phi"],
