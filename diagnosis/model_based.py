@@ -454,8 +454,10 @@ def isolability(
     isolable the table names the candidate that separates it most.
 
     Returns one row per unordered pair: ``a``, ``b``, ``cos`` (the angle between the
-    one-component signatures, 1 = parallel), ``distance`` (the smaller direction),
-    ``isolable``, ``extra_channel`` and ``distance_with_extra``.
+    signatures, components summed; 1 = parallel), ``distance_a_by_b`` (a's response left
+    unexplained by b) and ``distance_b_by_a``, ``distance`` (the smaller, or for ``nested``
+    pairs, where one hypothesis contains the other and explains it exactly, the other
+    direction), ``isolable``, ``extra_channel`` and ``distance_with_extra``.
     """
     ids = list(signatures)
     rows = []
@@ -463,11 +465,21 @@ def isolability(
         for b in ids[ai + 1 :]:
             Sa, Sb = np.asarray(signatures[a], float), np.asarray(signatures[b], float)
 
-            def dist(Sa, Sb):
+            def directions(Sa, Sb):
                 sa = np.full(Sa.shape[1], severity)
                 sb = np.full(Sb.shape[1], severity)
-                return min(_distance(Sa, sa, Sb), _distance(Sb, sb, Sa))
+                return _distance(Sa, sa, Sb), _distance(Sb, sb, Sa)
 
+            def dist(Sa, Sb):
+                # one direction zero to rounding and the other not: one hypothesis contains
+                # the other (a combined fault and its part); the part is the combined fault
+                # with a component at zero, so only the other direction can be told apart
+                d_ab, d_ba = directions(Sa, Sb)
+                small, big = min(d_ab, d_ba), max(d_ab, d_ba)
+                return big if small <= 1e-9 * max(big, 1.0) and big > 1e-9 else small
+
+            d_ab, d_ba = directions(Sa, Sb)
+            nested = min(d_ab, d_ba) <= 1e-9 * max(d_ab, d_ba, 1.0) and max(d_ab, d_ba) > 1e-9
             d = dist(Sa, Sb)
             va, vb = Sa.sum(axis=1), Sb.sum(axis=1)
             na, nb = np.linalg.norm(va), np.linalg.norm(vb)
@@ -493,6 +505,9 @@ def isolability(
                     "b": b,
                     "cos": cos,
                     "distance": d,
+                    "distance_a_by_b": d_ab,
+                    "distance_b_by_a": d_ba,
+                    "nested": bool(nested),
                     "isolable": bool(d >= threshold),
                     "extra_channel": extra,
                     "distance_with_extra": d_extra,

@@ -164,6 +164,18 @@ def test_parallel_signatures_not_isolable_and_extra_channel_named():
     assert pair.extra_channel == "y6" and pair.distance_with_extra > 0.8  # 3 x 0.3 mm
     other = table[(table.a == "leak@1") & (table.b == "leak@3")].iloc[0]
     assert other.isolable and pd.isna(other.extra_channel)
+    assert not pair.nested  # parallel: each explains the other
+    # a combined fault contains its parts: only the combined response is told apart
+    model.hypotheses.append(FaultHypothesis("both", 13, ("p1", "p3"), (1e-3, 1e-3), (0, 2)))
+    _, sig = ModelDiagnoser(model).signatures(cond, CHANNELS, SIGMA)
+    table = isolability(sig, CHANNELS, severity=0.3, threshold=3.0)
+    pair = table[(table.a == "leak@1") & (table.b == "both@13")].iloc[0]
+    assert pair.nested and pair.distance_a_by_b == pytest.approx(0.0, abs=1e-9)
+    # p1 alone leaves p3's 0.3 mm response (scaled) unexplained, less its projection on p1
+    S1, S3 = (np.array(D[k]) * 1e-3 / SIGMA for k in ("p1", "p3"))
+    left = 0.3 * np.linalg.norm(S3 - (S3 @ S1) / (S1 @ S1) * S1)
+    assert pair.distance == pytest.approx(left, rel=1e-9) and pair.isolable
+    model.hypotheses.pop()
     # diagnosis of a p1 leak cannot prefer either: 0.4 mm on p1 is 0.2 mm on p2
     y, s = _row(model, cond, "p1", 0.4)
     d = diag.diagnose_row(cond, y, s)
