@@ -465,7 +465,10 @@ class Ambient(_FluidComponent):
     sink). Parameters (or, with ``use_<name>_in=True``, RealInput ports ``<name>_in``):
     ``p`` [Pa] pressure, ``T`` [K] temperature, ``xb`` [kg/kg] burnt-gas mass fraction of the
     fluid that leaves the boundary (fluid entering it is absorbed whatever its state). Port:
-    ``port`` (FluidPort, required).
+    ``port`` (FluidPort, required); with ``n_ports`` > 1 also ``port_2`` ... ``port_<n>``
+    (required), each an independent boundary at the same state, as Modelica's ``nPorts``: two
+    flow paths drawing from one ambient without their streams mixed in one connection. All of
+    them are in ``self.fluid_ports``.
     """
 
     def __init__(
@@ -478,6 +481,7 @@ class Ambient(_FluidComponent):
         use_p_in=False,
         use_T_in=False,
         use_xb_in=False,
+        n_ports=1,
     ):
         super().__init__(name)
         self.medium = medium
@@ -485,9 +489,14 @@ class Ambient(_FluidComponent):
         T_ = self._signal_or_parameter("T", use_T_in, T, "K", "temperature", "(0, inf)")
         xb_ = self._signal_or_parameter("xb", use_xb_in, xb, "kg/kg", "burnt-gas fraction", (0, 1))
         self.port = self.add_port("port", FluidPort, required=True)
-        self.equation(self.port.p, p_, "port.p = p")
-        self.equation(self.port.h_outflow, _sym_medium(medium).h(T_, xb_), "port.h_outflow = h")
-        self.equation(self.port.xb_outflow, xb_, "port.xb_outflow = xb")
+        self.fluid_ports = [self.port]
+        for i in range(2, int(n_ports) + 1):
+            self.fluid_ports.append(self.add_port(f"port_{i}", FluidPort, required=True))
+        h = _sym_medium(medium).h(T_, xb_)
+        for port in self.fluid_ports:
+            self.equation(port.p, p_, f"{port.name}.p = p")
+            self.equation(port.h_outflow, h, f"{port.name}.h_outflow = h")
+            self.equation(port.xb_outflow, xb_, f"{port.name}.xb_outflow = xb")
 
 
 class MassFlowSource(_FluidComponent):

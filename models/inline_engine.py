@@ -21,7 +21,8 @@ Layout (names are the dotted prefixes of the parameters)::
 A V engine (``layout = "V"``) has this air and exhaust path once per bank, one turbocharger per
 bank: bank A's components keep the names above (``comp``, ``turb``, ``rec``, ``exh``...), bank
 B's carry the suffix ``_b`` (``comp_b``, ``turb_b``, ``rec_b``, ``exh_b``...); the two filters
-draw from the one ambient ``amb``, and every cylinder drives the one crankshaft. Cylinders
+draw from the one ambient ``amb`` (one port each, ``amb.port`` and ``amb.port_2``), and every
+cylinder drives the one crankshaft. Cylinders
 1..n/2 are bank A, n/2+1..n bank B.
 
 Each ``unit<k>`` is a subsystem (cylinder with its intake and exhaust valves), so the cylinders
@@ -337,7 +338,12 @@ def build_engine(
     gas = AirBurntGas()
     n = spec.cylinders
     s = System(spec.name)
-    amb = s.add(Ambient("amb", gas, p=spec.ambient_pressure, T=spec.ambient_temperature))
+    amb = s.add(
+        Ambient(
+            "amb", gas, p=spec.ambient_pressure, T=spec.ambient_temperature,
+            n_ports=len(spec.banks),
+        )
+    )  # fmt: skip
     banks = []
     for b, members in enumerate(spec.banks):
         banks.append(_air_path(s, gas, spec, bank_suffix(b), len(members), controllers))
@@ -352,8 +358,8 @@ def build_engine(
         )
     )
     inj = s.add(FuelInjection("inj", n_cylinders=n))
-    for path in banks:  # a V engine's two filters draw from the one ambient
-        s.connect(amb.port, path["filter"].port_a)
+    for path, port in zip(banks, amb.fluid_ports, strict=True):  # one ambient port per bank
+        s.connect(port, path["filter"].port_a)
     s.connect(crank.speed, inj.speed)
     vic = spec.variable_intake_closing
     if vic:
@@ -515,7 +521,8 @@ def cycle_balances(system: System, solution) -> dict[str, float]:
     """
     kids = system.children
     cyls = [f"{n}.cyl" for n, c in kids.items() if isinstance(c, CylinderUnit)]
-    ambients = [n for n, c in kids.items() if isinstance(c, Ambient)]
+    ambients = [f"{n}.{q.name}" for n, c in kids.items() if isinstance(c, Ambient)
+                for q in c.fluid_ports]  # fmt: skip
     coolers = [n for n, c in kids.items() if isinstance(c, HeatExchanger)]
     turbines = [n for n, c in kids.items() if isinstance(c, Turbine)]
     compressors = [n for n, c in kids.items() if isinstance(c, Compressor)]
@@ -523,8 +530,8 @@ def cycle_balances(system: System, solution) -> dict[str, float]:
     cranks = [n for n, c in kids.items() if isinstance(c, Crankshaft)]
     names = [f"{c}.{v}" for c in cyls for v in ("fuel_burn_rate", "Q_wall", "flange.tau")]
     names += [f"{c}.heat_port.Q_flow" for c in cyls]
-    names += [f"{b}.port.{v}" for b in ambients for v in ("m_flow", "h_outflow")]
-    names += [f"inStream({b}.port.h_outflow)" for b in ambients]
+    names += [f"{b}.{v}" for b in ambients for v in ("m_flow", "h_outflow")]
+    names += [f"inStream({b}.h_outflow)" for b in ambients]
     names += [f"{c}.Q_flow" for c in coolers] + [f"{t}.power" for t in turbines + compressors]
     names += [f"{v}.heat_port.Q_flow" for v in volumes]
     names += [f"{c}.{v}" for c in cranks for v in ("w", "tau_friction")]
@@ -540,8 +547,8 @@ def cycle_balances(system: System, solution) -> dict[str, float]:
 
     m_in = h_in = m_out = h_out = 0.0
     for b in ambients:  # flow into boundary b, positive: the engine's outflow
-        mf = df[f"{b}.port.m_flow"].to_numpy()
-        h = np.where(mf > 0, df[f"inStream({b}.port.h_outflow)"], df[f"{b}.port.h_outflow"])
+        mf = df[f"{b}.m_flow"].to_numpy()
+        h = np.where(mf > 0, df[f"inStream({b}.h_outflow)"], df[f"{b}.h_outflow"])
         m, H = mean(mf), mean(mf * h)
         if m < 0:
             m_in, h_in = m_in - m, h_in - H
