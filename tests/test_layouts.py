@@ -121,8 +121,15 @@ def test_w12v50df_steady_75_percent_balances_and_bank_symmetry():
     # both banks are in the balance: the two charge-air coolers' heat (quadrature: round-off)
     coolers = pt.solution.mean(["cac.Q_flow", "cac_b.Q_flow"])
     assert b["charge_air_cooler_heat"] == pytest.approx(float(coolers.sum()), rel=1e-12)
-    # identical banks: both turbochargers turn at the same mean speed and both receivers hold
-    # the same pressure (Newton tolerance on the whole-period solve)
+    # identical banks, but not identical cycles: the banks fire 45 deg apart into one
+    # crankshaft, the governor's rack follows the crank-speed ripple within the cycle and the
+    # cylinders read it continuously (no sample-and-hold, docs/engine.md: FOC), so the two banks
+    # take slightly different fuel per cycle and their turbochargers turn at slightly different
+    # speeds (measured 0.43 %: 2030.6 against 2039.5 rad/s). Within 1 %, and the bank that burns
+    # more fuel has the faster turbocharger
     mean = pt.solution.mean(["shaft.w", "shaft_b.w", "rec.p", "rec_b.p"])
-    assert mean["shaft_b.w"] == pytest.approx(mean["shaft.w"], rel=1e-6)
-    assert mean["rec_b.p"] == pytest.approx(mean["rec.p"], rel=1e-6)
+    assert mean["shaft_b.w"] == pytest.approx(mean["shaft.w"], rel=1e-2)
+    assert mean["rec_b.p"] == pytest.approx(mean["rec.p"], rel=1e-2)
+    fuel = pt.solution.mean([f"unit{k}.cyl.fuel_burn_rate" for k in range(1, 13)]).to_numpy()
+    more_a = fuel[:6].sum() > fuel[6:].sum()
+    assert (mean["shaft.w"] > mean["shaft_b.w"]) == more_a
