@@ -289,9 +289,11 @@ class Engine:
 
     def reference_key(self) -> dict[str, str]:
         """What shipped points are valid for: the SHA-256 of the parameter file and of the
-        model's structure (its description) and grid."""
+        model's structure (its sizes and the names of its parameters, states and unknowns, which
+        fix the layout of the solved unknowns)."""
         pfile = Path(self.parameter_file) if self.parameter_file else self.spec.parameter_file
-        structure = self.model.describe() + repr(self.model.param_names)
+        m = self.model
+        structure = m.describe() + repr((m.param_names, m.x_names, m.z_names))
         return {
             "parameter_file_sha256": hashlib.sha256(pfile.read_bytes()).hexdigest(),
             "model_sha256": hashlib.sha256(structure.encode()).hexdigest(),
