@@ -10,6 +10,12 @@ Run: ``python benchmarks/bench_operating_points.py``. Prints, after a cold 75 % 
 
 Only the public ``Engine`` API is used, so the same script times an older tree (put its package
 first on ``PYTHONPATH``) back to back with this one.
+
+``--first LOAD --start shipped|cold``: the first point of a new engine at LOAD % from the shipped
+reference points or from a cold start (run each in its own process, so that neither inherits
+the other's solved points or functions). ``--edited``: an engine edited by graph editing (a
+lagged speed sensor added on the crankshaft speed) at 75 %, warm-started from the plain engine's
+point and cold.
 """
 
 from __future__ import annotations
@@ -26,7 +32,46 @@ def timed(f, *a, **k):
     return out, time.perf_counter() - t0
 
 
-def main():
+def first(load: float, start: str) -> None:
+    t0 = time.perf_counter()
+    e = Engine(reference_points=start == "shipped")
+    t1 = time.perf_counter()
+    pt = e.steady(load)
+    print(f"{start}: build {t1 - t0:.1f} s, first point at {load:g} %: "
+          f"{time.perf_counter() - t1:.2f} s ({pt.iterations} iterations), "
+          f"TC_RPM {pt.outputs['TC_RPM']:.3f}")  # fmt: skip
+
+
+def edited() -> None:
+    from seatwin.components.sensors import Sensor
+    from seatwin.models.engine_model import W8L50DF
+    from seatwin.models.inline_engine import build_engine, read_engine_spec
+
+    plain = Engine()
+    base = plain.steady(75.0)
+    system = build_engine(read_engine_spec(W8L50DF))
+    speed = system.add(Sensor("speed_sensor", tau=0.5, unit="rad/s"))
+    system.connect(system["crank"].speed, speed.u)
+    for parent in (plain, None):
+        e = Engine(system=system, parent=parent)
+        pt, t = timed(e.steady, 75.0)
+        print(f"edited engine at 75 %, {'from the plain engine' if parent else 'cold'}: {t:.1f} s"
+              f" ({pt.iterations} iterations), TC_RPM {pt.outputs['TC_RPM']:.4f} (plain "
+              f"{base.outputs['TC_RPM']:.4f})")  # fmt: skip
+
+
+def main(argv=None):
+    import argparse
+
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--first", type=float, metavar="LOAD")
+    ap.add_argument("--start", choices=("shipped", "cold"), default="cold")
+    ap.add_argument("--edited", action="store_true")
+    args = ap.parse_args(argv)
+    if args.first is not None:
+        return first(args.first, args.start)
+    if args.edited:
+        return edited()
     e = Engine()
     pt, t = timed(e.steady, 75.0)
     print(f"cold point 75 %: {t:.1f} s")
