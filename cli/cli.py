@@ -279,6 +279,7 @@ def main(argv: list[str] | None = None) -> int:
 
     add_trust_parser(sub)
     add_engine_parsers(sub)
+    __import__("seatwin.dataset_commands", fromlist=["register"]).register(sub)
 
     args = parser.parse_args(argv)
     if args.command is None:

@@ -1,0 +1,102 @@
+"""``seatwin fmeca`` and ``seatwin dataset``: the anomaly summary table and the labelled datasets
+of the seed paper's data generation (Sections 5.2 and 7.2; ``docs/scenarios.md``).
+
+::
+
+    seatwin fmeca w8l50df [--json]
+    seatwin dataset w8l50df --case DG1|DG2|DG3|all [--samples N] --out DIR
+                            [--workers N | --scheduler ADDRESS] [--seed S] [--design-only]
+                            [--params FILE] [--no-progress]
+
+``fmeca`` prints the engine's FMECA table (``models/<engine>/fmeca.csv``) ranked by the risk
+priority number RPN = O S D; ``--json`` prints ``{"engine", "failure_modes": [{..., "rpn"}]}``
+in that order. ``dataset`` writes the design (``DIR/design/<case>.csv``, the composition table)
+first, then evaluates it (resumable: run the same command again after an interruption) and
+writes the dataset (``DIR/dataset/case=<case>/part-0.parquet``, ``DIR/metadata.json``); it
+prints the summary as JSON on stdout. Exit code 0 when everything ran (also with samples
+that did not converge: they are counted in the summary and kept in ``DIR/failed.parquet``),
+1 on an error.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+
+ENGINES = ("w8l50df",)
+
+
+def _folder(name: str):
+    from seatwin.models.registry import ENGINES as FOLDERS
+
+    if name not in FOLDERS:
+        raise SystemExit(f"unknown engine {name!r}; engines: {', '.join(sorted(FOLDERS))}")
+    return FOLDERS[name]
+
+
+def cmd_fmeca(args) -> int:
+    from seatwin.scenarios.fmeca import FmecaError, fmeca_table_text, load_fmeca, ranked
+
+    try:
+        modes = load_fmeca(_folder(args.engine) / "fmeca.csv")
+    except FmecaError as err:
+        print(f"seatwin fmeca: {err}", file=sys.stderr)
+        return 1
+    if args.json:
+        doc = {"engine": args.engine, "failure_modes": [m.as_dict() for m in ranked(modes)]}
+        print(json.dumps(doc, indent=1))
+    else:
+        print(fmeca_table_text(modes))
+        est = [m.id for m in modes if m.osd_status == "estimated"]
+        if est:
+            print(f"\nO/S/D estimated (not published) for: {', '.join(est)}; see osd_source")
+    return 0
+
+
+def cmd_dataset(args) -> int:
+    from seatwin.assembly.study import StudyError
+    from seatwin.scenarios.dataset import CASES, generate_dataset
+
+    cases = list(CASES) if args.case == "all" else [args.case]
+    try:
+        summary = generate_dataset(
+            _folder(args.engine),
+            cases=cases,
+            out=args.out,
+            samples=args.samples,
+            seed=args.seed,
+            workers=args.workers,
+            scheduler=args.scheduler,
+            parameter_file=args.params,
+            progress=not args.no_progress,
+            design_only=args.design_only,
+        )
+    except (StudyError, ValueError, OSError) as err:
+        print(f"seatwin dataset: {err}", file=sys.stderr)
+        return 1
+    print(json.dumps(summary, indent=1))
+    return 0
+
+
+def register(subparsers) -> None:
+    """Add ``fmeca`` and ``dataset`` to the ``seatwin`` command's subparsers."""
+    p = subparsers.add_parser("fmeca", help="an engine's FMECA anomaly table, ranked by RPN")
+    p.add_argument("engine", choices=ENGINES)
+    p.add_argument("--json", action="store_true", help="machine-readable output")
+    p.set_defaults(func=cmd_fmeca)
+
+    p = subparsers.add_parser(
+        "dataset", help="labelled datasets of the DG1-DG3 designs (recordings format, Parquet)"
+    )
+    p.add_argument("engine", choices=ENGINES)
+    p.add_argument("--case", required=True, choices=["DG1", "DG2", "DG3", "all"])
+    p.add_argument("--samples", type=int, help="scale the design down to N samples in all")
+    p.add_argument("--out", required=True, help="output folder")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--workers", type=int, help="Dask worker processes (0: this process)")
+    g.add_argument("--scheduler", help="address of a running Dask scheduler (tcp://host:port)")
+    p.add_argument("--seed", type=int, default=0, help="design and sensor-noise seed")
+    p.add_argument("--params", help="parameter file (default: the calibrated one)")
+    p.add_argument("--design-only", action="store_true", help="write the design and stop")
+    p.add_argument("--no-progress", action="store_true")
+    p.set_defaults(func=cmd_dataset)

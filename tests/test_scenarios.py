@@ -1,0 +1,189 @@
+"""The FMECA table, the DG1-DG3 designs and the dataset pipeline (seatwin.scenarios).
+
+Engine-free tests run in well under a second each; the engine tests share one small
+evaluation (module fixture) and mark the longer ones slow.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+from seatwin.models.engine_model import W8L50DF
+from seatwin.models.engine_recordings import engine_recording_schema
+from seatwin.scenarios.design import (
+    CASES,
+    COUNTS,
+    DG2_EV_MM,
+    DG2_IV_MM,
+    LOADS,
+    build_design,
+    composition,
+    write_design,
+)
+from seatwin.scenarios.evaluate import row_overrides
+from seatwin.scenarios.fmeca import FmecaError, load_fmeca, ranked
+
+FMECA = W8L50DF / "fmeca.csv"
+
+
+@pytest.fixture(scope="module")
+def modes():
+    return load_fmeca(FMECA)
+
+
+# ---------------------------------------------------------------------------- FMECA
+
+
+def test_rpn_is_the_product_of_o_s_d(modes):
+    # Eq. 1 of the seed paper; Table 9 gives O 4, S 5, D 6 and RPN 120 for both valve rows
+    by_id = {m.id: m for m in modes}
+    for fid in ("EV_LEAK", "IV_LEAK"):
+        m = by_id[fid]
+        assert (m.O, m.S, m.D, m.rpn) == (4, 5, 6, 120)
+        assert m.osd_status == "published"
+    for m in modes:
+        assert m.rpn == m.O * m.S * m.D
+    # at least four more failure modes, their O/S/D marked as estimates with a source
+    others = [m for m in modes if m.id not in ("EV_LEAK", "IV_LEAK")]
+    assert len(others) >= 4
+    assert all(m.osd_status == "estimated" and m.osd_source for m in others)
+    rpns = [m.rpn for m in ranked(modes)]
+    assert rpns == sorted(rpns, reverse=True)
+
+
+def test_fmeca_parameters_are_engine_parameters(modes):
+    from seatwin.scenarios.dataset import _parameter_names
+    from seatwin.scenarios.fmeca import check_fmeca
+
+    schema = engine_recording_schema(W8L50DF)
+    check_fmeca(modes, _parameter_names(W8L50DF), schema.channel_names, str(FMECA))
+    with pytest.raises(FmecaError, match="line .*column 'parameter'"):
+        check_fmeca(modes, ["amb.T"], schema.channel_names, str(FMECA))
+
+
+def test_fmeca_errors_name_file_line_and_column(tmp_path):
+    text = FMECA.read_text().splitlines()
+    header_line = next(i for i, t in enumerate(text) if t.startswith("id,"))
+    row = text[header_line + 1].replace(",4,5,6,", ",4,five,6,", 1)
+    bad = tmp_path / "fmeca.csv"
+    bad.write_text("\n".join([*text[: header_line + 1], row]) + "\n")
+    with pytest.raises(FmecaError, match=r"fmeca\.csv line \d+, column 'S': 'five' is not an"):
+        load_fmeca(bad)
+    row = text[header_line + 1].replace(",4,5,6,", ",4,5,11,", 1)
+    bad.write_text("\n".join([*text[: header_line + 1], row]) + "\n")
+    with pytest.raises(FmecaError, match="column 'D': 11 is outside the FMECA scale"):
+        load_fmeca(bad)
+    bad.write_text("\n".join([*text[: header_line + 1], "IV_LEAK,only,three"]) + "\n")
+    with pytest.raises(FmecaError, match="3 fields for"):
+        load_fmeca(bad)
+    with pytest.raises(FmecaError, match="does not exist"):
+        load_fmeca(tmp_path / "none.csv")
+
+
+def test_fmeca_cli_json_is_ranked(capsys):
+    from seatwin.cli import main
+
+    assert main(["fmeca", "w8l50df", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    rpn = [m["rpn"] for m in doc["failure_modes"]]
+    assert rpn == sorted(rpn, reverse=True) and len(rpn) >= 6
+
+
+# ---------------------------------------------------------------------------- designs
+
+
+def test_full_design_counts_match_the_composition(modes, tmp_path):
+    designs = build_design(modes)
+    comp = composition(designs)
+    # the paper's total (Section 7.2)
+    assert int(comp.loc[comp["case"] == "all", "count"].iloc[0]) == 79980
+    for case, d in designs.items():
+        rows = comp[(comp["case"] == case) & (comp["class"] != "total")]
+        counted = d.groupby("class").size()
+        assert dict(zip(rows["class"], rows["count"], strict=True)) == counted.to_dict()
+        # every group at the four loads, ambient within 25-35 degC
+        assert sorted(d["load_pct"].unique()) == list(LOADS)
+        assert d["ambient_T"].between(298.15, 308.15).all()
+    dg1, dg2, dg3 = (designs[c] for c in CASES)
+    # DG1: each class 1,665 per load; leaks at the three FMECA steps
+    assert (dg1.groupby(["load_pct", "class"]).size() == COUNTS["DG1"]["healthy"]).all()
+    assert sorted(dg1.loc[dg1["fault"] == "EV", "ev_leak_mm"].unique()) == [0.1, 0.3, 0.5]
+    # DG2: 42 severity combinations (healthy included), 175 per load each
+    combos = dg2.groupby(["ev_leak_mm", "iv_leak_mm"]).size()
+    assert len(combos) == 42 == len(DG2_EV_MM) * len(DG2_IV_MM)
+    assert (combos == 4 * COUNTS["DG2"]["per_combination"]).all()
+    # DG3: 8 cylinders x 2 severities x 2 faults, 450 per class and load
+    leaks = dg3[dg3["fault"] != "none"]
+    assert sorted(leaks["cylinder"].unique()) == list(range(1, 9))
+    assert sorted(leaks[["ev_leak_mm", "iv_leak_mm"]].max(axis=1).unique()) == [0.3, 0.5]
+    assert (dg3.groupby(["load_pct", "class"]).size() == 450).all()
+    paths = write_design(designs, tmp_path)
+    assert all(p.exists() for p in paths)
+
+
+def test_scaled_design_adds_up_and_keeps_ambient_strata(modes):
+    d = build_design(modes, ["DG1", "DG3"], samples=300, seed=3)
+    assert sum(len(x) for x in d.values()) == 300
+    # the same seed gives the same design, another seed another one
+    again = build_design(modes, ["DG1", "DG3"], samples=300, seed=3)
+    other = build_design(modes, ["DG1", "DG3"], samples=300, seed=4)
+    pd.testing.assert_frame_equal(d["DG1"], again["DG1"])
+    assert not d["DG1"]["ambient_T"].equals(other["DG1"]["ambient_T"])
+    # a Latin hypercube per group: n samples of a group fall one in each of n equal strata
+    full = build_design(modes, ["DG1"], seed=0)["DG1"]
+    grp = full[(full["class"] == "healthy") & (full["load_pct"] == 75.0)]["ambient_T"]
+    strata = np.floor((grp.to_numpy() - 298.15) / 10.0 * len(grp)).astype(int)
+    assert sorted(strata) == list(range(len(grp)))
+
+
+def test_labels_match_the_applied_overrides(modes):
+    designs = build_design(modes, samples=600, seed=1)
+    for d in designs.values():
+        for _, row in d.iterrows():
+            ov = row_overrides(row)
+            cyl = int(row["cylinder"])
+            want = {}
+            if row["ev_leak_mm"] > 0:
+                want[f"unit{cyl}.ev.leak_lift"] = row["ev_leak_mm"] / 1000.0
+            if row["iv_leak_mm"] > 0:
+                want[f"unit{cyl}.iv.leak_lift"] = row["iv_leak_mm"] / 1000.0
+            assert ov == pytest.approx(want)
+            assert (row["fault"] == "none") == (not ov) == (row["condition"] == "healthy")
+            fault = {"EV": (1, 0), "IV": (0, 1), "EV+IV": (1, 1), "none": (0, 0)}[row["fault"]]
+            assert fault == (int(row["ev_leak_mm"] > 0), int(row["iv_leak_mm"] > 0))
+            if row["case"] == "DG3" and cyl:
+                assert row["class"] == f"{row['fault']}_cyl{cyl}"
+
+
+# ---------------------------------------------------------------------------- sensor model
+
+
+def test_noise_has_zero_mean_and_the_declared_sigma():
+    from seatwin.scenarios.dataset import measure
+
+    schema = engine_recording_schema(W8L50DF)
+    n = 4000
+    channels = ["TC_RPM", "Exh_T", "CA_P", "Pmax_cyl3"]
+    true = pd.DataFrame({c: np.full(n, 100.0 + k) for k, c in enumerate(channels)})
+    cond = pd.DataFrame({"load_pct": np.full(n, 75.0), "ambient_T": np.full(n, 303.15)})
+    from seatwin.assembly.study import point_seeds
+
+    seeds = point_seeds(7, np.arange(n))
+    meas = measure(true, cond, seeds, schema)
+    for c in channels:
+        sigma = schema.channel(c).sigma_for(cond)[0]
+        z = (meas[c] - true[c]).to_numpy() / sigma
+        # mean of n standard normals: sd 1/sqrt(n) = 0.016; 4 sd (false alarm 6e-5)
+        assert abs(z.mean()) < 4 / np.sqrt(n)
+        # sample sd: sd about 1/sqrt(2n) = 0.011; 4 of them
+        assert abs(z.std(ddof=1) - 1.0) < 4 / np.sqrt(2 * n)
+    # a sample's noise depends on its seed only, bias shifts it
+    again = measure(true.iloc[::-1], cond.iloc[::-1], seeds[::-1], schema)
+    pd.testing.assert_frame_equal(again.iloc[::-1], meas)
+    biased = measure(true, cond, seeds, schema, bias={"TC_RPM": 50.0})
+    assert np.allclose(biased["TC_RPM"] - meas["TC_RPM"], 50.0)
+    with pytest.raises(ValueError, match="not measured channels"):
+        measure(true, cond, seeds, schema, bias={"nope": 1.0})
