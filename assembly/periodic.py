@@ -892,6 +892,11 @@ ORDERINGS = ("COLAMD", "MMD_AT_PLUS_A")
 #: the ordering that factorised fastest, per sparsity pattern (shape, nnz, hash of the
 #: indices); chosen once per process by timing each of :data:`ORDERINGS`
 _ORDERING_BY_PATTERN: dict[tuple, str] = {}
+#: how :func:`sparse_lu` chooses among :data:`ORDERINGS` for a new pattern: ``"time"`` (the
+#: fastest factorisation) or ``"fill"`` (the fewest nonzeros in L + U: the same choice in every
+#: process, so that runs which must agree bit for bit, such as a resumed dataset, factorise
+#: alike; the dataset generator sets it)
+ORDERING_CHOICE = "time"
 
 
 def _pattern_key(J: sp.csc_matrix) -> tuple:
@@ -938,6 +943,8 @@ def sparse_lu(J: sp.csc_matrix, permc_spec: str | None = None):
             t0 = time.perf_counter()
             trial = _diagonal_lu(J, spec, b)
             elapsed = time.perf_counter() - t0
+            if trial is not None and ORDERING_CHOICE == "fill":
+                elapsed = float(trial.L.nnz + trial.U.nnz)  # deterministic: the fill
             if trial is not None and elapsed < best_time:
                 lu, best_time = trial, elapsed
                 _ORDERING_BY_PATTERN[key] = spec

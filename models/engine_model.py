@@ -704,10 +704,11 @@ class Engine:
         parameter file's), ``overrides`` {parameter: SI value}.
 
         ``guess``: ``"nearest"`` (the closest point solved so far, else a short transient),
-        an :class:`EnginePoint`, or ``"transient"``. ``chord``: warm starts may stop at the chord
-        tolerance (scaled residual 1e-6, outputs within about 3e-5 of full convergence; see
-        :func:`~seatwin.assembly.periodic.periodic_steady_state`); False converges every point
-        fully (finite-difference checks). Raises
+        an :class:`EnginePoint` (a one-cylinder anomaly is then solved on the first cylinder
+        from it and rotated, as with ``"nearest"``), or ``"transient"``. ``chord``: warm starts
+        may stop at the chord tolerance (scaled residual 1e-6, outputs within about 3e-5 of
+        full convergence; see :func:`~seatwin.assembly.periodic.periodic_steady_state`); False
+        converges every point fully (finite-difference checks). Raises
         :class:`~seatwin.assembly.errors.ConvergenceError` saying why a point did not converge.
         """
         t_start = time.perf_counter()
@@ -718,9 +719,11 @@ class Engine:
             else float(overrides.get("amb.T", self.model.default_p[self.model._pindex["amb.T"]]))
         )
         params = self.operating_parameters(load_pct, amb_T, overrides)
-        if guess == "nearest" and self.rotate_anomalies:
+        if self.rotate_anomalies and (guess == "nearest" or isinstance(guess, EnginePoint)):
+            # with a given guess, the first cylinder's point is solved from it (a start that
+            # depends on the caller only: the dataset generator's reproducible warm starts)
             rotated = self._by_rotation(
-                load_pct, amb_T, overrides, params, pmax_tol, max_pmax_iterations, chord
+                load_pct, amb_T, overrides, params, pmax_tol, max_pmax_iterations, chord, guess
             )
             if rotated is not None:
                 rotated.seconds = time.perf_counter() - t_start
@@ -853,7 +856,9 @@ class Engine:
         cache[key] = (point, var, offset, row_gather)
         return cache[key]
 
-    def _by_rotation(self, load_pct, amb_T, overrides, params, pmax_tol, max_pmax, chord):
+    def _by_rotation(
+        self, load_pct, amb_T, overrides, params, pmax_tol, max_pmax, chord, guess="nearest"
+    ):
         """The point with one cylinder's own parameters (a leaking valve) as the rotated copy of
         the same anomaly on the first cylinder in the firing order.
 
@@ -879,7 +884,13 @@ class Engine:
         mp = self.model
         p_vec = mp.parameter_vector(params)
         base = self.steady(
-            load_pct, amb_T, moved, pmax_tol=pmax_tol, max_pmax_iterations=max_pmax, chord=chord
+            load_pct,
+            amb_T,
+            moved,
+            guess=guess,
+            pmax_tol=pmax_tol,
+            max_pmax_iterations=max_pmax,
+            chord=chord,
         )
         sol_b = base.solution
         solver = sol_b._solver

@@ -23,9 +23,10 @@ DG1 19,980 (4 x 4,995: each class 1,665 per load, a leak class 555 per severity)
 healthy class 450 per load, a leak class 225 per severity).
 
 A design is one table per case, ordered by load, group and ambient temperature, with the
-columns of :data:`DESIGN_COLUMNS`; ``--samples N`` scales every group's count by N / (total of
-the asked cases), rounded by largest remainders (so the counts add up to N; a group may get
-none when N is below the number of groups).
+columns of :data:`DESIGN_COLUMNS`; ``--samples N`` scales the design to N samples: the cases
+in proportion to their full sizes, then the groups of each case in proportion to theirs, both
+rounded by largest remainders (so the counts add up to N; a group may get none when a case's
+share is below its number of groups).
 """
 
 from __future__ import annotations
@@ -171,11 +172,19 @@ def scaled_groups(cases, modes, samples: int | None = None, cylinders: int = 8) 
         return gs
     if int(samples) < 1:
         raise ValueError(f"--samples must be at least 1, got {samples}")
-    counts = _largest_remainder(np.array([g.count for g in gs]), int(samples))
-    return [
-        Group(g.case, g.cls, g.fault, g.cylinder, g.ev_mm, g.iv_mm, g.load, int(n))
-        for g, n in zip(gs, counts, strict=True)
-    ]
+    # first the cases in proportion to their full sizes, then the groups within each case
+    per_case = _largest_remainder(
+        np.array([sum(g.count for g in gs if g.case == c) for c in cases]), int(samples)
+    )
+    out = []
+    for case, n_case in zip(cases, per_case, strict=True):
+        mine = [g for g in gs if g.case == case]
+        counts = _largest_remainder(np.array([g.count for g in mine]), int(n_case))
+        out += [
+            Group(g.case, g.cls, g.fault, g.cylinder, g.ev_mm, g.iv_mm, g.load, int(n))
+            for g, n in zip(mine, counts, strict=True)
+        ]
+    return out
 
 
 def lhs_1d(n: int, low: float, high: float, rng: np.random.Generator) -> np.ndarray:
@@ -204,20 +213,32 @@ def build_design(
     for ci, case in enumerate(CASES):
         if case not in cases:
             continue
-        parts = []
-        for gi, g in enumerate(x for x in gs if x.case == case):
-            if g.count == 0:
-                continue
+        mine = [g for g in gs if g.case == case]
+        amb = []
+        for gi, g in enumerate(mine):
             rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(ci, gi)))
-            part = pd.DataFrame({"ambient_T": np.sort(lhs_1d(g.count, *AMBIENT, rng))})
-            part["case"], part["class"] = g.case, g.cls
-            part["condition"] = "healthy" if g.fault == "none" else "anomaly"
-            part["fault"], part["cylinder"] = g.fault, g.cylinder
-            part["ev_leak_mm"], part["iv_leak_mm"] = g.ev_mm, g.iv_mm
-            part["severity"] = severity_label(g.ev_mm, g.iv_mm, steps, labels)
-            part["load_pct"] = g.load
-            parts.append(part)
-        df = pd.concat(parts, ignore_index=True)[list(DESIGN_COLUMNS)]
+            amb.append(np.sort(lhs_1d(g.count, *AMBIENT, rng)))
+        counts = [g.count for g in mine]
+
+        def col(values, counts=counts):
+            return np.repeat(np.asarray(values, dtype=object), counts)
+
+        df = pd.DataFrame(
+            {
+                "case": col([g.case for g in mine]),
+                "class": col([g.cls for g in mine]),
+                "condition": col(["healthy" if g.fault == "none" else "anomaly" for g in mine]),
+                "fault": col([g.fault for g in mine]),
+                "cylinder": np.repeat([g.cylinder for g in mine], counts),
+                "ev_leak_mm": np.repeat([g.ev_mm for g in mine], counts).astype(float),
+                "iv_leak_mm": np.repeat([g.iv_mm for g in mine], counts).astype(float),
+                "severity": col([severity_label(g.ev_mm, g.iv_mm, steps, labels) for g in mine]),
+                "load_pct": np.repeat([g.load for g in mine], counts).astype(float),
+                "ambient_T": np.concatenate(amb) if amb else np.zeros(0),
+            }
+        )
+        for c in ("case", "class", "condition", "fault", "severity"):
+            df[c] = df[c].astype(str)
         df["cylinder"] = df["cylinder"].astype(np.int64)
         df.index = pd.RangeIndex(len(df), name="point")
         out[case] = df

@@ -21,7 +21,6 @@ from seatwin.scenarios.design import (
     LOADS,
     build_design,
     composition,
-    write_design,
 )
 from seatwin.scenarios.evaluate import row_overrides
 from seatwin.scenarios.fmeca import FmecaError, load_fmeca, ranked
@@ -95,7 +94,7 @@ def test_fmeca_cli_json_is_ranked(capsys):
 # ---------------------------------------------------------------------------- designs
 
 
-def test_full_design_counts_match_the_composition(modes, tmp_path):
+def test_full_design_counts_match_the_composition(modes):
     designs = build_design(modes)
     comp = composition(designs)
     # the paper's total (Section 7.2)
@@ -120,8 +119,6 @@ def test_full_design_counts_match_the_composition(modes, tmp_path):
     assert sorted(leaks["cylinder"].unique()) == list(range(1, 9))
     assert sorted(leaks[["ev_leak_mm", "iv_leak_mm"]].max(axis=1).unique()) == [0.3, 0.5]
     assert (dg3.groupby(["load_pct", "class"]).size() == 450).all()
-    paths = write_design(designs, tmp_path)
-    assert all(p.exists() for p in paths)
 
 
 def test_scaled_design_adds_up_and_keeps_ambient_strata(modes):
@@ -187,3 +184,106 @@ def test_noise_has_zero_mean_and_the_declared_sigma():
     assert np.allclose(biased["TC_RPM"] - meas["TC_RPM"], 50.0)
     with pytest.raises(ValueError, match="not measured channels"):
         measure(true, cond, seeds, schema, bias={"nope": 1.0})
+
+
+# ---------------------------------------------------------------------------- pipeline
+# (the analytic stand-in of seatwin.scenarios.testing: resumption, seeds and files, fast)
+
+ANALYTIC = "seatwin.scenarios.testing:analytic_evaluator"
+
+
+def _generate(out, **kw):
+    from seatwin.scenarios import generate_dataset
+
+    args = dict(cases=["DG1", "DG3"], out=out, samples=60, seed=5, workers=0, progress=False,
+                chunk_size=8, factory=ANALYTIC)  # fmt: skip
+    args.update(kw)
+    return generate_dataset(W8L50DF, **args)
+
+
+def _part_bytes(out):
+    return {
+        p.relative_to(out).as_posix(): p.read_bytes()
+        for p in sorted((out / "dataset").rglob("*.parquet"))
+    }
+
+
+def test_dataset_is_recordings_and_same_seed_gives_identical_files(tmp_path):
+    from seatwin.models.recordings import read_recordings
+    from seatwin.scenarios import read_dataset
+
+    a, b = tmp_path / "a", tmp_path / "b"
+    summary = _generate(a)
+    _generate(b)
+    assert summary["totals"] == {"samples": 60, "converged": 60, "failed": 0}
+    assert _part_bytes(a) == _part_bytes(b) and len(_part_bytes(a)) == 2
+    rec = read_dataset(a)
+    assert len(rec) == 60 and set(rec.labels["case"]) == {"DG1", "DG3"}
+    assert rec.ids.is_unique
+    # measured beside true: the difference is the noise (nonzero), the labels come along
+    assert (rec.values["TC_RPM"] != rec.labels["TC_RPM_true"]).all()
+    design = pd.read_csv(a / "design" / "DG3.csv")
+    got = rec.labels[rec.labels["case"] == "DG3"].set_index("sample")
+    for col in ("class", "cylinder", "ev_leak_mm", "iv_leak_mm"):
+        assert (got.loc[design["point"], col].to_numpy() == design[col].to_numpy()).all()
+    # any slice is itself a recordings file: one partition file as it is
+    part = a / "dataset" / "case=DG1" / "part-0.parquet"
+    assert (
+        len(read_recordings(part, engine_recording_schema(W8L50DF))) == 24
+    )  # 60 x 19,980 / 50,580
+    # another seed: other noise, other design
+    c = tmp_path / "c"
+    _generate(c, seed=6)
+    assert _part_bytes(a) != _part_bytes(c)
+
+
+def test_killed_run_resumes_without_loss_or_duplicates(tmp_path, monkeypatch):
+    from seatwin.assembly import study
+    from seatwin.scenarios.testing import AnalyticEvaluator
+
+    whole = tmp_path / "whole"
+    _generate(whole)
+    killed = tmp_path / "killed"
+    calls = {"n": 0}
+    original = AnalyticEvaluator.evaluate_chunk
+
+    def dies_at_third_chunk(self, *args):
+        calls["n"] += 1
+        if calls["n"] == 3:
+            raise KeyboardInterrupt  # as a kill: nothing after it runs
+        return original(self, *args)
+
+    monkeypatch.setattr(AnalyticEvaluator, "evaluate_chunk", dies_at_third_chunk)
+    monkeypatch.setattr(study, "_CACHE", type(study._CACHE)())  # a fresh process's cache
+    with pytest.raises(KeyboardInterrupt):
+        _generate(killed)
+    parts = sorted((killed / "runs" / "DG1.parquet.parts").glob("chunk-*.parquet"))
+    assert len(parts) == 2  # two chunks were finished before the kill
+    assert not (killed / "dataset").exists()
+    monkeypatch.setattr(AnalyticEvaluator, "evaluate_chunk", original)
+    monkeypatch.setattr(study, "_CACHE", type(study._CACHE)())
+    summary = _generate(killed)
+    assert summary["runs"]["DG1"]["sessions"] == 2
+    assert summary["totals"]["samples"] == 60
+    assert _part_bytes(killed) == _part_bytes(whole)
+
+
+def test_failed_samples_are_counted_and_kept(tmp_path):
+    from seatwin.scenarios import read_dataset
+
+    out = tmp_path / "f"
+    summary = _generate(out, factory_kwargs={"fail_between": [300.0, 301.0]})
+    failed = read_dataset(out, failed=True)
+    assert summary["totals"]["failed"] == len(failed) > 0
+    assert summary["totals"]["converged"] + len(failed) == 60
+    assert (~failed["converged"]).all() and failed["message"].str.contains("stand-in").all()
+    assert len(read_dataset(out)) == summary["totals"]["converged"]
+    meta = json.loads((out / "metadata.json").read_text())
+    assert meta["counts"]["DG1"]["failed"] + meta["counts"]["DG3"]["failed"] == len(failed)
+
+
+def test_other_design_in_the_folder_is_refused(tmp_path):
+    out = tmp_path / "d"
+    _generate(out, design_only=True)
+    with pytest.raises(ValueError, match="holds another design"):
+        _generate(out, design_only=True, samples=61)

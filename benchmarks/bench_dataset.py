@@ -1,0 +1,181 @@
+"""Dataset generation speed (seatwin.scenarios): per-sample cost, per case, parallel speed-up,
+peak memory, and the extrapolated time of the full ~80,000-sample dataset.
+
+    python benchmarks/bench_dataset.py [--samples 300] [--workers 2] [--out benchmarks/out/dataset]
+
+1. **One-leak point from its ambient neighbour**: an exhaust-valve leak of 0.3 mm at 75 % load,
+   started from its anchor (the same leak at the nearest ambient level, at most 1.25 K away),
+   on cylinder 1 (solved) and on the other cylinders (solved on cylinder 1 and rotated): median
+   and range of the wall time per sample (target: 50 ms or less).
+2. **Reduced dataset, in this process**: ``--samples`` samples of all three cases (the design
+   scaled down, every group in proportion), through the batch runner with ``workers=0``: per-case
+   median per-sample cost (the samples' own solves) and the anchors' cost (solved once per
+   process), wall time.
+3. **The same design on ``--workers`` Dask workers** (a fresh output folder): wall time and the
+   speed-up against 2.
+4. Peak resident memory of this process and of the largest worker, and the full dataset's time
+   extrapolated from the per-sample costs of 2 (per case, 79,980 samples) plus the anchors
+   (all of them, once per worker), divided by the measured speed-up.
+
+The figures are of this machine at the time of the run (shared, 2 cores): the extrapolation is
+an estimate, not a measured full run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import shutil
+import statistics
+import sys
+import time
+from pathlib import Path
+
+os.environ.setdefault("SEATWIN_COMPILE_MAX_OPS", "100000")
+
+
+def _rss_mb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def one_leak(ev, n: int = 12) -> dict:
+    """Part 1: one-leak samples from their ambient anchor."""
+    import numpy as np
+    import pandas as pd
+    from seatwin.scenarios.evaluate import AMBIENT_MID
+
+    rows = []
+    rng = np.random.default_rng(0)
+    for k in range(n):
+        cyl = 1 if k < n // 2 else int(2 + k % 7)
+        T = AMBIENT_MID + float(rng.uniform(-1.2, 1.2))
+        rows.append({"load_pct": 75.0, "ambient_T": T, "ev_leak_mm": 0.3, "iv_leak_mm": 0.0,
+                     "cylinder": cyl})  # fmt: skip
+    # the anchor first (solved once per process, timed apart)
+    t0 = time.perf_counter()
+    ev.anchors.get(ev.anchors.key(75.0, 0.3, 0.0, AMBIENT_MID))
+    anchor_s = time.perf_counter() - t0
+    direct, rotated = [], []
+    for row in rows:
+        t0 = time.perf_counter()
+        pt = ev.solve(pd.Series(row))
+        dt = time.perf_counter() - t0
+        (rotated if pt.meta.get("rotated_from") else direct).append(dt)
+    return {
+        "anchor_chain_s": round(anchor_s, 2),
+        "cylinder1_median_ms": round(1e3 * statistics.median(direct), 1),
+        "cylinder1_range_ms": [round(1e3 * min(direct), 1), round(1e3 * max(direct), 1)],
+        "rotated_median_ms": round(1e3 * statistics.median(rotated), 1),
+        "rotated_range_ms": [round(1e3 * min(rotated), 1), round(1e3 * max(rotated), 1)],
+    }
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--samples", type=int, default=300)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--out", default="benchmarks/out/dataset")
+    ap.add_argument("--skip-parallel", action="store_true")
+    args = ap.parse_args()
+
+    from seatwin.assembly.study import ModelSpec, get_evaluator, run_study
+    from seatwin.models.engine_model import W8L50DF
+    from seatwin.scenarios.design import CASES, build_design, full_counts
+    from seatwin.scenarios.evaluate import AMBIENT_LEVELS
+    from seatwin.scenarios.fmeca import load_fmeca
+
+    out = Path(args.out)
+    shutil.rmtree(out, ignore_errors=True)
+    params = str(W8L50DF / "parameters_calibrated.csv")
+    spec = ModelSpec(
+        "seatwin.scenarios.evaluate:dataset_evaluator",
+        {"folder": str(W8L50DF.resolve()), "parameter_file": params},
+    )
+    t0 = time.perf_counter()
+    ev = get_evaluator(spec)
+    build_s = time.perf_counter() - t0
+    print(f"engine built in {build_s:.1f} s", flush=True)
+
+    report: dict = {"samples": args.samples, "build_s": round(build_s, 2)}
+    report["one_leak_from_ambient_neighbour"] = one_leak(ev)
+    print(json.dumps(report["one_leak_from_ambient_neighbour"]), flush=True)
+
+    modes = load_fmeca(W8L50DF / "fmeca.csv")
+    designs = build_design(modes, CASES, args.samples, seed=0)
+    per_case = {}
+    wall_serial = 0.0
+    anchors_before = (ev.anchors.solved, ev.anchors.solve_seconds)
+    for case in CASES:
+        ev.sample_seconds.clear()
+        a0 = (ev.anchors.solved, ev.anchors.solve_seconds)
+        t0 = time.perf_counter()
+        res, meta = run_study(spec, designs[case], out=out / "serial" / f"{case}.parquet",
+                              workers=0, order_for_continuation=False, progress=True)  # fmt: skip
+        wall = time.perf_counter() - t0
+        wall_serial += wall
+        anchors_n = ev.anchors.solved - a0[0]
+        anchors_s = ev.anchors.solve_seconds - a0[1]
+        samples_s = sum(ev.sample_seconds) - anchors_s  # a sample's call may solve its anchor
+        n = len(designs[case])
+        per = sorted(ev.sample_seconds)
+        per_case[case] = {
+            "samples": n,
+            "failed": int((res["status"] != "converged").sum()),
+            "wall_s": round(wall, 1),
+            "anchors_solved": anchors_n,
+            "anchors_s": round(anchors_s, 1),
+            "per_sample_mean_ms": round(1e3 * samples_s / n, 1),
+            # the median of all calls: the few that also solved an anchor do not move it
+            "per_sample_median_ms": round(1e3 * per[len(per) // 2], 1),
+        }
+        print(case, json.dumps(per_case[case]), flush=True)
+    report["per_case_in_process"] = per_case
+    anchors_total = ev.anchors.solved - anchors_before[0]
+    anchor_mean_s = (ev.anchors.solve_seconds - anchors_before[1]) / max(anchors_total, 1)
+    report["wall_in_process_s"] = round(wall_serial, 1)
+
+    speedup = 1.0
+    if not args.skip_parallel and args.workers > 1:
+        t0 = time.perf_counter()
+        for case in CASES:
+            where = out / "parallel" / f"{case}.parquet"
+            run_study(spec, designs[case], out=where, workers=args.workers,
+                      order_for_continuation=False, progress=True)  # fmt: skip
+        wall_par = time.perf_counter() - t0
+        speedup = wall_serial / wall_par
+        report["wall_parallel_s"] = round(wall_par, 1)
+        report["parallel_speedup"] = round(speedup, 2)
+        report["parallel_workers"] = args.workers
+        print(f"parallel: {wall_par:.1f} s, speed-up {speedup:.2f}", flush=True)
+
+    # the full design: every case's samples at its median cost, plus every anchor once per
+    # worker (4 loads x the leak ladders x the ambient levels), over the measured speed-up
+    full = full_counts(modes)
+    levels = len(AMBIENT_LEVELS)
+    # anchors of the full design: healthy 4 loads x levels; leak ladders per load: EV 0.1..0.6
+    # x IV 0..0.5 grid (DG2, 42 incl. seeds) covers DG1 and DG3's ladders (IV-only 0.1..0.5)
+    anchors_full = 4 * levels * (1 + 42)
+    samples_s = sum(full[c] * per_case[c]["per_sample_median_ms"] / 1e3 for c in CASES)
+    workers = args.workers if speedup > 1 else 1
+    est = (samples_s + workers * anchors_full * anchor_mean_s) / speedup
+    report["extrapolated_full_dataset"] = {
+        "samples": sum(full.values()),
+        "sample_cost_s": round(samples_s, 0),
+        "anchors": anchors_full,
+        "anchor_mean_s": round(anchor_mean_s, 2),
+        "estimated_wall_min": round(est / 60.0, 1),
+        "note": "estimate from the reduced run, not a full run",
+    }
+    report["peak_rss_mb"] = {
+        "this_process": round(_rss_mb(), 0),
+        "largest_child": round(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0, 0),
+    }
+    print(json.dumps(report, indent=1))
+    (out / "report.json").write_text(json.dumps(report, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
