@@ -5,8 +5,8 @@ of the seed paper's data generation (Sections 5.2 and 7.2; ``docs/scenarios.md``
 
     seatwin fmeca w8l50df [--json]
     seatwin dataset w8l50df --case DG1|DG2|DG3|all [--samples N] --out DIR
-                            [--workers N | --scheduler ADDRESS] [--seed S] [--design-only]
-                            [--params FILE] [--no-progress]
+                            [--workers N | --scheduler ADDRESS] [--seed S] [--loads L ...]
+                            [--params FILE] [--design-only] [--no-progress]
 
 ``fmeca`` prints the engine's FMECA table (``models/<engine>/fmeca.csv``) ranked by the risk
 priority number RPN = O S D; ``--json`` prints ``{"engine", "failure_modes": [{..., "rpn"}]}``
@@ -70,6 +70,7 @@ def cmd_dataset(args) -> int:
             parameter_file=args.params,
             progress=not args.no_progress,
             design_only=args.design_only,
+            loads=args.loads,
         )
     except (StudyError, ValueError, OSError) as err:
         print(f"seatwin dataset: {err}", file=sys.stderr)
@@ -96,7 +97,12 @@ def register(subparsers) -> None:
     g.add_argument("--workers", type=int, help="Dask worker processes (0: this process)")
     g.add_argument("--scheduler", help="address of a running Dask scheduler (tcp://host:port)")
     p.add_argument("--seed", type=int, default=0, help="design and sensor-noise seed")
-    p.add_argument("--params", help="parameter file (default: the calibrated one)")
+    p.add_argument("--loads", type=float, nargs="+", help="only these loads [%%] (quick runs)")
+    p.add_argument(
+        "--params",
+        default="calibrated",
+        help="parameter file (default: the engine's calibrated one, parameters_calibrated.csv)",
+    )
     p.add_argument("--design-only", action="store_true", help="write the design and stop")
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=cmd_dataset)

@@ -51,7 +51,7 @@ from seatwin.assembly.study import ModelSpec, run_study
 from seatwin.models.engine_recordings import engine_recording_schema
 from seatwin.models.recordings import Recordings, RecordingSchema, read_recordings
 
-from .design import CASES, build_design, composition, write_design
+from .design import CASES, LOADS, build_design, composition, write_design
 from .fmeca import check_fmeca, load_fmeca
 
 FORMAT = "seatwin.dataset/1"
@@ -171,6 +171,7 @@ def generate_dataset(
     chunk_size: int | None = None,
     factory: str = "seatwin.scenarios.evaluate:dataset_evaluator",
     factory_kwargs: dict | None = None,
+    loads=None,
 ) -> dict:
     """Design, evaluate and write the datasets of ``cases`` (see the module docstring); returns
     the summary (``metadata.json``).
@@ -182,7 +183,8 @@ def generate_dataset(
     (None: this process for one chunk, else a local cluster); ``bias``: sensor bias per channel;
     ``chunk_size``: design rows per runner chunk (default: the runner's); ``factory``: the
     evaluator (default the engine's; the pipeline's tests use the analytic stand-in
-    ``seatwin.scenarios.testing:analytic_evaluator``) with extra ``factory_kwargs``.
+    ``seatwin.scenarios.testing:analytic_evaluator``) with extra ``factory_kwargs``;
+    ``loads``: only these of the four loads (quick runs).
     """
     t0 = time.monotonic()
     folder = Path(folder).resolve()
@@ -199,7 +201,7 @@ def generate_dataset(
     schema = engine_recording_schema(folder)
     modes = load_fmeca(folder / "fmeca.csv")
     check_fmeca(modes, _parameter_names(folder), schema.channel_names, str(folder / "fmeca.csv"))
-    designs = build_design(modes, cases, samples, seed)
+    designs = build_design(modes, cases, samples, seed, loads=LOADS if loads is None else loads)
     # the design first: refuse to resume over another one
     design_dir = out / "design"
     for case, d in designs.items():
@@ -227,6 +229,7 @@ def generate_dataset(
         "parameter_file": None if parameter_file is None else str(parameter_file),
         "seed": int(seed),
         "samples_requested": samples,
+        "loads": [float(x) for x in (LOADS if loads is None else loads)],
         "cases": cases,
         "design": {
             case: {

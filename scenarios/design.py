@@ -104,12 +104,14 @@ def _valve_steps(modes: list[FailureMode]) -> tuple[list[float], list[str]]:
     return [s * 1e3 for s in ev.steps], list(ev.step_labels)
 
 
-def groups(case: str, modes: list[FailureMode], cylinders: int = 8) -> list[Group]:
-    """The full-size groups of a case (counts of :data:`COUNTS`), in design order."""
+def groups(case: str, modes: list[FailureMode], cylinders: int = 8, loads=LOADS) -> list[Group]:
+    """The full-size groups of a case (counts of :data:`COUNTS`) at ``loads`` [%] (default the
+    four of Table 7), in design order."""
     steps, _ = _valve_steps(modes)
     leaks = [s for s in steps if s > 0]  # 0.1, 0.3, 0.5 mm
     out: list[Group] = []
-    for load in LOADS:
+    for load in loads:
+        load = float(load)
         if case == "DG1":
             c = COUNTS["DG1"]
             out.append(Group(case, "healthy", "none", 0, 0.0, 0.0, load, c["healthy"]))
@@ -164,10 +166,12 @@ def _largest_remainder(weights: np.ndarray, total: int) -> np.ndarray:
     return base
 
 
-def scaled_groups(cases, modes, samples: int | None = None, cylinders: int = 8) -> list[Group]:
+def scaled_groups(
+    cases, modes, samples: int | None = None, cylinders: int = 8, loads=LOADS
+) -> list[Group]:
     """The groups of ``cases``, every count scaled so that they add up to ``samples``
     (None: the full design)."""
-    gs = [g for case in cases for g in groups(case, modes, cylinders)]
+    gs = [g for case in cases for g in groups(case, modes, cylinders, loads)]
     if samples is None:
         return gs
     if int(samples) < 1:
@@ -200,8 +204,10 @@ def build_design(
     samples: int | None = None,
     seed: int = 0,
     cylinders: int = 8,
+    loads=LOADS,
 ) -> dict[str, pd.DataFrame]:
-    """The design tables of ``cases`` ({case: table}, point ids 0.. per case).
+    """The design tables of ``cases`` ({case: table}, point ids 0.. per case) at ``loads``
+    (default the four of Table 7; fewer for quick runs).
 
     Each group's ambient temperatures are a 1-D Latin hypercube over :data:`AMBIENT` from
     ``numpy.random.SeedSequence(seed, spawn_key=(case number, group number))``, sorted within
@@ -209,7 +215,7 @@ def build_design(
     """
     steps, labels = _valve_steps(modes)
     out = {}
-    gs = scaled_groups(cases, modes, samples, cylinders)
+    gs = scaled_groups(cases, modes, samples, cylinders, loads)
     for ci, case in enumerate(CASES):
         if case not in cases:
             continue

@@ -13,13 +13,14 @@ its process solved before:
   25 from 50); a leaking engine's anchors from a *seed* point with a negligible exhaust leak on
   the first cylinder in the firing order (``SEED_LEAK`` = 1e-7 m: the cylinder solved apart,
   one or two Newton steps from the healthy cycle), then up a ladder of 0.1 mm leak steps
-  (first the exhaust leak, then the intake leak); the anchors at the other ambient levels from
-  the one at the middle level. Each anchor is given the factorised Jacobian at its own solution
-  (:meth:`PeriodicSolver.factorise`), so what a child starts from depends only on the parent's
-  solution. A process keeps the solutions of the anchors it has met and the factorisations of
-  the most recent few (``keep_factorisations``), and factorises an anchor again when needed
-  (the same matrix, the same fill-reducing ordering: ``periodic.ORDERING_CHOICE = "fill"``,
-  the same factors);
+  (first the exhaust leak, then the intake leak), at the middle ambient level; the anchors at
+  the other levels from the next level towards the middle one (steps of 2.5 K). Each anchor is
+  given the factorised Jacobian at its own solution (:meth:`PeriodicSolver.factorise`), so what
+  a child starts from depends only on the parent's solution. A process keeps the solutions of
+  the most recent anchors (``keep_points``) and the factorisations of the most recent few
+  (``keep_factorisations``), and solves or factorises an anchor again when needed (the same
+  parent, the same matrix, the same fill-reducing ordering: ``periodic.ORDERING_CHOICE =
+  "fill"``: the same bits);
 - **a sample** is solved from the anchor of its load and leaks at the ambient level nearest to
   its ambient temperature (:data:`AMBIENT_LEVELS`), with the anchor's factorisation (tangent
   predictor and chord steps; :meth:`Engine.steady` with ``guess=anchor``). A leak on another
@@ -123,8 +124,10 @@ class Anchors:
     def parent(self, key: tuple) -> tuple | None:
         """The anchor ``key`` is solved from (None: a cold start)."""
         kind, load, ev, iv, T = key
-        if T != AMBIENT_MID:
-            return (kind, load, ev, iv, AMBIENT_MID)
+        if T != AMBIENT_MID:  # the next level towards the middle (2.5 K steps)
+            levels = list(AMBIENT_LEVELS)
+            i, mid = levels.index(T), levels.index(AMBIENT_MID)
+            return (kind, load, ev, iv, levels[i + 1 if i < mid else i - 1])
         if kind == "healthy":
             parent_load = LOAD_PARENT.get(load, 75.0)
             return None if parent_load is None else ("healthy", parent_load, 0.0, 0.0, T)

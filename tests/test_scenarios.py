@@ -287,3 +287,17 @@ def test_other_design_in_the_folder_is_refused(tmp_path):
     _generate(out, design_only=True)
     with pytest.raises(ValueError, match="holds another design"):
         _generate(out, design_only=True, samples=61)
+
+
+def test_dataset_cli_writes_the_design_first(tmp_path, capsys):
+    from seatwin.cli import main
+
+    out = tmp_path / "cli"
+    argv = ["dataset", "w8l50df", "--case", "DG2", "--samples", "84", "--out", str(out)]
+    assert main([*argv, "--design-only", "--no-progress"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["parameter_file"].endswith("parameters_calibrated.csv")  # the trusted model
+    comp = pd.read_csv(out / "design" / "composition.csv")
+    assert int(comp.loc[comp["class"] == "total", "count"].iloc[0]) == 84
+    # 84 samples over the 168 groups of DG2 (42 combinations x 4 loads): half of them get one
+    assert len(pd.read_csv(out / "design" / "DG2.csv")) == 84
