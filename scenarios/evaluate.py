@@ -14,13 +14,15 @@ its process solved before:
   the first cylinder in the firing order (``SEED_LEAK`` = 1e-7 m: the cylinder solved apart,
   one or two Newton steps from the healthy cycle), then up a ladder of 0.1 mm leak steps
   (first the exhaust leak, then the intake leak), at the middle ambient level; the anchors at
-  the other levels from the next level towards the middle one (steps of 2.5 K). Each anchor is
-  given the factorised Jacobian at its own solution (:meth:`PeriodicSolver.factorise`), so what
-  a child starts from depends only on the parent's solution. A process keeps the solutions of
+  the other levels from the next level towards the middle one (steps of 2.5 K). Each anchor at
+  the middle level is given the factorised Jacobian at its own solution
+  (:meth:`PeriodicSolver.factorise`), so what a child starts from depends only on the parent's
+  solution. A process keeps the solutions of
   the most recent anchors (``keep_points``) and the factorisations of the most recent few
   (``keep_factorisations``), and solves or factorises an anchor again when needed (the same
   parent, the same matrix, the same fill-reducing ordering: ``periodic.ORDERING_CHOICE =
-  "fill"``: the same bits);
+  "fill"``: the same bits). The anchors at the other ambient levels use the factorisation of
+  the middle level's anchor (deterministic too, and one factorisation instead of five);
 - **a sample** is solved from the anchor of its load and leaks at the ambient level nearest to
   its ambient temperature (:data:`AMBIENT_LEVELS`), with the anchor's factorisation (tangent
   predictor and chord steps; :meth:`Engine.steady` with ``guess=anchor``). A leak on another
@@ -115,13 +117,15 @@ class Anchors:
         lv = np.asarray(AMBIENT_LEVELS)
         return float(lv[int(np.argmin(np.abs(lv - ambient_T) + 1e-9 * lv))])
 
-    def key(self, load: float, ev_mm: float, iv_mm: float, ambient_T: float) -> tuple:
+    @staticmethod
+    def key(load: float, ev_mm: float, iv_mm: float, ambient_T: float) -> tuple:
         """The key of the anchor a sample starts from."""
         healthy = ev_mm == 0 and iv_mm == 0
         kind = "healthy" if healthy else "leak"
-        return (kind, float(load), _round_mm(ev_mm), _round_mm(iv_mm), self.level(ambient_T))
+        return (kind, float(load), _round_mm(ev_mm), _round_mm(iv_mm), Anchors.level(ambient_T))
 
-    def parent(self, key: tuple) -> tuple | None:
+    @staticmethod
+    def parent(key: tuple) -> tuple | None:
         """The anchor ``key`` is solved from (None: a cold start)."""
         kind, load, ev, iv, T = key
         if T != AMBIENT_MID:  # the next level towards the middle (2.5 K steps)
@@ -151,12 +155,17 @@ class Anchors:
         return leak_overrides(self.rep, ev, iv)
 
     def get(self, key: tuple) -> EnginePoint:
-        """The anchor ``key`` with its factorisation at its own solution."""
+        """The anchor ``key`` with a factorised Jacobian: at its own solution for an anchor at
+        the middle ambient level, that of the middle level's anchor of the same load and
+        leaks for the other levels (ambient steps of 2.5 K are nearly linear: chord steps
+        with it converge as with their own, and a factorisation costs as much as tens of
+        chord steps)."""
+        kind, load, ev, iv, T = key
+        mid = None if T == AMBIENT_MID else self.get((kind, load, ev, iv, AMBIENT_MID))
         pt = self.points.get(key)
         if pt is None:
             parent_key = self.parent(key)
             parent = None if parent_key is None else self.get(parent_key)
-            kind, load, _, _, T = key
             t0 = time.perf_counter()
             solved = self.engine.steady(
                 load,
@@ -174,19 +183,46 @@ class Anchors:
                 self.factorised.pop(old, None)
             self.solve_seconds += time.perf_counter() - t0
             self.solved += 1
+        self.points.move_to_end(key)
         sol = pt.solution
+        if mid is not None:
+            ref = mid.solution
+            sol._lu, sol.lu_exact, sol.scale = ref._lu, False, ref.scale
+            return pt
         if not sol.lu_exact or sol._lu is None:
             t0 = time.perf_counter()
             sol.lu_exact = False
             sol._solver.factorise(sol)
             self.solve_seconds += time.perf_counter() - t0
-        self.points.move_to_end(key)
         self.factorised[key] = None
         self.factorised.move_to_end(key)
         while len(self.factorised) > self.keep_factorisations:
             old, _ = self.factorised.popitem(last=False)
-            self.points[old].solution._lu = None  # memory: 24-48 MB each
+            # memory (24-48 MB each): the middle anchor's factors and the other levels' links
+            for k, other in self.points.items():
+                if k[:4] == old[:4]:
+                    other.solution._lu = None
         return pt
+
+
+def anchor_plan(design: pd.DataFrame) -> set[tuple]:
+    """Every anchor a design needs (its samples' anchors and their parents), without solving:
+    the number of anchor solves per process that evaluates all of it."""
+    keys = {
+        Anchors.key(load, ev, iv, T)
+        for load, ev, iv, T in design[["load_pct", "ev_leak_mm", "iv_leak_mm", "ambient_T"]]
+        .drop_duplicates()
+        .itertuples(index=False)
+    }
+    todo, plan = list(keys), set()
+    while todo:
+        k = todo.pop()
+        if k not in plan:
+            plan.add(k)
+            parent = Anchors.parent(k)
+            if parent is not None:
+                todo.append(parent)
+    return plan
 
 
 def leak_overrides(cylinder: int, ev_mm: float, iv_mm: float) -> dict:
