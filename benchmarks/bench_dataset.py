@@ -1,18 +1,20 @@
 """Dataset generation speed (seatwin.scenarios): per-sample cost, per case, parallel speed-up,
 peak memory, and the extrapolated time of the full ~80,000-sample dataset.
 
-    python benchmarks/bench_dataset.py [--samples 300] [--workers 2] [--out benchmarks/out/dataset]
+    python benchmarks/bench_dataset.py [--samples 300] [--loads 75 25] [--workers 2]
+                                       [--parallel-samples 96] [--out benchmarks/out/dataset]
 
 1. **One-leak point from its ambient neighbour**: an exhaust-valve leak of 0.3 mm at 75 % load,
    started from its anchor (the same leak at the nearest ambient level, at most 1.25 K away),
    on cylinder 1 (solved) and on the other cylinders (solved on cylinder 1 and rotated): median
    and range of the wall time per sample (target: 50 ms or less).
-2. **Reduced dataset, in this process**: ``--samples`` samples of all three cases (the design
-   scaled down, every group in proportion), through the batch runner with ``workers=0``: per-case
-   median per-sample cost (the samples' own solves) and the anchors' cost (solved once per
-   process), wall time.
-3. **The same design on ``--workers`` Dask workers** (a fresh output folder): wall time and the
-   speed-up against 2.
+2. **Reduced dataset, in this process**: ``--samples`` samples of all three cases at ``--loads``
+   (the design scaled down, every group in proportion), through the batch runner with
+   ``workers=0``: per-case median per-sample cost (the sample's own solve, its anchor ready) and
+   the anchors' cost by kind (solved once per process), wall time.
+3. **Parallel speed-up**: a DG1 design at 75 % (``--parallel-samples``) on a local Dask cluster
+   of 1 and of ``--workers`` worker processes (each builds its engine and solves its anchors,
+   as in a real run): wall times and their ratio.
 4. Peak resident memory of this process and of the largest worker, and the full dataset's time
    extrapolated from the per-sample costs of 2 (per case, 79,980 samples) plus the anchors
    (all of them, once per worker), divided by the measured speed-up.
@@ -78,12 +80,17 @@ def main() -> int:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", default="benchmarks/out/dataset")
     ap.add_argument("--skip-parallel", action="store_true")
+    ap.add_argument("--parallel-samples", type=int, default=96)
+    ap.add_argument(
+        "--loads", type=float, nargs="+", default=[75.0, 25.0], help="loads of the reduced design"
+    )
     args = ap.parse_args()
 
+    import pandas as pd
     from seatwin.assembly.study import ModelSpec, get_evaluator, run_study
     from seatwin.models.engine_model import W8L50DF
-    from seatwin.scenarios.design import CASES, build_design, full_counts
-    from seatwin.scenarios.evaluate import AMBIENT_LEVELS
+    from seatwin.scenarios.design import CASES, build_design
+    from seatwin.scenarios.evaluate import AMBIENT_MID, anchor_plan
     from seatwin.scenarios.fmeca import load_fmeca
 
     out = Path(args.out)
@@ -103,10 +110,9 @@ def main() -> int:
     print(json.dumps(report["one_leak_from_ambient_neighbour"]), flush=True)
 
     modes = load_fmeca(W8L50DF / "fmeca.csv")
-    designs = build_design(modes, CASES, args.samples, seed=0)
+    designs = build_design(modes, CASES, args.samples, seed=0, loads=args.loads)
     per_case = {}
     wall_serial = 0.0
-    anchors_before = (ev.anchors.solved, ev.anchors.solve_seconds)
     for case in CASES:
         ev.sample_seconds.clear()
         a0 = (ev.anchors.solved, ev.anchors.solve_seconds)
@@ -132,41 +138,52 @@ def main() -> int:
         }
         print(case, json.dumps(per_case[case]), flush=True)
     report["per_case_in_process"] = per_case
-    anchors_total = ev.anchors.solved - anchors_before[0]
-    anchor_mean_s = (ev.anchors.solve_seconds - anchors_before[1]) / max(anchors_total, 1)
+    kinds = ev.anchors.by_kind
+    mean_anchor = {k: v[1] / max(v[0], 1) for k, v in kinds.items()}
+    report["anchors_in_process"] = {
+        k: {"solved": v[0], "mean_s": round(mean_anchor[k], 2)} for k, v in kinds.items()
+    }
     report["wall_in_process_s"] = round(wall_serial, 1)
 
+    # parallel speed-up: the same DG1 design at 75 % on a local cluster of 1 and of N worker
+    # processes (each builds its engine and solves its anchors, as in a real run)
     speedup = 1.0
     if not args.skip_parallel and args.workers > 1:
-        t0 = time.perf_counter()
-        for case in CASES:
-            where = out / "parallel" / f"{case}.parquet"
-            run_study(spec, designs[case], out=where, workers=args.workers,
-                      order_for_continuation=False, progress=True)  # fmt: skip
-        wall_par = time.perf_counter() - t0
-        speedup = wall_serial / wall_par
-        report["wall_parallel_s"] = round(wall_par, 1)
-        report["parallel_speedup"] = round(speedup, 2)
-        report["parallel_workers"] = args.workers
-        print(f"parallel: {wall_par:.1f} s, speed-up {speedup:.2f}", flush=True)
+        par = build_design(modes, ["DG1"], args.parallel_samples, seed=1, loads=[75.0])["DG1"]
+        walls = {}
+        for w in (1, args.workers):
+            t0 = time.perf_counter()
+            run_study(spec, par, out=out / f"parallel-{w}" / "DG1.parquet", workers=w,
+                      order_for_continuation=False, progress=True, chunk_size=8)  # fmt: skip
+            walls[w] = time.perf_counter() - t0
+            print(f"{w} worker(s): {walls[w]:.1f} s for {len(par)} samples", flush=True)
+        speedup = walls[1] / walls[args.workers]
+        report["parallel"] = {
+            "samples": len(par),
+            "wall_s": {str(k): round(v, 1) for k, v in walls.items()},
+            "speedup": round(speedup, 2),
+            "workers": args.workers,
+        }
 
-    # the full design: every case's samples at its median cost, plus every anchor once per
-    # worker (4 loads x the leak ladders x the ambient levels), over the measured speed-up
-    full = full_counts(modes)
-    levels = len(AMBIENT_LEVELS)
-    # anchors of the full design: healthy 4 loads x levels; leak ladders per load: EV 0.1..0.6
-    # x IV 0..0.5 grid (DG2, 42 incl. seeds) covers DG1 and DG3's ladders (IV-only 0.1..0.5)
-    anchors_full = 4 * levels * (1 + 42)
+    # the full design: every case's samples at its median cost, plus every anchor of the full
+    # design (anchor_plan) at the mean cost of its kind, once per worker, over the speed-up
+    full_designs = build_design(modes, CASES, None, seed=0)
+    plan = anchor_plan(pd.concat(full_designs.values()))
+    n_mid = sum(1 for k in plan if k[4] == AMBIENT_MID)
+    n_level = len(plan) - n_mid
+    full = {c: len(d) for c, d in full_designs.items()}
     samples_s = sum(full[c] * per_case[c]["per_sample_median_ms"] / 1e3 for c in CASES)
+    anchors_s = n_mid * mean_anchor["middle"] + n_level * mean_anchor["level"]
     workers = args.workers if speedup > 1 else 1
-    est = (samples_s + workers * anchors_full * anchor_mean_s) / speedup
+    est = samples_s / speedup + anchors_s  # every worker solves the anchors of its chunks
     report["extrapolated_full_dataset"] = {
         "samples": sum(full.values()),
         "sample_cost_s": round(samples_s, 0),
-        "anchors": anchors_full,
-        "anchor_mean_s": round(anchor_mean_s, 2),
+        "anchors": {"middle": n_mid, "level": n_level, "cost_s_per_worker": round(anchors_s, 0)},
+        "workers": workers,
         "estimated_wall_min": round(est / 60.0, 1),
-        "note": "estimate from the reduced run, not a full run",
+        "note": "estimate from the reduced run (per-case median sample cost at the measured "
+        "loads, anchors at their measured mean cost), not a full run",
     }
     report["peak_rss_mb"] = {
         "this_process": round(_rss_mb(), 0),

@@ -110,6 +110,9 @@ class Anchors:
         self.keep_factorisations = keep_factorisations
         self.solve_seconds = 0.0
         self.solved = 0
+        #: anchors solved and their seconds (solve and factorisation) by kind: "middle" (the
+        #: load and leak ladders at the middle ambient level), "level" (the other levels)
+        self.by_kind = {"middle": [0, 0.0], "level": [0, 0.0]}
 
     @staticmethod
     def level(ambient_T: float) -> float:
@@ -181,8 +184,12 @@ class Anchors:
                 old, gone = self.points.popitem(last=False)
                 gone.solution._lu = None
                 self.factorised.pop(old, None)
-            self.solve_seconds += time.perf_counter() - t0
+            dt = time.perf_counter() - t0
+            self.solve_seconds += dt
             self.solved += 1
+            kind_ = self.by_kind["middle" if mid is None else "level"]
+            kind_[0] += 1
+            kind_[1] += dt
         self.points.move_to_end(key)
         sol = pt.solution
         if mid is not None:
@@ -194,6 +201,7 @@ class Anchors:
             sol.lu_exact = False
             sol._solver.factorise(sol)
             self.solve_seconds += time.perf_counter() - t0
+            self.by_kind["middle"][1] += time.perf_counter() - t0
         self.factorised[key] = None
         self.factorised.move_to_end(key)
         while len(self.factorised) > self.keep_factorisations:

@@ -301,3 +301,18 @@ def test_dataset_cli_writes_the_design_first(tmp_path, capsys):
     assert int(comp.loc[comp["class"] == "total", "count"].iloc[0]) == 84
     # 84 samples over the 168 groups of DG2 (42 combinations x 4 loads): half of them get one
     assert len(pd.read_csv(out / "design" / "DG2.csv")) == 84
+
+
+def test_every_anchor_chain_ends_at_the_one_cold_start(modes):
+    from seatwin.scenarios.evaluate import AMBIENT_LEVELS, AMBIENT_MID, Anchors, anchor_plan
+
+    designs = build_design(modes, samples=2000, seed=2)
+    plan = anchor_plan(pd.concat(designs.values()))
+    roots = [k for k in plan if Anchors.parent(k) is None]
+    assert roots == [("healthy", 75.0, 0.0, 0.0, AMBIENT_MID)]  # one cold start per process
+    assert all(Anchors.parent(k) in plan for k in plan if k not in roots)
+    for _, row in designs["DG2"].iterrows():
+        key = Anchors.key(row["load_pct"], row["ev_leak_mm"], row["iv_leak_mm"], row["ambient_T"])
+        # the anchor a sample starts from is at most half a level spacing away (1.25 K)
+        assert abs(key[4] - row["ambient_T"]) <= (AMBIENT_LEVELS[1] - AMBIENT_LEVELS[0]) / 2
+        assert (key[2], key[3]) == (row["ev_leak_mm"], row["iv_leak_mm"]) and key in plan
