@@ -268,6 +268,30 @@ class PeriodicSolution:
         """dW/dp of the solved unknowns (implicit function theorem with the factorised Jacobian)."""
         return self._solver.sensitivity(self, wrt)
 
+    @property
+    def factorised(self) -> bool:
+        """Whether the solution holds a factorised cycle Jacobian (its own or a nearby one's)."""
+        return self._lu is not None
+
+    def factorise(self) -> None:
+        """Factorise the cycle Jacobian at this solution itself (once; nothing to do when it
+        holds its own already): the start of warm starts that must not depend on which
+        factorisation the solution happened to inherit."""
+        if self._solver is not None:
+            self._solver.factorise(self)
+
+    def without_factorisation(self) -> PeriodicSolution:
+        """The same solution without its factorised Jacobian (memory: 24-48 MB for an engine
+        cycle)."""
+        return replace(self, _lu=None)
+
+    def with_factorisation_of(self, other: PeriodicSolution) -> PeriodicSolution:
+        """The same solution with ``other``'s factorised Jacobian and row scale for warm starts
+        (a nearby solution of the same solver: chord steps converge with it)."""
+        if other.key != self.key:
+            raise ValueError("with_factorisation_of: the solutions are of different solvers")
+        return replace(self, _lu=other._lu, lu_exact=False, scale=other.scale)
+
     def without_symmetry(self) -> PeriodicSolution:
         """The same cycle as a solution of the solver without symmetric copies (every subsystem
         solved for, over the whole period), its factorisation still to be made; ``self`` when it

@@ -87,11 +87,11 @@ def main() -> int:
     args = ap.parse_args()
 
     import pandas as pd
-    from seatwin.assembly.study import ModelSpec, get_evaluator, run_study
     from seatwin.models.engine_model import W8L50DF
     from seatwin.scenarios.design import CASES, build_design
     from seatwin.scenarios.evaluate import AMBIENT_MID, anchor_plan
     from seatwin.scenarios.fmeca import load_fmeca
+    from seatwin.studies import ModelSpec, get_evaluator, run_study
 
     out = Path(args.out)
     shutil.rmtree(out, ignore_errors=True)

@@ -13,9 +13,9 @@ priority number RPN = O S D; ``--json`` prints ``{"engine", "failure_modes": [{.
 in that order. ``dataset`` writes the design (``DIR/design/<case>.csv``, the composition table)
 first, then evaluates it (resumable: run the same command again after an interruption) and
 writes the dataset (``DIR/dataset/case=<case>/part-0.parquet``, ``DIR/metadata.json``); it
-prints the summary as JSON on stdout. Exit code 0 when everything ran (also with samples
-that did not converge: they are counted in the summary and kept in ``DIR/failed.parquet``),
-1 on an error.
+prints the summary as JSON on stdout. Exit code 0 when every sample converged, 4 when some
+did not (they are counted in the summary and kept in ``DIR/failed.parquet``), 2 on bad input
+(a malformed FMECA table, another design in DIR, ...), as every command (``docs/cli.md``).
 """
 
 from __future__ import annotations
@@ -23,25 +23,24 @@ from __future__ import annotations
 import json
 import sys
 
+from ._common import EXIT_OK, EXIT_PARTIAL
+
 ENGINES = ("w8l50df",)
 
 
 def _folder(name: str):
-    from seatwin.models.registry import ENGINES as FOLDERS
+    from seatwin.models.registry import engine_folder
 
-    if name not in FOLDERS:
-        raise SystemExit(f"unknown engine {name!r}; engines: {', '.join(sorted(FOLDERS))}")
-    return FOLDERS[name]
+    try:
+        return engine_folder(name)
+    except KeyError as err:
+        raise SystemExit(str(err.args[0])) from None
 
 
 def cmd_fmeca(args) -> int:
-    from seatwin.scenarios.fmeca import FmecaError, fmeca_table_text, load_fmeca, ranked
+    from seatwin.scenarios.fmeca import fmeca_table_text, load_fmeca, ranked
 
-    try:
-        modes = load_fmeca(_folder(args.engine) / "fmeca.csv")
-    except FmecaError as err:
-        print(f"seatwin fmeca: {err}", file=sys.stderr)
-        return 1
+    modes = load_fmeca(_folder(args.engine) / "fmeca.csv")  # FmecaError: bad input (exit 2)
     if args.json:
         doc = {"engine": args.engine, "failure_modes": [m.as_dict() for m in ranked(modes)]}
         print(json.dumps(doc, indent=1))
@@ -50,33 +49,36 @@ def cmd_fmeca(args) -> int:
         est = [m.id for m in modes if m.osd_status == "estimated"]
         if est:
             print(f"\nO/S/D estimated (not published) for: {', '.join(est)}; see osd_source")
-    return 0
+    return EXIT_OK
 
 
 def cmd_dataset(args) -> int:
-    from seatwin.assembly.study import StudyError
     from seatwin.scenarios.dataset import CASES, generate_dataset
 
     cases = list(CASES) if args.case == "all" else [args.case]
-    try:
-        summary = generate_dataset(
-            _folder(args.engine),
-            cases=cases,
-            out=args.out,
-            samples=args.samples,
-            seed=args.seed,
-            workers=args.workers,
-            scheduler=args.scheduler,
-            parameter_file=args.params,
-            progress=not args.no_progress,
-            design_only=args.design_only,
-            loads=args.loads,
-        )
-    except (StudyError, ValueError, OSError) as err:
-        print(f"seatwin dataset: {err}", file=sys.stderr)
-        return 1
+    summary = generate_dataset(
+        _folder(args.engine),
+        cases=cases,
+        out=args.out,
+        samples=args.samples,
+        seed=args.seed,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        parameter_file=args.params,
+        progress=not args.no_progress,
+        design_only=args.design_only,
+        loads=args.loads,
+    )
     print(json.dumps(summary, indent=1))
-    return 0
+    failed = summary.get("totals", {}).get("failed", 0)
+    if failed:
+        print(
+            f"seatwin dataset: {failed} sample(s) did not converge; they are counted in "
+            f"{args.out}/metadata.json and kept in {args.out}/failed.parquet",
+            file=sys.stderr,
+        )
+        return EXIT_PARTIAL
+    return EXIT_OK
 
 
 def register(subparsers) -> None:

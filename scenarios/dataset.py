@@ -47,9 +47,9 @@ import numpy as np
 import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
-from seatwin.assembly.study import ModelSpec, run_study
 from seatwin.models.engine_recordings import engine_recording_schema
 from seatwin.models.recordings import Recordings, RecordingSchema, read_recordings
+from seatwin.studies import ModelSpec, run_study
 
 from .design import CASES, LOADS, build_design, composition, write_design
 from .fmeca import check_fmeca, load_fmeca
@@ -179,7 +179,7 @@ def generate_dataset(
     ``folder``: the engine's model folder; ``parameter_file``: a parameter file, ``"calibrated"``
     (the folder's ``parameters_calibrated.csv``, the trusted model; default) or None (the
     folder's ``parameters.csv``); ``samples``: scale the design to N samples in all (None: the
-    full ~80,000); ``workers``/``scheduler``: as :func:`~seatwin.assembly.study.run_study`
+    full ~80,000); ``workers``/``scheduler``: as :func:`~seatwin.studies.run_study`
     (None: this process for one chunk, else a local cluster); ``bias``: sensor bias per channel;
     ``chunk_size``: design rows per runner chunk (default: the runner's); ``factory``: the
     evaluator (default the engine's; the pipeline's tests use the analytic stand-in
@@ -347,11 +347,12 @@ def read_dataset(path: str | Path, cases=None, failed: bool = False) -> Recordin
     if failed:
         p = path / "failed.parquet"
         return pd.read_parquet(p) if p.exists() else pd.DataFrame()
-    from seatwin.models.registry import ENGINES
+    from seatwin.models.registry import engine_folder
 
-    folder = ENGINES.get(meta.get("engine", ""))
-    if folder is None:
-        raise ValueError(f"{meta_file}: unknown engine {meta.get('engine')!r}")
+    try:
+        folder = engine_folder(meta.get("engine", ""))
+    except KeyError:
+        raise ValueError(f"{meta_file}: unknown engine {meta.get('engine')!r}") from None
     schema = engine_recording_schema(folder)
     data = path / "dataset"
     if cases is None:

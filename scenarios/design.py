@@ -286,7 +286,7 @@ def write_design(designs: dict[str, pd.DataFrame], folder: str | Path) -> list[P
 
 def read_design(path: str | Path) -> pd.DataFrame:
     """Read a design written by :func:`write_design` (the study runner's checked CSV reader)."""
-    from seatwin.assembly.study import read_design_csv
+    from seatwin.studies import read_design_csv
 
     d = read_design_csv(path)
     missing = [c for c in DESIGN_COLUMNS if c not in d.columns]

@@ -1,7 +1,7 @@
 """Evaluating a scenario design on the engine: every sample a converged operating point of its
 own inputs, started from an anchor point that is a function of the design only.
 
-The batch runner (:func:`seatwin.assembly.study.run_study`) hands chunks of design rows to
+The batch runner (:func:`seatwin.studies.run_study`) hands chunks of design rows to
 :class:`DatasetEvaluator` in any process and in any order, and a killed run is resumed by
 evaluating the unfinished chunks again, maybe in another process. So that a resumed run writes
 the same values as an uninterrupted one, bit for bit, a sample's start never depends on what
@@ -181,8 +181,7 @@ class Anchors:
             pt = replace(solved, solution=replace(solved.solution))
             self.points[key] = pt
             while len(self.points) > self.keep_points:  # memory; solved again when needed
-                old, gone = self.points.popitem(last=False)
-                gone.solution._lu = None
+                old, _ = self.points.popitem(last=False)
                 self.factorised.pop(old, None)
             dt = time.perf_counter() - t0
             self.solve_seconds += dt
@@ -193,13 +192,12 @@ class Anchors:
         self.points.move_to_end(key)
         sol = pt.solution
         if mid is not None:
-            ref = mid.solution
-            sol._lu, sol.lu_exact, sol.scale = ref._lu, False, ref.scale
+            pt.solution = sol.with_factorisation_of(mid.solution)
             return pt
-        if not sol.lu_exact or sol._lu is None:
+        if not sol.lu_exact or not sol.factorised:
             t0 = time.perf_counter()
-            sol.lu_exact = False
-            sol._solver.factorise(sol)
+            sol.lu_exact = False  # a chord solution: the factors are its start's
+            sol.factorise()
             self.solve_seconds += time.perf_counter() - t0
             self.by_kind["middle"][1] += time.perf_counter() - t0
         self.factorised[key] = None
@@ -209,7 +207,7 @@ class Anchors:
             # memory (24-48 MB each): the middle anchor's factors and the other levels' links
             for k, other in self.points.items():
                 if k[:4] == old[:4]:
-                    other.solution._lu = None
+                    other.solution = other.solution.without_factorisation()
         return pt
 
 

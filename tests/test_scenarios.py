@@ -166,7 +166,7 @@ def test_noise_has_zero_mean_and_the_declared_sigma():
     channels = ["TC_RPM", "Exh_T", "CA_P", "Pmax_cyl3"]
     true = pd.DataFrame({c: np.full(n, 100.0 + k) for k, c in enumerate(channels)})
     cond = pd.DataFrame({"load_pct": np.full(n, 75.0), "ambient_T": np.full(n, 303.15)})
-    from seatwin.assembly.study import point_seeds
+    from seatwin.studies import point_seeds
 
     seeds = point_seeds(7, np.arange(n))
     meas = measure(true, cond, seeds, schema)
@@ -238,8 +238,8 @@ def test_dataset_is_recordings_and_same_seed_gives_identical_files(tmp_path):
 
 
 def test_killed_run_resumes_without_loss_or_duplicates(tmp_path, monkeypatch):
-    from seatwin.assembly import study
     from seatwin.scenarios.testing import AnalyticEvaluator
+    from seatwin.studies import runner as study
 
     whole = tmp_path / "whole"
     _generate(whole)
