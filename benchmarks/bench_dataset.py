@@ -61,9 +61,8 @@ def one_leak(ev, n: int = 12) -> dict:
     anchor_s = time.perf_counter() - t0
     direct, rotated = [], []
     for row in rows:
-        t0 = time.perf_counter()
         pt = ev.solve(pd.Series(row))
-        dt = time.perf_counter() - t0
+        dt = ev.sample_seconds[-1]  # the sample's own solve (a new ambient level's anchor apart)
         (rotated if pt.meta.get("rotated_from") else direct).append(dt)
     return {
         "anchor_chain_s": round(anchor_s, 2),
@@ -123,7 +122,7 @@ def main() -> int:
         wall_serial += wall
         anchors_n = ev.anchors.solved - a0[0]
         anchors_s = ev.anchors.solve_seconds - a0[1]
-        samples_s = sum(ev.sample_seconds) - anchors_s  # a sample's call may solve its anchor
+        samples_s = sum(ev.sample_seconds)  # the samples' own solves, anchors ready
         n = len(designs[case])
         per = sorted(ev.sample_seconds)
         per_case[case] = {
@@ -133,7 +132,6 @@ def main() -> int:
             "anchors_solved": anchors_n,
             "anchors_s": round(anchors_s, 1),
             "per_sample_mean_ms": round(1e3 * samples_s / n, 1),
-            # the median of all calls: the few that also solved an anchor do not move it
             "per_sample_median_ms": round(1e3 * per[len(per) // 2], 1),
         }
         print(case, json.dumps(per_case[case]), flush=True)

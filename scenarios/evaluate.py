@@ -262,6 +262,7 @@ class DatasetEvaluator:
         self.required_inputs = list(DESIGN_COLUMNS)
         self.output_names = list(self.schema.channel_names)
         self.model_hash = f"{files_hash(self.folder, parameter_file)}-{code_version()}"
+        #: wall time of each sample's own solve [s] (its anchor ready; benchmarks)
         self.sample_seconds: list[float] = []
 
     def solve(self, row) -> EnginePoint:
@@ -270,7 +271,10 @@ class DatasetEvaluator:
         anchor = self.anchors.get(
             self.anchors.key(load, float(row["ev_leak_mm"]), float(row["iv_leak_mm"]), T)
         )
-        return self.engine.steady(load, T, row_overrides(row), guess=anchor)
+        t0 = time.perf_counter()
+        pt = self.engine.steady(load, T, row_overrides(row), guess=anchor)
+        self.sample_seconds.append(time.perf_counter() - t0)  # the sample's own solve
+        return pt
 
     def evaluate_chunk(self, inputs: pd.DataFrame, kind: str, outputs, seeds) -> pd.DataFrame:
         outputs = list(outputs)
@@ -278,7 +282,6 @@ class DatasetEvaluator:
         status = ["converged"] * len(inputs)
         message = [""] * len(inputs)
         for k, (_, row) in enumerate(inputs.iterrows()):
-            t0 = time.perf_counter()
             try:
                 flat = flatten_outputs(self.solve(row).outputs)
                 values[k] = [flat[o] for o in outputs]
@@ -289,7 +292,6 @@ class DatasetEvaluator:
                 values[k] = np.nan
                 status[k] = "failed"
                 message[k] = f"{type(err).__name__}: {err}"
-            self.sample_seconds.append(time.perf_counter() - t0)
         out = pd.DataFrame(values, index=inputs.index, columns=outputs)
         out["status"] = status
         out["message"] = message
