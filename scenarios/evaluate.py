@@ -26,8 +26,8 @@ its process solved before:
 - **a sample** is solved from the anchor of its load and leaks at the ambient level nearest to
   its ambient temperature (:data:`AMBIENT_LEVELS`), with the anchor's factorisation (tangent
   predictor and chord steps; :meth:`Engine.steady` with ``guess=anchor``). A leak on another
-  cylinder is solved on the first cylinder of the firing order and rotated
-  (:meth:`Engine.steady`, "rotation of one-cylinder anomalies").
+  cylinder is solved on the first cylinder of the firing order and its outputs relabelled
+  (:meth:`DatasetEvaluator.solve`).
 
 The leaks of a design row are on cylinder ``cylinder`` (``ev_leak_mm``, ``iv_leak_mm``
 [mm] -> ``unit<cylinder>.ev.leak_lift``, ``unit<cylinder>.iv.leak_lift`` [m]); ``load_pct``
@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import hashlib
 import importlib.metadata
+import re
 import time
 from collections import OrderedDict
 from dataclasses import replace
@@ -231,6 +232,38 @@ def anchor_plan(design: pd.DataFrame) -> set[tuple]:
     return plan
 
 
+#: outputs with one value per cylinder (lists indexed by cylinder number - 1)
+PER_CYLINDER = ("Pmax_cyl", "Exh_T_cyl")
+
+
+def relabelled_outputs(outputs: dict, firing_order, m: int) -> dict:
+    """The outputs of the engine rotated by m firing positions: the cylinder at firing
+    position q takes the per-cylinder values of the one at q - m; cycle means (and the highest
+    peak pressure) are unchanged."""
+    n = len(firing_order)
+    out = dict(outputs)
+    for name in PER_CYLINDER:
+        if name in outputs:
+            base = list(outputs[name])
+            moved = list(base)
+            for q, cyl in enumerate(firing_order):
+                moved[cyl - 1] = base[firing_order[(q - m) % n] - 1]
+            out[name] = moved
+    return out
+
+
+def cylinders_alike(engine: Engine) -> bool:
+    """Whether every cylinder has the same parameters (its phase apart): the condition under
+    which a one-cylinder anomaly is the rotated copy of the same anomaly on another cylinder."""
+    phase = set(engine.symmetry[0].phase_parameters)
+    values: dict[str, list[float]] = {}
+    for name, v in zip(engine.parameter_names, engine.model.default_p, strict=True):
+        found = re.fullmatch(r"unit(\d+)\.(.+)", name)
+        if found and found.group(2) not in phase:
+            values.setdefault(found.group(2), []).append(float(v))
+    return all(len(set(v)) == 1 for v in values.values())
+
+
 def leak_overrides(cylinder: int, ev_mm: float, iv_mm: float) -> dict:
     """The engine parameters [m] of valve leaks [mm] on one cylinder (none when 0)."""
     out = {}
@@ -258,6 +291,8 @@ class DatasetEvaluator:
         self.engine = Engine(self.folder, parameter_file=parameter_file)
         self.schema = engine_recording_schema(self.folder)
         self.anchors = Anchors(self.engine)
+        #: one-cylinder leaks are solved on the first cylinder and relabelled (:meth:`solve`)
+        self.alike = cylinders_alike(self.engine)
         self.input_names = list(DESIGN_COLUMNS)
         self.required_inputs = list(DESIGN_COLUMNS)
         self.output_names = list(self.schema.channel_names)
@@ -266,13 +301,34 @@ class DatasetEvaluator:
         self.sample_seconds: list[float] = []
 
     def solve(self, row) -> EnginePoint:
-        """The operating point of one design row, from its anchor."""
+        """The operating point of one design row, from its anchor.
+
+        A leak on a cylinder other than the first in the firing order is solved on the first
+        one and relabelled (:func:`relabelled_outputs`) while the engine's cylinders are alike
+        (:func:`cylinders_alike`): the engine with the leak on the cylinder at firing position
+        m is the engine with it on the first, every cylinder m positions on and the cycle
+        shifted by m firing intervals, so its cycle means are the same and its per-cylinder
+        outputs are moved by m positions (docs/engine.md, the rotation of one-cylinder
+        anomalies; this skips building and evaluating the rotated cycle). The point's
+        ``solution`` is then the first cylinder's cycle and ``meta["relabelled_from"]`` says so.
+        """
         load, T = float(row["load_pct"]), float(row["ambient_T"])
-        anchor = self.anchors.get(
-            self.anchors.key(load, float(row["ev_leak_mm"]), float(row["iv_leak_mm"]), T)
-        )
+        ev, iv, cyl = float(row["ev_leak_mm"]), float(row["iv_leak_mm"]), int(row["cylinder"])
+        anchor = self.anchors.get(self.anchors.key(load, ev, iv, T))
+        order = self.engine.spec.firing_order
+        relabel = (ev > 0 or iv > 0) and cyl != order[0] and self.alike
         t0 = time.perf_counter()
-        pt = self.engine.steady(load, T, row_overrides(row), guess=anchor)
+        if relabel:
+            m = order.index(cyl)
+            base = self.engine.steady(load, T, leak_overrides(order[0], ev, iv), guess=anchor)
+            pt = replace(
+                base,
+                overrides=row_overrides(row),
+                outputs=relabelled_outputs(base.outputs, order, m),
+                meta={"relabelled_from": f"unit{order[0]}", "firing_positions": m},
+            )
+        else:
+            pt = self.engine.steady(load, T, row_overrides(row), guess=anchor)
         self.sample_seconds.append(time.perf_counter() - t0)  # the sample's own solve
         return pt
 

@@ -316,3 +316,20 @@ def test_every_anchor_chain_ends_at_the_one_cold_start(modes):
         # the anchor a sample starts from is at most half a level spacing away (1.25 K)
         assert abs(key[4] - row["ambient_T"]) <= (AMBIENT_LEVELS[1] - AMBIENT_LEVELS[0]) / 2
         assert (key[2], key[3]) == (row["ev_leak_mm"], row["iv_leak_mm"]) and key in plan
+
+
+def test_relabelled_outputs_move_the_leak_with_the_firing_order():
+    from seatwin.scenarios.evaluate import relabelled_outputs
+
+    order = [1, 6, 2, 5, 8, 3, 7, 4]  # models/w8l50df/engine.toml
+    base = {"TC_RPM": 17000.0, "Pmax_cyl": [140.0 - (k == 1) * 9 for k in range(1, 9)]}
+    base["Exh_T_cyl"] = [700.0 + k for k in range(1, 9)]
+    for m, cyl in enumerate(order):
+        out = relabelled_outputs(base, order, m)
+        # the leaking cylinder's low peak pressure moves to the cylinder at firing position m
+        assert int(np.argmin(out["Pmax_cyl"])) + 1 == cyl
+        assert out["TC_RPM"] == base["TC_RPM"]  # cycle means do not move
+        # a relabelling: the same values, cylinder q's from the one m positions before it
+        assert sorted(out["Exh_T_cyl"]) == sorted(base["Exh_T_cyl"])
+        for q, c in enumerate(order):
+            assert out["Exh_T_cyl"][c - 1] == base["Exh_T_cyl"][order[(q - m) % 8] - 1]

@@ -42,16 +42,23 @@ def test_rotated_sample_equals_direct_solve(evaluator):
 
     row = _row(3, 0.1, 303.9)
     pt = evaluator.solve(row)
-    assert pt.meta.get("rotated_from") == "unit1"  # cylinder 3 is solved on cylinder 1
+    assert pt.meta.get("relabelled_from") == "unit1"  # cylinder 3 is solved on cylinder 1
     anchor = evaluator.anchors.get(evaluator.anchors.key(75.0, 0.1, 0.0, 303.9))
     engine = evaluator.engine
+    # the engine's own rotation (the rotated cycle built, checked by a residual, evaluated)
+    rotated = engine.steady(75.0, 303.9, {"unit3.ev.leak_lift": 1e-4}, guess=anchor)
+    assert rotated.meta.get("rotated_from") == "unit1"
+    a, r = flatten_outputs(pt.outputs), flatten_outputs(rotated.outputs)
+    for k in a:
+        # the same cycle relabelled: equal but for the order of the quadrature sums
+        assert a[k] == pytest.approx(r[k], rel=1e-12, abs=1e-9), k
     engine.rotate_anomalies = False
     try:
         direct = engine.steady(75.0, 303.9, {"unit3.ev.leak_lift": 1e-4}, guess=anchor)
     finally:
         engine.rotate_anomalies = True
     assert not direct.meta.get("rotated_from")
-    a, b = flatten_outputs(pt.outputs), flatten_outputs(direct.outputs)
+    b = flatten_outputs(direct.outputs)
     for k in a:
         # both stop at the chord tolerance (outputs within 3e-5 of full convergence) and differ
         # by the grid's phase against the crank angle: two direct solves of one engine from
