@@ -65,6 +65,7 @@ import time
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from itertools import product
 from pathlib import Path
 from typing import Any
 
@@ -79,7 +80,7 @@ from seatwin.studies import (
     run_study,
 )
 
-from ._util import FAIL, NOT_ASSESSED, PARTIAL, PASS, frame_to_html, frame_to_markdown
+from ._util import FAIL, NOT_ASSESSED, PARTIAL, PASS, fmt_num, frame_to_html, frame_to_markdown
 from .compare import ASSESSMENT_SCHEMA
 from .numerical import conservation_check, grid_checks, numerical_verdict
 from .robustness import (
@@ -425,27 +426,106 @@ def _convergence_summary(conv: pd.DataFrame) -> pd.DataFrame:
 # --------------------------------------------------------------------------------------------
 # Running the steps
 def model_from_spec(spec: StudySpec) -> ModelSpec | None:
-    """The :class:`ModelSpec` of the study's ``[model]`` table, or None when it names none."""
+    """The :class:`ModelSpec` of the study's ``[model]`` table, or None when it names none.
+
+    ``[model] name`` is a registered model or an installed ``seatwin.models`` entry point
+    (:func:`seatwin.trust.models.model_from_name`); ``factory`` only one of seatwin's own
+    evaluator factories (:data:`seatwin.trust.models.FILE_FACTORIES`). Checked as text before
+    anything is imported: a file never makes code run.
+    """
+    from .models import UnsafeModelError, check_file_model, model_from_name
+
     m = spec.model or {}
+    problems = check_file_model(m, spec.source)
+    if problems:
+        raise UnsafeModelError(f"{spec.source}: [model] " + "; ".join(problems))
+    if "name" in m:
+        try:
+            return model_from_name(m["name"], m.get("kwargs", {}), m.get("model_hash"))
+        except LookupError as exc:
+            raise AssessError(f"{spec.source}: [model] name: {exc.args[0]}") from None
     if "factory" not in m:
         return None
     return ModelSpec(m["factory"], dict(m.get("kwargs", {})), m.get("model_hash"))
 
 
-def _as_model(spec: StudySpec, model: ModelSpec | str | None) -> ModelSpec:
-    if isinstance(model, ModelSpec):
-        return model
-    if isinstance(model, str):
-        return ModelSpec(model, {})
+def _as_model(spec: StudySpec, model: Any) -> ModelSpec:
+    from .models import model_for
+
     if model is None:
         m = model_from_spec(spec)
         if m is None:
             raise AssessError(
-                f"no model: {spec.source} has no [model] factory and none was given "
-                "(pass model=ModelSpec(...) or 'package.module:callable')"
+                f"no model: {spec.source} has no [model] name and none was given (pass "
+                "model= a System, a built model, a builder function, a model name or "
+                "'package.module:callable')"
             )
         return m
-    raise AssessError(f"model must be a ModelSpec or 'module:callable', got {type(model).__name__}")
+    try:
+        return model_for(model)
+    except LookupError as exc:
+        raise AssessError(str(exc.args[0])) from None
+
+
+def _set_nominals(
+    spec: StudySpec, fixed: Mapping[str, float] | None
+) -> tuple[StudySpec, dict[str, float]]:
+    """``--set`` values: a study input's (by study or model name) becomes its ``nominal``;
+    the others stay model parameters held at every point."""
+    from dataclasses import replace
+
+    rest: dict[str, float] = {}
+    inputs = dict(spec.inputs)
+    by_model = {i.model_key: n for n, i in spec.inputs.items()}
+    for name, value in (fixed or {}).items():
+        study = name if name in inputs else by_model.get(name)
+        if study is None:
+            rest[name] = float(value)
+        else:
+            inputs[study] = replace(inputs[study], nominal=float(value))
+    if len(inputs) and inputs != dict(spec.inputs):
+        spec = replace(spec, inputs=inputs)
+    return spec, rest
+
+
+def _offer_outputs(spec: StudySpec, model: ModelSpec) -> ModelSpec:
+    """The model offering every study output that is a variable of it (``model_name``).
+
+    The generic model evaluator offers declared outputs and states by default; any other
+    variable (``cooler.Q_flow``, an eliminated connector variable) named in the study is added
+    to its outputs. A name that is no variable of the model is an error listing close names.
+    """
+    from .models import with_outputs
+
+    ev = get_evaluator(model)
+    built = getattr(ev, "model", None)
+    if built is None or not hasattr(built, "expr"):
+        return model
+    offered = list(getattr(ev, "output_names", []) or [])
+    wanted = [(n, o.model_key) for n, o in spec.outputs.items()]
+    if spec.numerical is not None:
+        wanted += [
+            (c.name, c.name) for c in spec.numerical.conservation if c.name not in spec.outputs
+        ]
+    extra, problems = [], []
+    for study_name, name in wanted:
+        if name in offered or name in extra:
+            continue
+        try:
+            built.expr(name)
+        except KeyError as exc:
+            alias = f" (model_name {name!r})" if name != study_name else ""
+            problems.append(f"output {study_name!r}{alias}: {exc.args[0]}")
+            continue
+        extra.append(name)
+    if problems:
+        raise AssessError(
+            f"study {spec.source} does not fit the model: "
+            + "; ".join(problems)
+            + ". Set model_name in [outputs.<name>] to a variable of the model "
+            "(`seatwin trust init MODEL` lists them)"
+        )
+    return with_outputs(model, offered + extra) if extra else model
 
 
 def condition_chunk_size(design: pd.DataFrame, condition: str | None) -> int | None:
@@ -484,8 +564,10 @@ class _Runner:
         scheduler: Any,
         progress: bool,
         overwrite: bool,
+        fixed: Mapping[str, float] | None = None,
     ):
         self.model = model
+        self.fixed = {str(k): float(v) for k, v in (fixed or {}).items()}
         self.spec = spec
         self.out_dir = out_dir
         self.workers = workers
@@ -517,6 +599,12 @@ class _Runner:
                     problems.append(
                         f"{what} {study_name!r}{alias} is not an {what} of the model{hint}"
                     )
+        names = list(getattr(ev, "input_names", []) or [])
+        for name in self.fixed:
+            if names and name not in names:
+                close = difflib.get_close_matches(name, names, n=3)
+                hint = f" (did you mean {', '.join(close)}?)" if close else ""
+                problems.append(f"--set {name}: not a parameter or input of the model{hint}")
         if problems:
             raise AssessError(
                 f"study {self.spec.source} does not fit model {self.model.factory!r}: "
@@ -566,6 +654,8 @@ class _Runner:
         model = model or self.model
         cols = [c for c in design.columns if c in self.in_map]
         d = design[cols].rename(columns=self.in_map).reset_index(drop=True)
+        for name, value in self.fixed.items():
+            d[name] = value
         d.index.name = "point"
         out_map = dict(rename_out) if rename_out is not None else self.out_map
         model_outs = [out_map[o] for o in outputs]
@@ -1029,6 +1119,94 @@ def _u_num(
     return u_num, src, note
 
 
+def envelope_extrapolation(spec: StudySpec, points: pd.DataFrame) -> list[str]:
+    """Inputs whose declared validated ``[envelope]`` is wider than the reference data.
+
+    The envelope should say where validation data exist; a declared range beyond the
+    reference points' range is extrapolation, reported with both ranges (relative tolerance
+    1e-9 of the range's magnitude for rounding).
+    """
+    out = []
+    for name, (lo, hi) in spec.envelope.items():
+        if name not in points.columns:
+            out.append(
+                f"{name}: declared validated envelope [{fmt_num(lo, 6)}, {fmt_num(hi, 6)}] but "
+                "no reference point sets it"
+            )
+            continue
+        v = points[name].to_numpy(dtype=float)
+        v = v[np.isfinite(v)]
+        if not len(v):
+            continue
+        dlo, dhi = float(v.min()), float(v.max())
+        tol = 1e-9 * max(abs(lo), abs(hi), abs(dlo), abs(dhi), 1e-300)
+        if lo < dlo - tol or hi > dhi + tol:
+            out.append(
+                f"{name}: declared validated envelope [{fmt_num(lo, 6)}, {fmt_num(hi, 6)}] is "
+                f"wider than the reference data [{fmt_num(dlo, 6)}, {fmt_num(dhi, 6)}]: the rest "
+                "is extrapolation, not validated"
+            )
+    return out
+
+
+def points_off_levels(spec: StudySpec, points: pd.DataFrame) -> list[str]:
+    """How the reference points (which validation evaluates) differ from the validation
+    case's ``levels`` and ``fixed`` values: points not among the levels, levels without
+    reference data. The points come from the ``[[reference]]`` rows, not from the case."""
+    out = []
+    for code, case in spec.cases.items():
+        if case.kind != "validation":
+            continue
+        names = [n for n in case.levels if n in points.columns]
+        if names:
+            combos = {tuple(float(x) for x in c) for c in product(*[case.levels[n] for n in names])}
+            have = set()
+            off = []
+            for cond, row in zip(
+                points["condition"], points[names].to_numpy(dtype=float), strict=True
+            ):
+                key = tuple(float(x) for x in row)
+                have.add(key)
+                if not any(
+                    all(
+                        math.isclose(a, b, rel_tol=1e-9, abs_tol=1e-12)
+                        for a, b in zip(key, c, strict=True)
+                    )
+                    for c in combos
+                ):
+                    off.append(str(cond))
+            if off:
+                out.append(
+                    f"validation points not among case {code}'s levels "
+                    f"({', '.join(f'{n} = {list(case.levels[n])}' for n in names)}): "
+                    + ", ".join(off)
+                )
+            missing = [
+                ",".join(f"{n}={v:g}" for n, v in zip(names, c, strict=True))
+                for c in sorted(combos)
+                if not any(
+                    all(
+                        math.isclose(a, b, rel_tol=1e-9, abs_tol=1e-12)
+                        for a, b in zip(c, k, strict=True)
+                    )
+                    for k in have
+                )
+            ]
+            if missing:
+                out.append(
+                    f"levels of case {code} without reference data (not evaluated): "
+                    + ", ".join(missing)
+                )
+        for n, v in case.fixed.items():
+            if n in points.columns and not np.allclose(
+                points[n].to_numpy(dtype=float), v, rtol=1e-9
+            ):
+                out.append(
+                    f"reference conditions set {n} away from case {code}'s fixed value {v:g}"
+                )
+    return out
+
+
 def _validation_step(
     spec: StudySpec, runner: _Runner, ref: pd.DataFrame, num: dict | None = None
 ) -> dict:
@@ -1057,6 +1235,8 @@ def _validation_step(
         "points": len(pts),
         "failed": int((~ok).sum()),
         "design": pts,
+        "extrapolation": envelope_extrapolation(spec, pts),
+        "off_levels": points_off_levels(spec, pts),
     }
     u_x = {n: float(i.u) for n, i in spec.inputs.items() if i.u is not None}
     if not u_x:
@@ -1365,6 +1545,8 @@ def _trust_table(
             r += f"; {val['u_num_note']}"
         if val.get("failed"):
             r += f"; {val['failed']} reference point(s) did not converge"
+        for note in [*val.get("extrapolation", []), *val.get("off_levels", [])]:
+            r += f"; {note}"
         vcodes = [c for c, k in spec.cases.items() if k.kind == "validation"]
         if vcodes:
             r += f" [{_envelope_text(env, vcodes)}]"
@@ -1422,6 +1604,7 @@ def assess(
     *,
     scheduler: Any = None,
     overwrite: bool = False,
+    fixed: Mapping[str, float] | None = None,
 ) -> TrustAssessment:
     """Assess the trustworthiness of a model from a study file (see the module docstring).
 
@@ -1430,8 +1613,11 @@ def assess(
     spec:
         The study (a :class:`StudySpec` or the path of its TOML file).
     model:
-        The model: a :class:`ModelSpec`, ``"package.module:callable"`` or None (the study's
-        ``[model]`` table).
+        The model: an assembled ``System``, a built model (``System.build()``), a builder
+        function returning either, a model name (registry or installed ``seatwin.models``
+        entry point), ``"package.module:callable"``, a :class:`ModelSpec`, or None (the
+        study's ``[model]`` table).  Every output and input the study names (``model_name``)
+        may be any variable or parameter of the model.
     out_dir:
         Folder of the step results (one Parquet file per step; created).  Running again with
         the same folder reuses finished points.
@@ -1451,6 +1637,9 @@ def assess(
     overwrite:
         Recompute a step whose file holds results of another design or model (after the study
         file changed) instead of raising :class:`AssessError`.
+    fixed:
+        ``{name: value}`` (``seatwin trust --set NAME=VALUE``): a study input's (by its study
+        or model name) nominal value; any other model parameter held at every point.
 
     Returns
     -------
@@ -1471,12 +1660,23 @@ def assess(
     if not isinstance(spec, StudySpec):
         spec = load_spec(spec)
     model = _as_model(spec, model)
+    from .models import is_local
+
+    if is_local(model) and workers != 0:
+        raise AssessError(
+            "a model given as a Python object (a System, a built model or a function that is "
+            "not importable) is evaluated in this process: use workers=0, or pass an "
+            "importable builder function (defined at module level, not in __main__)"
+        )
+    model = _offer_outputs(spec, model)
+    fixed_all = dict(fixed or {})
+    spec, fixed = _set_nominals(spec, fixed)
     if workers is not None and (not isinstance(workers, int) or workers < 0):
         raise AssessError(f"workers must be an integer >= 0 or None, got {workers!r}")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     ref = _reference_frame(spec, reference_override)
-    runner = _Runner(model, spec, out, workers, scheduler, progress, overwrite)
+    runner = _Runner(model, spec, out, workers, scheduler, progress, overwrite, fixed)
     notes: list[str] = []
     cases: dict[str, dict] = {}
     checks: dict[str, pd.DataFrame | None] = {}
@@ -1489,6 +1689,8 @@ def assess(
         if num is not None:
             notes.extend(num["info"]["notes"])
         val = _validation_step(spec, runner, ref, num)
+        notes.extend(f"validation: {n}" for n in val.get("extrapolation", []))
+        notes.extend(f"validation: {n}" for n in val.get("off_levels", []))
         for code, case in spec.cases.items():
             if case.kind not in ("verification", "robustness"):
                 continue
@@ -1550,6 +1752,22 @@ def assess(
         "verdict": table.cell("Validation", "environment").verdict,
         "reason": table.cell("Validation", "environment").reason,
         "vv20_skipped": val.get("skipped"),
+        "vv20_not_assessable": (
+            []
+            if val.get("vv20") is None
+            else [
+                f"{o}@{c}"
+                for o, c, v in zip(
+                    val["vv20"]["output"],
+                    val["vv20"]["condition"],
+                    val["vv20"]["verdict"],
+                    strict=True,
+                )
+                if str(v).startswith("not assessable")
+            ]
+        ),
+        "extrapolation": list(val.get("extrapolation", [])),
+        "off_levels": list(val.get("off_levels", [])),
         "points": val.get("points", 0),
         "failed": val.get("failed", 0),
     }
@@ -1574,6 +1792,7 @@ def assess(
         },
         model={
             **model.to_dict(),
+            **({"set": {k: float(v) for k, v in fixed_all.items()}} if fixed_all else {}),
             "evaluator_model_hash": getattr(runner.evaluator, "model_hash", None),
         },
         envelope=env,
