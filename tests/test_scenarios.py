@@ -231,6 +231,8 @@ def test_dataset_is_recordings_and_same_seed_gives_identical_files(tmp_path):
     assert (
         len(read_recordings(part, engine_recording_schema(W8L50DF))) == 24
     )  # 60 x 19,980 / 50,580
+    dg3 = read_dataset(a, cases=["DG3"])
+    assert len(dg3) == 36 and set(dg3.labels["case"]) == {"DG3"}  # 60 - 24
     # another seed: other noise, other design
     c = tmp_path / "c"
     _generate(c, seed=6)

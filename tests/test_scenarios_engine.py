@@ -45,18 +45,18 @@ def test_rotated_sample_equals_direct_solve(evaluator):
     assert pt.meta.get("relabelled_from") == "unit1"  # cylinder 3 is solved on cylinder 1
     anchor = evaluator.anchors.get(evaluator.anchors.key(75.0, 0.1, 0.0, 303.9))
     engine = evaluator.engine
-    # the engine's own rotation (the rotated cycle built, checked by a residual, evaluated)
-    rotated = engine.steady(75.0, 303.9, {"unit3.ev.leak_lift": 1e-4}, guess=anchor)
+    a = flatten_outputs(pt.outputs)
+    # the engine's own rotation (the rotated cycle built, checked by a residual, evaluated),
+    # of the first cylinder's point it solves from its nearest point
+    rotated = engine.steady(75.0, 303.9, {"unit3.ev.leak_lift": 1e-4})
     assert rotated.meta.get("rotated_from") == "unit1"
-    a, r = flatten_outputs(pt.outputs), flatten_outputs(rotated.outputs)
+    r = flatten_outputs(rotated.outputs)
     for k in a:
-        # the same cycle relabelled: equal but for the order of the quadrature sums
-        assert a[k] == pytest.approx(r[k], rel=1e-12, abs=1e-9), k
-    engine.rotate_anomalies = False
-    try:
-        direct = engine.steady(75.0, 303.9, {"unit3.ev.leak_lift": 1e-4}, guess=anchor)
-    finally:
-        engine.rotate_anomalies = True
+        # both are the first cylinder's chord solution (outputs within 3e-5 of full
+        # convergence) from different starts, relabelled
+        assert a[k] == pytest.approx(r[k], rel=6e-5), k
+    # a direct solve of the leak on cylinder 3 (all cylinders solved, no rotation)
+    direct = engine.steady(75.0, 303.9, {"unit3.ev.leak_lift": 1e-4}, guess=anchor)
     assert not direct.meta.get("rotated_from")
     b = flatten_outputs(direct.outputs)
     for k in a:
