@@ -11,10 +11,11 @@
   schema :func:`~seatwin.models.engine_recordings.engine_recording_schema`): ``id``
   (``<case>-<point>``), the conditions ``load_pct`` [%] and ``ambient_T`` [K], every channel
   as **measured** (the sensor model below), ``<channel>_true`` the noise-free value, and the
-  labels ``condition`` (healthy / anomaly), ``fault`` (none / EV / IV / EV+IV), ``cylinder``
-  (0: none), ``ev_leak_mm``, ``iv_leak_mm`` [mm], ``severity`` (the FMECA step label of the
-  larger leak), ``class``, ``sample`` (the point id in the case's design), ``seed`` (the
-  sample's noise seed), ``converged`` (true) and ``message`` (empty). Any slice of it (a
+  labels ``condition`` (healthy / anomalous), ``fault`` (ev_leak / iv_leak / ev_iv_leak, empty
+  when healthy), ``cylinder`` (1..n, empty when healthy), ``ev_leak_mm``, ``iv_leak_mm`` [mm],
+  ``severity`` (the FMECA step label of the larger leak), ``class``, ``sample`` (the point id
+  in the case's design), ``seed`` (the sample's noise seed), ``converged`` (true) and
+  ``message`` (empty). Any slice of it (a
   partition file, a filtered table) is a valid recordings file;
 - ``DIR/failed.parquet`` (only when some sample did not converge): those samples with their
   design row, ``converged`` false and the solver's ``message``; they are counted in the summary;
@@ -141,7 +142,11 @@ def dataset_frame(
         df[f"{c}_true"] = true[c].to_numpy(float)
     for c in ("condition", "fault", "cylinder", "ev_leak_mm", "iv_leak_mm", "severity", "class"):
         df[c] = res[c].to_numpy()
-    df["cylinder"] = df["cylinder"].astype(np.int64)
+    # docs/recordings.md: a healthy row's fault and cylinder are empty
+    df["fault"] = np.where(df["fault"] == "none", "", df["fault"].astype(str))
+    cyl = df["cylinder"].to_numpy(np.int64)
+    df["cylinder"] = pd.array(np.where(cyl > 0, cyl, 0), dtype="Int64")
+    df.loc[cyl == 0, "cylinder"] = pd.NA
     df["sample"] = res.index.to_numpy(np.int64)
     df["seed"] = res["seed"].to_numpy(np.uint64)
     df["converged"] = conv

@@ -7,14 +7,15 @@ plus the healthy class:
 
 - **DG1** (detection): healthy, an exhaust-valve (EV) leak, an intake-valve (IV) leak, on
   cylinder 1 ("1 location"), at the three anomaly steps of the FMECA table (0.1, 0.3, 0.5 mm:
-  acceptable, slight, severe). Classes ``healthy``, ``EV``, ``IV``.
+  acceptable, slight, severe). Classes ``healthy``, ``ev_leak``, ``iv_leak``.
 - **DG2** (identification): EV, IV and both on cylinder 1 at 42 severity combinations: the
   grid EV 0-0.6 mm x IV 0-0.5 mm in 0.1 mm steps (7 x 6 = 42 including no leak, which is the
   healthy class; the paper gives the number 42, not the grid: this grid is the one that has 42
   combinations inside the FMECA input ranges, IV 0-0.75 mm and EV 0-1.0 mm). Classes
-  ``healthy``, ``EV``, ``IV``, ``EV+IV``.
+  ``healthy``, ``ev_leak``, ``iv_leak``, ``ev_iv_leak``.
 - **DG3** (isolation): EV or IV leak on each of the 8 cylinders at the two leaking steps of the
-  FMECA table (0.3, 0.5 mm). Classes ``healthy``, ``EV_cyl1`` ... ``EV_cyl8``, ``IV_cyl1`` ...
+  FMECA table (0.3, 0.5 mm). Classes ``healthy``, ``ev_leak_cyl1`` ... ``ev_leak_cyl8``,
+  ``iv_leak_cyl1`` ...
 
 The counts (:data:`COUNTS`, per load) add up to 79,980 samples as in the paper (Section 7.2;
 the paper gives the total and its test-set sizes, not the split by case, so the split is ours):
@@ -52,6 +53,9 @@ COUNTS = {
     "DG2": {"per_combination": 175},
     "DG3": {"healthy": 450, "leak_per_severity": 225},
 }
+#: the fault label of (EV leak, IV leak) present, as in docs/recordings.md (``none``: healthy;
+#: the dataset writes it empty)
+FAULTS = {(0, 0): "none", (1, 0): "ev_leak", (0, 1): "iv_leak", (1, 1): "ev_iv_leak"}
 #: the columns of a design table (point ids are the index)
 DESIGN_COLUMNS = (
     "case",
@@ -73,7 +77,7 @@ class Group:
 
     case: str
     cls: str
-    fault: str  # none, EV, IV, EV+IV
+    fault: str  # none, ev_leak, iv_leak, ev_iv_leak
     cylinder: int  # 0: none
     ev_mm: float
     iv_mm: float
@@ -115,17 +119,15 @@ def groups(case: str, modes: list[FailureMode], cylinders: int = 8, loads=LOADS)
         if case == "DG1":
             c = COUNTS["DG1"]
             out.append(Group(case, "healthy", "none", 0, 0.0, 0.0, load, c["healthy"]))
-            for fault in ("EV", "IV"):
+            for fault in ("ev_leak", "iv_leak"):
                 for s in leaks:
-                    ev, iv = (s, 0.0) if fault == "EV" else (0.0, s)
+                    ev, iv = (s, 0.0) if fault == "ev_leak" else (0.0, s)
                     out.append(Group(case, fault, fault, 1, ev, iv, load, c["leak_per_severity"]))
         elif case == "DG2":
             n = COUNTS["DG2"]["per_combination"]
             for ev in DG2_EV_MM:
                 for iv in DG2_IV_MM:
-                    fault = {(0, 0): "none", (1, 0): "EV", (0, 1): "IV", (1, 1): "EV+IV"}[
-                        (int(ev > 0), int(iv > 0))
-                    ]
+                    fault = FAULTS[(int(ev > 0), int(iv > 0))]
                     cls = "healthy" if fault == "none" else fault
                     out.append(
                         Group(case, cls, fault, 0 if fault == "none" else 1, ev, iv, load, n)
@@ -133,10 +135,10 @@ def groups(case: str, modes: list[FailureMode], cylinders: int = 8, loads=LOADS)
         elif case == "DG3":
             c = COUNTS["DG3"]
             out.append(Group(case, "healthy", "none", 0, 0.0, 0.0, load, c["healthy"]))
-            for fault in ("EV", "IV"):
+            for fault in ("ev_leak", "iv_leak"):
                 for s in leaks[1:]:  # slight and severe
                     for cyl in range(1, cylinders + 1):  # one first-cylinder point, rotated
-                        ev, iv = (s, 0.0) if fault == "EV" else (0.0, s)
+                        ev, iv = (s, 0.0) if fault == "ev_leak" else (0.0, s)
                         out.append(
                             Group(
                                 case,
@@ -233,7 +235,7 @@ def build_design(
             {
                 "case": col([g.case for g in mine]),
                 "class": col([g.cls for g in mine]),
-                "condition": col(["healthy" if g.fault == "none" else "anomaly" for g in mine]),
+                "condition": col(["healthy" if g.fault == "none" else "anomalous" for g in mine]),
                 "fault": col([g.fault for g in mine]),
                 "cylinder": np.repeat([g.cylinder for g in mine], counts),
                 "ev_leak_mm": np.repeat([g.ev_mm for g in mine], counts).astype(float),

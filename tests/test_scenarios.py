@@ -109,7 +109,7 @@ def test_full_design_counts_match_the_composition(modes):
     dg1, dg2, dg3 = (designs[c] for c in CASES)
     # DG1: each class 1,665 per load; leaks at the three FMECA steps
     assert (dg1.groupby(["load_pct", "class"]).size() == COUNTS["DG1"]["healthy"]).all()
-    assert sorted(dg1.loc[dg1["fault"] == "EV", "ev_leak_mm"].unique()) == [0.1, 0.3, 0.5]
+    assert sorted(dg1.loc[dg1["fault"] == "ev_leak", "ev_leak_mm"].unique()) == [0.1, 0.3, 0.5]
     # DG2: 42 severity combinations (healthy included), 175 per load each
     combos = dg2.groupby(["ev_leak_mm", "iv_leak_mm"]).size()
     assert len(combos) == 42 == len(DG2_EV_MM) * len(DG2_IV_MM)
@@ -149,10 +149,12 @@ def test_labels_match_the_applied_overrides(modes):
                 want[f"unit{cyl}.iv.leak_lift"] = row["iv_leak_mm"] / 1000.0
             assert ov == pytest.approx(want)
             assert (row["fault"] == "none") == (not ov) == (row["condition"] == "healthy")
-            fault = {"EV": (1, 0), "IV": (0, 1), "EV+IV": (1, 1), "none": (0, 0)}[row["fault"]]
+            fault = {"ev_leak": (1, 0), "iv_leak": (0, 1), "ev_iv_leak": (1, 1), "none": (0, 0)}[
+                row["fault"]
+            ]
             assert fault == (int(row["ev_leak_mm"] > 0), int(row["iv_leak_mm"] > 0))
             if row["case"] == "DG3" and cyl:
-                assert row["class"] == f"{row['fault']}_cyl{cyl}"
+                assert row["class"] == f"{row['fault']}_cyl{cyl}"  # e.g. ev_leak_cyl3
 
 
 # ---------------------------------------------------------------------------- sensor model
@@ -224,8 +226,14 @@ def test_dataset_is_recordings_and_same_seed_gives_identical_files(tmp_path):
     assert (rec.values["TC_RPM"] != rec.labels["TC_RPM_true"]).all()
     design = pd.read_csv(a / "design" / "DG3.csv")
     got = rec.labels[rec.labels["case"] == "DG3"].set_index("sample")
-    for col in ("class", "cylinder", "ev_leak_mm", "iv_leak_mm"):
+    for col in ("class", "ev_leak_mm", "iv_leak_mm"):
         assert (got.loc[design["point"], col].to_numpy() == design[col].to_numpy()).all()
+    # docs/recordings.md: a healthy row's cylinder and fault are empty
+    cyl = got.loc[design["point"], "cylinder"]
+    assert (cyl.fillna(0).to_numpy() == design["cylinder"].to_numpy()).all()
+    healthy = (design["fault"] == "none").to_numpy()
+    assert cyl[healthy].isna().all() and (got.loc[design["point"], "fault"][healthy] == "").all()
+    assert set(got["condition"]) <= {"healthy", "anomalous"}
     # any slice is itself a recordings file: one partition file as it is
     part = a / "dataset" / "case=DG1" / "part-0.parquet"
     assert (
