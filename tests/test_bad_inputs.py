@@ -22,6 +22,12 @@ from seatwin.cli import main
 
 FACTORY = "seatwin.studies.testing:make_evaluator"  # analytic model: inputs x, y, load_pct
 ROOT = Path(__file__).resolve().parents[1]
+# the reference parameter file without its charge-air cooler conductance row
+_W8L_WITHOUT_UA = "".join(
+    ln
+    for ln in (ROOT / "models" / "w8l50df" / "parameters.csv").read_text().splitlines(True)
+    if not ln.startswith("cac.UA_nominal,")
+)
 
 
 @dataclass
@@ -45,9 +51,19 @@ CASES = [
     Case("unknown model, parameters", ["parameters", "nosuch"], 2, "nosuch"),
     Case("unknown model, describe", ["describe", "nosuch"], 2, "nosuch"),
     Case("unknown parameter", ["steady", "two_masses", "--set", "mass1.CC=1"], 2, "mass1.CC"),
-    # a heat capacity is positive (HeatCapacitor: C in [0, inf))
+    # a heat capacity is positive (HeatCapacitor: C in (0, inf))
     Case("parameter out of bounds", ["steady", "two_masses", "--set", "mass1.C=-1"], 2, "mass1.C"),
     Case("parameter not a number", ["steady", "two_masses", "--set", "mass1.C=big"], 2, "big"),
+    # zero is outside the open range too (it reached the solver before ranges were declared)
+    Case("zero heat capacity", ["steady", "two_masses", "--set", "mass1.C=0"], 2, "(0, inf)"),
+    Case(
+        "parameter file without a row",
+        ["steady", "w8l50df", "--params", "{tmp}/p.csv"],
+        2,
+        "cac.UA_nominal",
+        {"p.csv": _W8L_WITHOUT_UA},
+    ),
+    Case("ambient at 0 K", ["steady", "w8l50df", "--ambient-temperature", "0"], 2, "amb.T"),
     Case("--set without =", ["steady", "two_masses", "--set", "mass1.C"], 2, "mass1.C"),
     Case(
         "--load-step on a system",
@@ -162,6 +178,110 @@ CASES = [
         "2 of 3 points",
         {"d.csv": "x,y\n0.1,0.1\n0.15,0.2\n1.0,0.3\n"},
     ),
+    Case(
+        "study: unknown output",
+        [*_study("{tmp}/d.csv", "--out", "{tmp}/s.parquet"), "--outputs", "nosuch"],
+        2,
+        "'nosuch'",
+        {"d.csv": "x,y\n0.5,0.1\n"},
+    ),
+    Case(
+        "study: unknown kind",
+        [*_study("{tmp}/d.csv", "--out", "{tmp}/s.parquet"), "--kind", "bogus"],
+        2,
+        "'bogus'",
+        {"d.csv": "x,y\n0.5,0.1\n"},
+    ),
+    Case(
+        "study: --vary with --design",
+        [*_study("{tmp}/d.csv", "--out", "{tmp}/s.parquet"), "--vary", "x=0:1"],
+        2,
+        "--vary",
+        {"d.csv": "x,y\n0.5,0.1\n"},
+    ),
+    Case(
+        "design: duplicate column",
+        _study("{tmp}/d.csv", "--out", "{tmp}/s.parquet"),
+        2,
+        "['x']",
+        {"d.csv": "x,x\n0.5,0.1\n"},
+    ),
+    Case(
+        "design: NaN",
+        _study("{tmp}/d.csv", "--out", "{tmp}/s.parquet"),
+        2,
+        "'y'",
+        {"d.csv": "x,y\n0.5,nan\n"},
+    ),
+    Case(
+        "design: duplicate point ids",
+        _study("{tmp}/d.csv", "--out", "{tmp}/s.parquet"),
+        2,
+        "'point'",
+        {"d.csv": "point,x,y\n1,0.5,0.1\n1,0.6,0.2\n"},
+    ),
+    Case(
+        "study: negative workers",
+        [
+            "study",
+            FACTORY,
+            "--design",
+            "{tmp}/d.csv",
+            "--workers",
+            "-1",
+            "--out",
+            "{tmp}/s.parquet",
+        ],
+        2,
+        "-1",
+        {"d.csv": "x,y\n0.5,0.1\n"},
+    ),
+    Case(
+        "study: chunk size 0",
+        [*_study("{tmp}/d.csv", "--out", "{tmp}/s.parquet"), "--chunk-size", "0"],
+        2,
+        "chunk_size",
+        {"d.csv": "x,y\n0.5,0.1\n"},
+    ),
+    Case(
+        "study: unknown model argument",
+        [*_study("{tmp}/d.csv", "--out", "{tmp}/s.parquet"), "--model-arg", "nosuch=1"],
+        2,
+        "nosuch",
+        {"d.csv": "x,y\n0.5,0.1\n"},
+    ),
+    Case(
+        "simulate: duration not a number", ["simulate", "two_masses", "--duration", "abc"], 2, "abc"
+    ),
+    Case(
+        "calibrate: --out is the base file",
+        ["calibrate", "w8l50df", "--out", str(ROOT / "models" / "w8l50df" / "parameters.csv")],
+        2,
+        "base parameter file",
+    ),
+    # issue 24's two study designs on the engine: refused when the design is read, before any
+    # solve (the evaluator is built once for both: about 9 s of CPU)
+    Case(
+        "engine design: text in the load column",
+        ["study", "w8l50df", "--design", "{tmp}/d.csv", "--workers", "0", "--out", "{tmp}/s.pq"],
+        2,
+        "'warm'",
+        {"d.csv": "load_pct,unit3.ev.leak_lift\nwarm,0\nwarm,0.0001\n"},
+    ),
+    Case(
+        "engine design: leak lift out of range",
+        ["study", "w8l50df", "--design", "{tmp}/d.csv", "--workers", "0", "--out", "{tmp}/s.pq"],
+        2,
+        "'unit3.ev.leak_lift': -0.001",
+        {"d.csv": "load_pct,unit3.ev.leak_lift\n75,-0.001\n75,0.0001\n"},
+    ),
+    # the engine's system is assembled before its parameter file is read (about 9 s of CPU)
+    Case(
+        "validate: missing parameter file",
+        ["validate", "w8l50df", "--params", "{tmp}/no.csv"],
+        2,
+        "no.csv",
+    ),
     # ---------------------------------------------------------------- trust
     Case("trust: unknown model", ["trust", "nosuch", "--workers", "0"], 2, "nosuch"),
     Case(
@@ -171,6 +291,19 @@ CASES = [
         "none.toml",
     ),
     Case("trust: negative workers", ["trust", "cooling_circuit", "--workers", "-1"], 2, "-1"),
+    Case(
+        "trust: missing reference file",
+        ["trust", "cooling_circuit", "--reference", "{tmp}/none.csv", "--workers", "0"],
+        2,
+        "none.csv",
+    ),
+    Case(
+        "trust-compare: not an assessment",
+        ["trust-compare", "{tmp}/a.json", "{tmp}/a.json"],
+        2,
+        "a.json",
+        {"a.json": "x,y\n"},
+    ),
     Case(
         "trust-compare: missing file",
         ["trust-compare", "{tmp}/a.json", "{tmp}/b.json"],

@@ -249,7 +249,7 @@ def test_dataset_is_recordings_and_same_seed_gives_identical_files(tmp_path):
 
 def test_killed_run_resumes_without_loss_or_duplicates(tmp_path, monkeypatch):
     from seatwin.scenarios.testing import AnalyticEvaluator
-    from seatwin.studies import runner as study
+    from seatwin.studies import workers as study
 
     whole = tmp_path / "whole"
     _generate(whole)
