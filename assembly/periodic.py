@@ -278,6 +278,30 @@ class PeriodicSolution:
         """dW/dp of the solved unknowns (implicit function theorem with the factorised Jacobian)."""
         return self._solver.sensitivity(self, wrt)
 
+    @property
+    def factorised(self) -> bool:
+        """Whether the solution holds a factorised cycle Jacobian (its own or a nearby one's)."""
+        return self._lu is not None
+
+    def factorise(self) -> None:
+        """Factorise the cycle Jacobian at this solution itself (once; nothing to do when it
+        holds its own already): the start of warm starts that must not depend on which
+        factorisation the solution happened to inherit."""
+        if self._solver is not None:
+            self._solver.factorise(self)
+
+    def without_factorisation(self) -> PeriodicSolution:
+        """The same solution without its factorised Jacobian (memory: 24-48 MB for an engine
+        cycle)."""
+        return replace(self, _lu=None)
+
+    def with_factorisation_of(self, other: PeriodicSolution) -> PeriodicSolution:
+        """The same solution with ``other``'s factorised Jacobian and row scale for warm starts
+        (a nearby solution of the same solver: chord steps converge with it)."""
+        if other.key != self.key:
+            raise ValueError("with_factorisation_of: the solutions are of different solvers")
+        return replace(self, _lu=other._lu, lu_exact=False, scale=other.scale)
+
     def without_symmetry(self) -> PeriodicSolution:
         """The same cycle as a solution of the solver without symmetric copies (every subsystem
         solved for, over the whole period), its factorisation still to be made; ``self`` when it
@@ -904,6 +928,11 @@ ORDERINGS = ("COLAMD", "MMD_AT_PLUS_A")
 #: the ordering that factorised fastest, per sparsity pattern (shape, nnz, hash of the
 #: indices); chosen once per process by timing each of :data:`ORDERINGS`
 _ORDERING_BY_PATTERN: dict[tuple, str] = {}
+#: how :func:`sparse_lu` chooses among :data:`ORDERINGS` for a new pattern: ``"time"`` (the
+#: fastest factorisation) or ``"fill"`` (the fewest nonzeros in L + U: the same choice in every
+#: process, so that runs which must agree bit for bit, such as a resumed dataset, factorise
+#: alike; the dataset generator sets it)
+ORDERING_CHOICE = "time"
 
 
 def _pattern_key(J: sp.csc_matrix) -> tuple:
@@ -950,6 +979,8 @@ def sparse_lu(J: sp.csc_matrix, permc_spec: str | None = None):
             t0 = time.perf_counter()
             trial = _diagonal_lu(J, spec, b)
             elapsed = time.perf_counter() - t0
+            if trial is not None and ORDERING_CHOICE == "fill":
+                elapsed = float(trial.L.nnz + trial.U.nnz)  # deterministic: the fill
             if trial is not None and elapsed < best_time:
                 lu, best_time = trial, elapsed
                 _ORDERING_BY_PATTERN[key] = spec
