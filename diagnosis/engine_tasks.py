@@ -25,9 +25,22 @@ def engine_features(cylinders: int = 8) -> tuple[str, ...]:
     )
 
 
+#: label values of the `seatwin dataset` generator -> the diagnosis JSON's ids
+LABEL_ALIASES = {
+    "condition": {"anomaly": "anomalous"},
+    "fault": {"EV": "ev_leak", "IV": "iv_leak", "EV+IV": "ev_iv_leak", "none": None},
+}
+
+
 def engine_tasks(cylinders: int = 8) -> dict[str, Task]:
     """Detection (DG1), identification (DG2), isolation of the exhaust and of the intake valve
-    leak (DG3)."""
+    leak (DG3), with the dataset generator's label values read as the diagnosis ids."""
+    from dataclasses import replace
+
+    return {k: replace(t, aliases=LABEL_ALIASES) for k, t in _tasks(cylinders).items()}
+
+
+def _tasks(cylinders: int) -> dict[str, Task]:
     f = engine_features(cylinders)
     return {
         "detection": Task(

@@ -40,9 +40,11 @@ class Task:
     ``target``: the label column predicted (``fill``: its value where empty, e.g. the healthy
     rows' fault); ``where``: {label column: allowed values} selecting the rows;
     ``design``: the value of the ``case`` label the rows come from (all rows when the table
-    has no ``case`` column); ``features``: condition and channel names (those missing from a
-    table are left out and listed in the metadata); ``test_size``: rows held out for the test
-    (the paper's); ``paper_accuracy``: the paper's figure to compare with.
+    has no ``case`` column); ``aliases``: {label column: {dataset value: task value}} (a
+    dataset's ``EV`` -> ``ev_leak``; a value mapped to None is empty); ``features``: condition
+    and channel names (those missing from a table are left out and listed in the metadata);
+    ``test_size``: rows held out for the test (the paper's); ``paper_accuracy``: the paper's
+    figure to compare with.
     """
 
     name: str
@@ -54,6 +56,7 @@ class Task:
     test_size: int = 2000
     paper_accuracy: float | None = None
     description: str = ""
+    aliases: dict = field(default_factory=dict)
 
 
 def load_dataset(path: str | Path, schema: RecordingSchema) -> tuple[Recordings, str]:
@@ -61,18 +64,20 @@ def load_dataset(path: str | Path, schema: RecordingSchema) -> tuple[Recordings,
     recordings files) and its version: the ``version`` (or ``model_version``) of a
     ``metadata.json`` / ``dataset.json`` beside the data, else a hash of the data files."""
     p = Path(path)
+    if p.is_dir() and (p / "dataset").is_dir():  # a `seatwin dataset` folder: its recordings
+        p = p / "dataset"
     version = None
-    folder = p if p.is_dir() else p.parent
-    for meta in ("metadata.json", "dataset.json"):
-        f = folder / meta
-        if f.exists():
-            info = json.loads(f.read_text())
-            version = (
-                info.get("version") or info.get("model_version") or info.get("dataset_version")
-            )
-            if version:
-                version = str(version)
-                break
+    folders = [p if p.is_dir() else p.parent]
+    folders.append(folders[0].parent)  # DIR/metadata.json beside DIR/dataset/
+    for folder in folders:
+        for meta in ("metadata.json", "dataset.json"):
+            f = folder / meta
+            if version is None and f.exists():
+                info = json.loads(f.read_text())
+                v = info.get("version") or info.get("model_version") or info.get("dataset_version")
+                if isinstance(v, dict):  # {"files_sha256_16": ..., "code": ...}
+                    v = json.dumps(v, sort_keys=True, separators=(",", ":"))
+                version = str(v) if v else None
     if p.is_dir():
         files = sorted(q for q in p.rglob("*") if q.suffix in (".parquet", ".pq", ".csv"))
         if not files:
@@ -100,6 +105,11 @@ def load_dataset(path: str | Path, schema: RecordingSchema) -> tuple[Recordings,
 def task_frame(rec: Recordings, task: Task) -> tuple[pd.DataFrame, pd.Series, list[str]]:
     """Features X, target y and the features left out, for the rows of ``task``."""
     table = pd.concat([rec.conditions, rec.values, rec.labels], axis=1)
+    for col, mapping in task.aliases.items():  # a dataset's own label values -> the task's
+        if col in table.columns:
+            table[col] = table[col].map(
+                lambda v, m=mapping: m.get(v, v) if isinstance(v, str) else v
+            )
     mask = pd.Series(True, index=table.index)
     if task.design is not None and "case" in table.columns:
         mask &= table["case"].astype(str).str.upper().str.startswith(task.design.upper())

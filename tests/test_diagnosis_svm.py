@@ -143,3 +143,40 @@ def test_train_all_and_diagnose_rows(tmp_path):
             assert r["cylinder"] in (1, 2)
         if r["fault"] == "b":
             assert r["cylinder"] is None  # no isolation task for b
+
+
+def test_dataset_generator_folder_and_labels(tmp_path):
+    """A `seatwin dataset` folder: DIR/dataset/case=<case>/part-0.parquet, DIR/metadata.json
+    (model_version a dict), DIR/design/*.csv (not recordings); labels EV / IV / none."""
+    from seatwin.diagnosis.engine_tasks import LABEL_ALIASES
+
+    df = _dataset()
+    df["fault"] = df["fault"].map({"a": "EV", "b": "IV"}).fillna("none")
+    df["condition"] = df["condition"].replace({"anomalous": "anomaly"})
+    df["cylinder"] = df["cylinder"].fillna(0).astype(int)
+    part = tmp_path / "dataset" / "case=DG1"
+    part.mkdir(parents=True)
+    df.drop(columns="case").to_parquet(part / "part-0.parquet", index=False)
+    (tmp_path / "design").mkdir()
+    (tmp_path / "design" / "DG1.csv").write_text("load_pct,unit1.ev.leak_lift\n75,0\n")
+    (tmp_path / "metadata.json").write_text(
+        json.dumps({"model_version": {"files_sha256_16": "abc", "code": "1"}})
+    )
+    rec, version = load_dataset(tmp_path, SCHEMA)
+    assert version == '{"code":"1","files_sha256_16":"abc"}' and len(rec) == 240
+    task = Task(
+        "isolation_ev",
+        "cylinder",
+        FEATURES,
+        where={"fault": ["ev_leak"]},
+        design="DG1",
+        aliases=LABEL_ALIASES,
+    )
+    X, y, _ = task_frame(rec, task)
+    assert len(y) == 80 and set(y) == {"1", "2"}
+    ident = Task(
+        "identification", "fault", FEATURES, design="DG1", fill="healthy", aliases=LABEL_ALIASES
+    )
+    assert set(task_frame(rec, ident)[1]) == {"healthy", "ev_leak", "iv_leak"}
+    det = Task("detection", "condition", FEATURES, design="DG1", aliases=LABEL_ALIASES)
+    assert set(task_frame(rec, det)[1]) == {"healthy", "anomalous"}
