@@ -31,15 +31,29 @@ COMMAND_MODULES = (
     "seatwin.study_commands",  # study
     "seatwin.trust_commands",  # trust, trust-compare
     # scenarios (issue 21): dataset, fmeca
+    "seatwin.dataset_commands",  # fmeca, dataset
     # diagnosis (issue 22): diagnose
+    "seatwin.diagnose_commands",
     # discovery (issue 23): discover
     "seatwin.discover_commands",  # discover
 )
 
 
+class Parser(argparse.ArgumentParser):
+    """An argument parser whose usage errors are one line (the option and what is wrong, and
+    where the options are listed) with exit status 2, as every other bad input."""
+
+    def error(self, message: str):
+        print(
+            f"{self.prog}: error: {message} (`{self.prog} --help` lists the options)",
+            file=sys.stderr,
+        )
+        raise SystemExit(EXIT_BAD_INPUT)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``seatwin`` argument parser with every command of :data:`COMMAND_MODULES`."""
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="seatwin",
         description="equation-based modelling of marine machinery, with trust assurance",
     )
@@ -49,7 +63,16 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMAND_MODULES:
-        importlib.import_module(name).register(sub)
+        try:
+            module = importlib.import_module(name)
+        except ImportError as exc:  # a missing dependency: the other commands still work
+            print(
+                f"seatwin: the commands of {name} are not available: {exc} (pip install -e . "
+                "installs the dependencies)",
+                file=sys.stderr,
+            )
+            continue
+        module.register(sub)
     return parser
 
 
@@ -57,28 +80,30 @@ def build_parser() -> argparse.ArgumentParser:
 MAX_LINES = 6
 
 
-def _bad_input_types() -> tuple[type[BaseException], ...]:
-    """The seatwin errors that mean the input is wrong (imported when an error occurs)."""
-    from seatwin.assembly.errors import ModelDefinitionError
-    from seatwin.assembly.evaluation import StudyError
-    from seatwin.calibration import CalibrationError
-    from seatwin.components.turbomachinery.maps import MapFormatError
-    from seatwin.models.parameters import ParameterFileError
-    from seatwin.models.recordings import RecordingsError
-    from seatwin.trust.compare import AssessmentFileError
-    from seatwin.trust.spec import SpecError
+#: the seatwin errors that mean the input is wrong: (module, class name)
+BAD_INPUT_ERRORS = (
+    ("seatwin.assembly.errors", "ModelDefinitionError"),  # also AssemblyError, ParameterError
+    ("seatwin.assembly.evaluation", "StudyError"),  # also DesignError, RunMismatchError
+    ("seatwin.calibration", "CalibrationError"),
+    ("seatwin.components.turbomachinery.maps", "MapFormatError"),
+    ("seatwin.models.parameters", "ParameterFileError"),
+    ("seatwin.models.recordings", "RecordingsError"),
+    ("seatwin.trust.compare", "AssessmentFileError"),
+    ("seatwin.trust.spec", "SpecError"),
+)
 
-    return (
-        ModelDefinitionError,
-        StudyError,
-        CalibrationError,
-        MapFormatError,
-        ParameterFileError,
-        RecordingsError,
-        AssessmentFileError,
-        SpecError,
-        ValueError,  # the library's own checks raise ValueError subclasses naming the culprit
-    )
+
+def _bad_input_types() -> tuple[type[BaseException], ...]:
+    """The classes of :data:`BAD_INPUT_ERRORS` (imported when an error occurs; a module that
+    cannot be imported is skipped), and ValueError: the library's own checks raise ValueError
+    subclasses naming the culprit."""
+    found: list[type[BaseException]] = []
+    for module, name in BAD_INPUT_ERRORS:
+        try:
+            found.append(getattr(importlib.import_module(module), name))
+        except (ImportError, AttributeError):
+            continue
+    return (*found, ValueError)
 
 
 def _short(text: str) -> str:
@@ -129,7 +154,10 @@ def main(argv: list[str] | None = None) -> int:
     debug = debug_requested(argv)
     argv = [a for a in argv if a != "--debug"]
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help, --version (0) or a usage error (2, already printed)
+        return int(exc.code or 0) if not isinstance(exc.code, str) else EXIT_BAD_INPUT
     if args.command is None:
         parser.print_help()
         return EXIT_OK

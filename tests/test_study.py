@@ -45,6 +45,9 @@ def design(n: int = 120, seed: int = 3) -> pd.DataFrame:
     return cross_design(d, {"load_pct": [50, 100]})
 
 
+#: seconds to wait for a killed worker to be back (a wait, not a measured speed)
+WORKER_RESTART_S = 180
+
 REGIONS = {"fail_region": {"x": [0.0, 0.25]}, "stop_region": {"x": [1.9, 2.0], "y": [0.0, 1.0]}}
 
 
@@ -269,7 +272,9 @@ def test_worker_killed_mid_run_loses_no_points(client, tmp_path):
         )
     finally:
         t.join()
-    client.wait_for_workers(2, timeout=30)
+    # the nanny restarts the killed worker; a new worker process imports numpy, pandas and
+    # pyarrow, which took over 30 s on the shared 2-core machine under load
+    client.wait_for_workers(2, timeout=WORKER_RESTART_S)
     assert killed, "the run finished before a worker could be killed"
     assert pids[0] not in _worker_pids(client)
     ref, _ = run_study(spec(), d, out=tmp_path / "ref.parquet", workers=0, progress=False)
@@ -290,7 +295,9 @@ def test_chunk_killing_its_worker_recorded_as_failed(client, tmp_path):
         scheduler=client.scheduler.address,
         progress=False,
     )
-    client.wait_for_workers(2, timeout=30)
+    # the nanny restarts the killed worker; a new worker process imports numpy, pandas and
+    # pyarrow, which took over 30 s on the shared 2-core machine under load
+    client.wait_for_workers(2, timeout=WORKER_RESTART_S)
     assert meta["chunks"]["failed"] == [1]
     lost = res.iloc[10:20]
     assert (lost["status"] == "failed").all()
@@ -304,7 +311,7 @@ def _cli(out: Path, *extra: str) -> list[str]:
     args = "--lhs 150 --vary x=0:2 --vary y=-1:1 --load 50 100 --model-arg cost=0.005"
     args += " --chunk-size 10 --seed 5 --workers 2"
     return [
-        *(sys.executable, "-m", "seatwin.study_commands", "study", FACTORY),
+        *(sys.executable, "-m", "seatwin.study_commands", "study", "--model", FACTORY),
         *args.split(),
         *("--model-arg", 'fail_region={"x": [0, 0.2]}', "--out", str(out), *extra),
     ]
@@ -445,6 +452,7 @@ def test_cli_in_process_and_errors(tmp_path, capsys):
     out = tmp_path / "c.parquet"
     args = [
         "study",
+        "--model",
         FACTORY,
         "--design",
         str(csv),
@@ -465,7 +473,7 @@ def test_cli_in_process_and_errors(tmp_path, capsys):
     res, meta = load_study(out)
     assert list(res.columns) == ["seed", "x", "y", "load_pct", "f", "g", "status", "message"]
     assert res["load_pct"].tolist() == [25.0, 100.0] * 3 and meta["settings"]["kind"] == "transient"
-    assert study_cli.main(["study", FACTORY, "--lhs", "4", "--out", str(out)]) == 2
+    assert study_cli.main(["study", "--model", FACTORY, "--lhs", "4", "--out", str(out)]) == 2
     assert "--lhs needs at least one --vary" in capsys.readouterr().err
     assert (
         study_cli.main(
