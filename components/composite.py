@@ -104,6 +104,17 @@ class Composite(Component):
         """Connections of this level as pairs of dotted port names."""
         return [(self._name(a), self._name(b)) for a, b in self._connections]
 
+    @property
+    def connection_refs(self) -> list[tuple[PortRef, PortRef]]:
+        """Connections of this level as pairs of port references ``((path...), port)``, the form
+        :meth:`resolve` takes (a copy)."""
+        return list(self._connections)
+
+    @staticmethod
+    def ref_name(ref: PortRef) -> str:
+        """Dotted name of a port reference ``((path...), port)``."""
+        return ".".join([*ref[0], ref[1]])
+
     def is_connected(self, port: Port) -> bool:
         """True when ``port`` appears in a connection of this system."""
         r = self._ref(port)

@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from .evaluate import is_sensor
+from .hypotheses import is_sensor
 
 
 class EngineEvaluator:
@@ -112,4 +112,4 @@ class EngineEvaluator:
             return float(params[name])
         if name in self.params:
             return float(self.params[name])
-        return float(self.model.default_p[self.model._pindex[name]])
+        return float(self.model.default_p[self.model.parameter_index[name]])

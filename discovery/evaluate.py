@@ -19,9 +19,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-
-def is_sensor(name: str) -> bool:
-    return name.startswith("sensor:")
+from .hypotheses import is_sensor
 
 
 class SteadyEvaluator:
@@ -130,7 +128,7 @@ class SteadyEvaluator:
             start = self.point_parameters(low, {})
             guess = self.model.steady_state(start)
         names = list(p)
-        p0 = {n: float(guess.p[self.model._pindex[n]]) for n in names}
+        p0 = {n: float(guess.p[self.model.parameter_index[n]]) for n in names}
         op = guess
         for s in steps:
             op = self.model.steady_state({n: p0[n] + s * (p[n] - p0[n]) for n in names}, guess=op)
@@ -182,7 +180,7 @@ class SteadyEvaluator:
             return float(params[name])
         if name in self.params:
             return float(self.params[name])
-        return float(self.model.default_p[self.model._pindex[name]])
+        return float(self.model.default_p[self.model.parameter_index[name]])
 
 
 def evaluator(system, setup, links=None, params=None, reference=None):

@@ -58,6 +58,11 @@ SENSOR = "sensor fault"
 PREFIX = "disc_"
 
 
+def is_sensor(name: str) -> bool:
+    """Whether a hypothesis or channel name is a sensor fault (``sensor:<kind>:<channel>``)."""
+    return name.startswith("sensor:")
+
+
 @dataclass
 class Hypothesis:
     """One candidate: ``kind`` at ``location``, with the strength parameter ``strength``.
@@ -113,29 +118,29 @@ def _tag(name: str) -> str:
 def _component(system: System, dotted: str) -> Component:
     comp: Component = system
     for part in dotted.split("."):
-        comp = comp._children[part]
+        comp = comp.children[part]
     return comp
 
 
 def _walk(comp: Component, prefix: str = ""):
-    for name, child in comp._children.items():
+    for name, child in comp.children.items():
         yield prefix + name, child
         yield from _walk(child, f"{prefix}{name}.")
 
 
 def _has_param(comp, *names) -> str | None:
     for n in names:
-        if n in comp._parameters:
+        if n in comp.parameters:
             return n
     return None
 
 
 def _is_gas_volume(comp) -> bool:
-    return type(comp).__name__ == "Volume" and "heat_port" in comp._ports
+    return type(comp).__name__ == "Volume" and "heat_port" in comp.ports
 
 
 def _is_heat_lump(comp) -> bool:
-    return type(comp).__name__ == "HeatCapacitor" and "port" in comp._ports
+    return type(comp).__name__ == "HeatCapacitor" and "port" in comp.ports
 
 
 def library(system: System, setup, channels: list[str]) -> list[Hypothesis]:
@@ -191,7 +196,7 @@ def library(system: System, setup, channels: list[str]) -> list[Hypothesis]:
                     edit=("modify", name, ua, "loss", "UA_loss"),
                 )
             )
-            if "dp_nominal" in comp._parameters:
+            if "dp_nominal" in comp.parameters:
                 out.append(
                     Hypothesis(
                         "fouling: pressure drop",
@@ -203,7 +208,7 @@ def library(system: System, setup, channels: list[str]) -> list[Hypothesis]:
                         edit=("modify", name, "dp_nominal", "gain", "dp_increase"),
                     )
                 )
-        if "flow_scale" in comp._parameters and "eff_scale" in comp._parameters:
+        if "flow_scale" in comp.parameters and "eff_scale" in comp.parameters:
             out.append(
                 Hypothesis(
                     "flow-capacity loss",
@@ -229,7 +234,7 @@ def library(system: System, setup, channels: list[str]) -> list[Hypothesis]:
     # schedules named in the set-up (timing parameters, possibly with * patterns)
     params = {}
     for cname, comp in [("", system), *_walk(system)]:
-        for pname, par in comp._parameters.items():
+        for pname, par in comp.parameters.items():
             params[f"{cname}.{pname}" if cname else pname] = par
     for pattern in setup.schedules:
         for full in sorted(n for n in params if fnmatch.fnmatchcase(n, pattern)):
@@ -247,11 +252,11 @@ def library(system: System, setup, channels: list[str]) -> list[Hypothesis]:
                 )
             )
     # flow paths: every connection between two fluid ports of this level
-    for ra, rb in system._connections:
+    for ra, rb in system.connection_refs:
         pa, pb = system.resolve(ra), system.resolve(rb)
         if pa.connector is not FluidPort or pb.connector is not FluidPort:
             continue
-        a, b = System._name(ra), System._name(rb)
+        a, b = System.ref_name(ra), System.ref_name(rb)
         ca_, cb_ = ra[0][0] if ra[0] else system.name, rb[0][0] if rb[0] else system.name
         if excluded(ca_) or excluded(cb_):
             continue
@@ -320,7 +325,7 @@ def modify_parameter(comp: Component, parameter: str, new: str, mode: str, value
     At ``new = 0`` the equations are unchanged. Returns the new parameter's local name.
     (A local edit of one component's equations; children are not touched.)
     """
-    par = comp._parameters[parameter]
+    par = comp.parameters[parameter]
     if mode == "shift":
         unit, desc, bounds = par.unit, f"shift of {parameter} (discovered)", (None, None)
     else:
@@ -329,8 +334,7 @@ def modify_parameter(comp: Component, parameter: str, new: str, mode: str, value
     s = comp.parameter(new, value, unit, desc, bounds=bounds, provenance="discovered")
     p = par.sym
     expr = {"loss": p * (1.0 - s), "gain": p * (1.0 + s), "shift": p + s}[mode]
-    for eq in comp._equations:
-        eq.residual = ca.substitute(eq.residual, p, expr)
+    comp.substitute(p, expr, desc)
     return new
 
 
@@ -349,7 +353,7 @@ def _environment_components(system: System, hyp: Hypothesis, medium=None):
 
 def _port_by_name(system: System, dotted: str):
     cname, _, pname = dotted.rpartition(".")
-    return _component(system, cname)._ports[pname]
+    return _component(system, cname).ports[pname]
 
 
 def apply(system: System, hyp: Hypothesis, value: float = 0.0, typical_flow: float = 1.0) -> dict:
@@ -374,9 +378,9 @@ def apply(system: System, hyp: Hypothesis, value: float = 0.0, typical_flow: flo
         vol = _component(system, vname)
         tag = hyp.strength.split(".")[0]
         g = system.add(ThermalConductor(tag, G=value))
-        g._parameters["G"].provenance = "discovered"
+        g.parameters["G"].provenance = "discovered"
         wall, links = _environment_components(system, hyp)
-        system.connect(vol._ports[port], g.port_a)
+        system.connect(vol.ports[port], g.port_a)
         system.connect(g.port_b, wall.port)
         return links
     if kind == "leak":
@@ -386,7 +390,7 @@ def apply(system: System, hyp: Hypothesis, value: float = 0.0, typical_flow: flo
         free = [p for p in getattr(vol, "fluid_ports", []) if not _connected(system, vol, p.name)]
         port = free[0] if free else vol.fluid_ports[0]
         leak = system.add(Restriction(tag, vol.medium, Cd=1.0, A=value))
-        leak._parameters["A"].provenance = "discovered"
+        leak.parameters["A"].provenance = "discovered"
         env, links = _environment_components(system, hyp, vol.medium)
         system.connect(port, leak.port_a)
         system.connect(leak.port_b, env.port)
@@ -406,16 +410,14 @@ def apply(system: System, hyp: Hypothesis, value: float = 0.0, typical_flow: flo
             rho_nominal=1.0,
             m_small_fraction=1e-3 * typical_flow,
         )
-        loss._parameters["dp_nominal"].provenance = "discovered"
+        loss.parameters["dp_nominal"].provenance = "discovered"
         system.insert(loss, between=(pa, pb))
         return {}
     raise ValueError(f"hypothesis {hyp.key}: unknown edit {kind!r}")
 
 
 def _connected(system: System, comp: Component, port: str) -> bool:
-    path = system._path_to(comp)
-    ref = (path, port)
-    return any(ref in pair for pair in system._connections)
+    return system.is_connected(comp.ports[port])
 
 
 #: closure features that can be written with a component's own mass flow m_flow [kg/s]
@@ -436,10 +438,10 @@ def apply_closure(system: System, hyp: Hypothesis, coefficients: dict, m_ref: fl
     apply(system, hyp, 0.0)
     _, cname, _, _, new = hyp.edit
     comp = _component(system, cname)
-    if "m_flow" not in comp._variables:
+    if "m_flow" not in comp.variables:
         raise ValueError(f"closure at {cname}: the component has no own m_flow variable")
-    s_sym = comp._parameters[PREFIX + new].sym
-    m = comp._variables["m_flow"].sym
+    s_sym = comp.parameters[PREFIX + new].sym
+    m = comp.variables["m_flow"].sym
     expr = 0.0
     names = []
     for feat, xi in coefficients.items():
@@ -456,6 +458,5 @@ def apply_closure(system: System, hyp: Hypothesis, coefficients: dict, m_ref: fl
         )
         expr = expr + sym * (m / m_ref) ** p
         names.append(f"{cname}.{PREFIX}closure_{p}")
-    for eq in comp._equations:
-        eq.residual = ca.substitute(eq.residual, s_sym, ca.SX(expr))
+    comp.substitute(s_sym, ca.SX(expr), f"closure of {new} in the component's mass flow")
     return names

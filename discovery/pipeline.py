@@ -36,9 +36,9 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
-from .evaluate import evaluator, is_sensor
+from .evaluate import evaluator
 from .fit import fit
-from .hypotheses import apply_closure, closure_insertable, library
+from .hypotheses import apply_closure, closure_insertable, is_sensor, library
 from .locate import discriminating_point, score_tests
 from .version import base_system, edited_system, version_dict
 

@@ -59,39 +59,7 @@ APPLICATIONS = {
 
 #: known exceptions: (importing module, imported module or private name) -> (owner, reason).
 #: Keep these narrow (one arrow each) and delete a line when its code is fixed.
-ALLOWED: dict[tuple[str, str], tuple[str, str]] = {
-    # discovery (issue 23) edits the engine's graph through the component base's private
-    # tables; to go behind public accessors and an equation-editing API of Component / System
-    ("seatwin.discovery.hypotheses", "seatwin.components.base.Component._children"): (
-        "discovery",
-        "walks the graph: Component.children is the public form",
-    ),
-    ("seatwin.discovery.hypotheses", "seatwin.components.base.Component._parameters"): (
-        "discovery",
-        "looks parameters up: Component.parameters is the public form",
-    ),
-    ("seatwin.discovery.hypotheses", "seatwin.components.base.Component._ports"): (
-        "discovery",
-        "looks ports up: Component.ports is the public form",
-    ),
-    ("seatwin.discovery.hypotheses", "seatwin.components.base.Component._variables"): (
-        "discovery",
-        "looks variables up: Component.variables is the public form",
-    ),
-    ("seatwin.discovery.hypotheses", "seatwin.components.base.Component._connections"): (
-        "discovery",
-        "lists the flow paths of a level as port references (System.connections gives names)",
-    ),
-    ("seatwin.discovery.hypotheses", "seatwin.components.base.Component._equations"): (
-        "discovery",
-        "substitutes a discovered term into a component's equations: needs a public "
-        "equation-editing method of Component",
-    ),
-    ("seatwin.discovery.evaluate", "seatwin.assembly.model.Model._pindex"): (
-        "discovery",
-        "parameter indices by name: Model.parameter_index is the public form",
-    ),
-}
+ALLOWED: dict[tuple[str, str], tuple[str, str]] = {}
 
 #: package pairs (reader, owner) where reading the owner's private attributes is the design:
 #: the flattener and the system graph are the component base's one consumer and read its
