@@ -162,7 +162,9 @@ def read_setup(path: str | Path) -> DiscoverySetup:
         raise SetupError(f"{path}: not valid TOML: {err}") from None
     src = str(path)
     model = raw.get("model", {})
-    builder = _need(model, "builder", f"{src} [model]")
+    builder = registered_builder(
+        _need(model, "builder", f"{src} [model]"), f"{src} [model] builder"
+    )
     conds = []
     for name, t in raw.get("conditions", {}).items():
         w = f"{src} [conditions.{name}]"
@@ -226,6 +228,25 @@ def read_setup(path: str | Path) -> DiscoverySetup:
         engine_folder=(
             str((path.parent / model["folder"]).resolve()) if "folder" in model else None
         ),
+    )
+
+
+def registered_builder(builder: str, where: str) -> str:
+    """The builder a file names, checked before anything is imported: a registered model's name
+    or its builder ``module:callable`` (a data file never names code to run). A Python builder
+    of the user's own stays possible from Python code and from ``seatwin discover MODULE:CALLABLE``
+    typed on the command line."""
+    from seatwin.models.registry import MODELS
+
+    if builder in MODELS and MODELS[builder].builder:
+        return MODELS[builder].builder
+    known = {e.builder for e in MODELS.values() if e.builder}
+    if builder in known:
+        return builder
+    raise SetupError(
+        f"{where}: {builder!r} is not a registered model or its builder; a file never names code "
+        f"to import. Name one of {', '.join(sorted(n for n, e in MODELS.items() if e.builder))}, "
+        "or register the model (seatwin.models.registry.register) and name it"
     )
 
 

@@ -17,6 +17,7 @@ from seatwin.assembly.evaluation import resolve
 from seatwin.models.parameters import apply_parameters, read_parameter_file
 
 from .hypotheses import Hypothesis, apply, apply_closure
+from .setup import registered_builder
 
 SCHEMA = "seatwin.discovery.version/1"
 
@@ -96,7 +97,8 @@ def build_version(version: str | Path, **_ignored):
     data = json.loads(path.read_text())
     if data.get("schema") != SCHEMA:
         raise ValueError(f"{path}: not a discovered version (schema {data.get('schema')!r})")
-    system = resolve(data["builder"])(**data.get("builder_kwargs", {}))
+    builder = registered_builder(str(data.get("builder")), f"{path}: builder")
+    system = resolve(builder)(**data.get("builder_kwargs", {}))
     if data.get("base_parameter_file"):
         f = data["base_parameter_file"]
         apply_parameters(system, read_parameter_file(f), f, defaults_for_missing=True)

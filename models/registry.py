@@ -141,6 +141,12 @@ for _entry in (
         study=HERE / "cooling_circuit_trust.toml",
     ),
     ModelEntry(
+        "air_line",
+        "charge-air line: filter, plenum, cooler, receiver, outlet orifice (a small gas "
+        "system, discrepancy discovery's development model)",
+        "seatwin.models.air_line:build_air_line",
+    ),
+    ModelEntry(
         "central_cooling",
         "ship central cooling system: SW, LT and HT circuits, central cooler, thermostatic "
         "valves, loaded by the W8L50DF heat rejection",

@@ -245,3 +245,24 @@ def test_holdout_recordings_as_trust_reference():
     assert set(ref["output"]) == {"x_valve", "T_cooler_out", "T_jw_in", "T_sw_out"}
     assert set(ref["condition"]) == {"Q_load=600000,T_sea=293.15"}
     assert set(ref["status"]) == {"synthetic"}  # generated recordings carry their truth
+
+
+@pytest.mark.parametrize("target", ["os:system", "subprocess:run", "seatwin.models.air_line:other"])
+def test_setup_file_naming_code_is_refused_before_any_import(tmp_path, monkeypatch, target):
+    # a set-up file is data: it may name a registered model's builder only (issue 24 §5);
+    # the check runs before anything is imported, so an import attempt fails the test
+    import importlib
+
+    from seatwin.discovery import SetupError
+
+    text = setup_for("air_line").read_text()
+    line = next(ln for ln in text.splitlines() if ln.strip().startswith("builder"))
+    f = tmp_path / "evil_discovery.toml"
+    f.write_text(text.replace(line, f'builder = "{target}"'))
+
+    def no_import(name, *a, **k):
+        raise AssertionError(f"imported {name!r} while reading a set-up file")
+
+    monkeypatch.setattr(importlib, "import_module", no_import)
+    with pytest.raises(SetupError, match="not a registered model"):
+        read_setup(f)
