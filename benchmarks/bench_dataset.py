@@ -6,7 +6,7 @@ peak memory, and the extrapolated time of the full ~80,000-sample dataset.
 
 1. **One-leak point from its ambient neighbour**: an exhaust-valve leak of 0.3 mm at 75 % load,
    started from its anchor (the same leak at the nearest ambient level, at most 1.25 K away),
-   on cylinder 1 (solved) and on the other cylinders (solved on cylinder 1 and rotated): median
+   on cylinder 1 (solved) and on the other cylinders (solved on cylinder 1, relabelled): median
    and range of the wall time per sample (target: 50 ms or less).
 2. **Reduced dataset, in this process**: ``--samples`` samples of all three cases at ``--loads``
    (the design scaled down, every group in proportion), through the batch runner with
@@ -63,7 +63,7 @@ def one_leak(ev, n: int = 12) -> dict:
     for row in rows:
         pt = ev.solve(pd.Series(row))
         dt = ev.sample_seconds[-1]  # the sample's own solve (a new ambient level's anchor apart)
-        (rotated if pt.meta.get("rotated_from") else direct).append(dt)
+        (rotated if pt.meta.get("relabelled_from") else direct).append(dt)
     return {
         "anchor_chain_s": round(anchor_s, 2),
         "cylinder1_median_ms": round(1e3 * statistics.median(direct), 1),
