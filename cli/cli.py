@@ -31,6 +31,7 @@ COMMAND_MODULES = (
     "seatwin.study_commands",  # study
     "seatwin.trust_commands",  # trust, trust-compare
     # scenarios (issue 21): dataset, fmeca
+    "seatwin.dataset_commands",  # fmeca, dataset
     # diagnosis (issue 22): diagnose
     "seatwin.diagnose_commands",
     # discovery (issue 23): discover
