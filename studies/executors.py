@@ -5,12 +5,11 @@ a running Dask scheduler, with retries of crashing chunks and the progress line.
 from __future__ import annotations
 
 import logging
-import math
 import sys
-import time
 import uuid
 
 from seatwin.assembly.evaluation import StudyError
+from tqdm import tqdm
 
 from .workers import _evaluate_chunk
 
@@ -24,67 +23,40 @@ __all__ = [
 # --------------------------------------------------------------------------------------------
 
 
-def _fmt_duration(s: float) -> str:
-    if not math.isfinite(s):
-        return "?"
-    s = int(round(s))
-    if s < 60:
-        return f"{s}s"
-    if s < 3600:
-        return f"{s // 60}m{s % 60:02d}s"
-    return f"{s // 3600}h{(s % 3600) // 60:02d}m"
-
-
 class _Progress:
-    """One status line on stderr: points done, rate, time left (rewritten in place on a TTY)."""
+    """Progress of a study on stderr through tqdm: points done, rate, time left, points not
+    converged (refreshed every 0.25 s on a terminal, every 10 s in a log file)."""
 
     def __init__(self, total: int, done: int, enabled: bool, stream=None):
-        self.total, self.done, self.enabled = total, done, enabled
-        self.stream = stream or sys.stderr
-        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
-        self.interval = 0.25 if self.tty else 10.0
-        self.t0 = time.monotonic()
-        self.session_done = 0
+        stream = stream or sys.stderr
+        tty = bool(getattr(stream, "isatty", lambda: False)())
+        self.enabled = enabled
         self.failed = 0
-        self.last = -math.inf
-        self.width = 0
+        self.bar = tqdm(
+            total=total,
+            initial=done,
+            desc="study",
+            unit="point",
+            file=stream,
+            disable=not enabled,
+            mininterval=0.25 if tty else 10.0,
+            dynamic_ncols=tty,
+            ascii=not tty,
+        )
+        self.bar.set_postfix_str("0 not converged", refresh=False)
 
     def add(self, n: int, failed: int) -> None:
-        self.done += n
-        self.session_done += n
-        self.failed += failed
-        if time.monotonic() - self.last >= self.interval:
-            self._show()
-
-    def _line(self) -> str:
-        el = time.monotonic() - self.t0
-        rate = self.session_done / el if el > 0 else 0.0
-        eta = (self.total - self.done) / rate if rate > 0 else math.inf
-        pct = 100.0 * self.done / self.total if self.total else 100.0
-        return (
-            f"study: {self.done}/{self.total} points ({pct:.0f}%), {rate:.1f} points/s, "
-            f"ETA {_fmt_duration(eta)}, {self.failed} not converged"
-        )
-
-    def _show(self, final: bool = False) -> None:
-        if not self.enabled:
-            return
-        self.last = time.monotonic()
-        line = self._line()
-        if self.tty:
-            self.stream.write("\r" + line.ljust(self.width) + ("\n" if final else ""))
-            self.width = len(line)
-        else:
-            self.stream.write(line + "\n")
-        self.stream.flush()
+        if failed:
+            self.failed += failed
+            self.bar.set_postfix_str(f"{self.failed} not converged", refresh=False)
+        self.bar.update(n)
 
     def note(self, text: str) -> None:
         if self.enabled:
-            self.stream.write(f"study: {text}\n")
-            self.stream.flush()
+            self.bar.write(f"study: {text}", file=self.bar.fp)
 
     def close(self) -> None:
-        self._show(final=True)
+        self.bar.close()
 
 
 # --------------------------------------------------------------------------------------------
