@@ -109,9 +109,13 @@ def test_first_order_lag_step():
 
 def test_replace_insert_remove():
     s = node_system()
-    # replace the heater by a stronger one: connections kept
-    s.replace("heater", FixedHeatFlow("other", Q_flow=80.0))
+    # replace the heater by a stronger one, keeping the replacement's own Q_flow: connections kept
+    s.replace("heater", FixedHeatFlow("other", Q_flow=80.0), carry_parameters=False)
     assert s.build().steady_state()["node.T"] == pytest.approx(analytic_T(q=80.0), abs=1e-9)
+    # by default the replaced heater's Q_flow (a parameter both share) is carried over
+    s1 = node_system()
+    s1.replace("heater", FixedHeatFlow("other", Q_flow=80.0))
+    assert s1.build().steady_state()["node.T"] == pytest.approx(analytic_T(q=Q), abs=1e-9)
     # insert a conductor (a heat loss path) into the node -- g2 connection
     s2 = node_system()
     s2.insert(
