@@ -16,6 +16,12 @@ Settings (environment variables):
 - ``SEATWIN_CACHE``: folder of the compiled libraries (default ``$XDG_CACHE_HOME/seatwin`` or
   ``~/.cache/seatwin``).
 - ``CC``: the C compiler (default ``cc``, then ``gcc``).
+- ``SEATWIN_COMPILE_MAX_MEMORY``: the compiler's address-space limit (``ulimit -v``), a number
+  of bytes with an optional K, M or G suffix (binary), ``none`` for no limit; default the
+  smaller of 6 GiB and half the machine's memory. The cycle Jacobian at ``-O1`` peaks at about
+  5.0 GB; a compile that exceeds the limit fails and its function stays in the virtual machine
+  (a warning says so), and a marker next to the library keeps later processes from trying again
+  with the same or a smaller limit (delete ``<library>.so.oom`` or raise the limit to retry).
 - ``SEATWIN_COMPILE_MAX_OPS``: functions with more operations than this stay in the virtual
   machine (default: no limit). A cycle residual has about 55,000 operations and compiles in
   about 10 s; its Jacobian has 530,000 and takes minutes and gigabytes of memory, worth it for a
@@ -81,6 +87,38 @@ def max_ops() -> float:
         ) from None
 
 
+_SUFFIX = {"": 1, "K": 1 << 10, "M": 1 << 20, "G": 1 << 30}
+
+
+def max_memory() -> int | None:
+    """The compiler's address-space limit in bytes (``SEATWIN_COMPILE_MAX_MEMORY``), None for
+    none; default min(6 GiB, half the physical memory)."""
+    text = os.environ.get("SEATWIN_COMPILE_MAX_MEMORY", "").strip().upper()
+    if text in ("NONE", "OFF", "0", "UNLIMITED"):
+        return None
+    if not text:
+        try:
+            total = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+        except (ValueError, OSError):
+            total = 12 << 30
+        return int(min(6 << 30, total // 2))
+    number, suffix = (text[:-1], text[-1]) if text[-1] in "KMG" else (text, "")
+    try:
+        value = float(number) * _SUFFIX[suffix]
+    except ValueError:
+        value = -1.0
+    if not value > 0 or not math.isfinite(value):
+        raise ValueError(
+            f"SEATWIN_COMPILE_MAX_MEMORY={text!r}: give a size in bytes with an optional K, M or "
+            "G suffix (e.g. 4G), or 'none'"
+        )
+    return int(value)
+
+
+def _oom_marker(lib: Path) -> Path:
+    return lib.with_name(lib.name + ".oom")
+
+
 def cache_dir() -> Path:
     """Folder of the compiled libraries (``SEATWIN_CACHE``, else the user's cache folder)."""
     if os.environ.get("SEATWIN_CACHE"):
@@ -119,6 +157,8 @@ def _build(f: ca.Function, cc: str, folder: Path | None = None) -> ca.Function:
     lib = folder / f"{f.name()}_{digest}.so"
     if lib.exists():
         return ca.external(f.name(), str(lib))
+    limit = max_memory()
+    _check_oom_marker(lib, limit)
     # one compiler per library across processes (Dask workers build the same functions), held
     # by the compilation itself: the lock's open file is handed to the detached compiler, so
     # the lock lasts as long as the compiler runs, whoever started it and whether or not that
@@ -129,7 +169,8 @@ def _build(f: ca.Function, cc: str, folder: Path | None = None) -> ca.Function:
     try:
         fcntl.flock(fd, fcntl.LOCK_EX)
         if not lib.exists():
-            _compile(src, f.name(), cc, folder, lib, fd)
+            _check_oom_marker(lib, limit)  # another process may have failed meanwhile
+            _compile(src, f.name(), cc, folder, lib, fd, limit)
     finally:
         # closing our descriptor leaves the lock with the compiler's copy until it exits (an
         # explicit unlock would release it for the compiler as well)
@@ -141,17 +182,45 @@ def _lock_path(folder: Path, lib: Path) -> Path:
     return folder / f"{lib.name}.lock"
 
 
-def _compile(src: str, name: str, cc: str, folder: Path, lib: Path, lock_fd: int) -> None:
+def _check_oom_marker(lib: Path, limit: int | None) -> None:
+    """Raise if an earlier compile of ``lib`` ran out of memory under a limit at least as large
+    as ``limit`` (it would again)."""
+    marker = _oom_marker(lib)
+    try:
+        text = marker.read_text().strip()
+    except OSError:
+        return
+    earlier = int(text) if text.isdigit() else 0
+    if limit is not None and limit <= earlier:
+        raise RuntimeError(
+            f"the compiler ran out of memory on {lib.name} under a limit of "
+            f"{earlier / (1 << 30):.2f} GiB (SEATWIN_COMPILE_MAX_MEMORY) in an earlier run; "
+            f"raise the limit or delete {marker} to try again"
+        )
+
+
+def _compile(
+    src: str,
+    name: str,
+    cc: str,
+    folder: Path,
+    lib: Path,
+    lock_fd: int,
+    limit: int | None = None,
+) -> None:
     """Write ``src`` and compile it to ``lib`` (temporary name, renamed when complete) in a
-    detached process session that inherits the open lock ``lock_fd`` (see :func:`_build`)."""
+    detached process session that inherits the open lock ``lock_fd`` (see :func:`_build`),
+    under the address-space limit ``limit`` [bytes] (``ulimit -v``; None for none)."""
     fd, c_name = tempfile.mkstemp(suffix=".c", prefix=f"{name}_", dir=folder)
     with os.fdopen(fd, "w") as fh:
         fh.write(src)
     tmp = f"{c_name[:-2]}.so.part"
     log = f"{c_name[:-2]}.log"  # a file, not a pipe: the compiler outlives a killed parent
     q = shlex.quote
+    bound = f"ulimit -v {max(limit // 1024, 1)} && " if limit is not None else ""
     script = (
-        f"{q(cc)} {' '.join(FLAGS)} {q(c_name)} -o {q(tmp)} -lm && mv -f {q(tmp)} {q(str(lib))}"
+        f"{bound}{q(cc)} {' '.join(FLAGS)} {q(c_name)} -o {q(tmp)} -lm"
+        f" && mv -f {q(tmp)} {q(str(lib))}"
         f"; status=$?; rm -f {q(c_name)} {q(tmp)}; exit $status"
     )
     with open(log, "w") as err:
@@ -172,10 +241,34 @@ def _compile(src: str, name: str, cc: str, folder: Path, lib: Path, lock_fd: int
     except OSError:
         stderr = ""
     if proc.returncode != 0 or not lib.exists():
+        if limit is not None and _out_of_memory(stderr):
+            _oom_marker(lib).write_text(f"{limit}\n")
+            raise RuntimeError(
+                f"{cc} ran out of memory on the generated code of {name!r} under the limit of "
+                f"{limit / (1 << 30):.2f} GiB (SEATWIN_COMPILE_MAX_MEMORY; raise it to compile "
+                f"this function): {stderr.strip()[-300:]}"
+            )
         raise RuntimeError(
             f"{cc} failed on the generated code of {name!r} (exit "
             f"{proc.returncode}): {stderr.strip()[-800:]}"
         )
+
+
+def _out_of_memory(stderr: str) -> bool:
+    """Whether the compiler's messages, under an address-space limit, say it could not
+    allocate memory."""
+    text = stderr.lower()
+    return any(
+        m in text
+        for m in (
+            "memory exhausted",
+            "out of memory",
+            "cannot allocate memory",
+            "bad_alloc",
+            # cc1 killed before it can report (the limit below what it needs to start)
+            "signal terminated program",
+        )
+    )
 
 
 def compiler_pid(folder: Path, lib_name: str) -> int | None:
@@ -253,6 +346,7 @@ class Tiered:
             return
         if base.n_instructions() > max_ops():
             return
+        max_memory()  # a malformed limit is refused here, not in the background compiler
         self._future = _submit(base, cc)
         if m == "sync":
             self.wait()

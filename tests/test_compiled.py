@@ -164,3 +164,49 @@ def test_one_compiler_per_library_when_its_owner_is_killed(tmp_path):
     assert count.read_text().count("run") == 1  # one compiler for the library, not two
     assert compiled.compiler_pid(cache, lock.name[: -len(".lock")]) is None  # finished
     assert len(list(cache.glob("killed_owner_*.so"))) == 1 and not list(cache.glob("*.c"))
+
+
+def _chain(name: str, n: int = 200, depth: int = 60) -> ca.Function:
+    """A function of about 36,000 operations: gcc needs more than 150 MB of address space."""
+    x = ca.SX.sym("x", n)
+    y = x
+    for _ in range(depth):
+        y = ca.sin(1.01 * y + ca.vertcat(y[1:], y[0]))
+    return ca.Function(name, [x], [y])
+
+
+@needs_cc
+def test_compiler_memory_limit_leaves_the_function_interpreted_and_is_remembered(
+    tmp_path, monkeypatch
+):
+    """SEATWIN_COMPILE_MAX_MEMORY bounds the compiler (ulimit -v): over the limit the compile
+    fails, the function stays in the virtual machine with a warning naming the limit, and a
+    marker keeps a later process from running the compiler again under the same limit."""
+    cache = tmp_path / "cache"
+    count = tmp_path / "runs"
+    cc = tmp_path / "cc"
+    cc.write_text(f'#!/bin/sh\necho run >> {count}\nexec {compiled.compiler()} "$@"\n')
+    cc.chmod(0o755)
+    monkeypatch.setenv("SEATWIN_CACHE", str(cache))
+    monkeypatch.setenv("SEATWIN_COMPILE", "sync")
+    monkeypatch.setenv("CC", str(cc))
+    monkeypatch.setenv("SEATWIN_COMPILE_MAX_MEMORY", "60M")  # gcc needs more: it fails
+    with pytest.warns(RuntimeWarning, match="ran out of memory .* 0.06 GiB"):
+        t = Tiered(_chain("probe_mem"))
+    assert not t.compiled
+    assert len(list(cache.glob("*.oom"))) == 1 and not list(cache.glob("*.so"))
+    runs = count.read_text().count("run")
+    # the same limit again: refused from the marker, the compiler not started
+    with pytest.warns(RuntimeWarning, match="earlier run"):
+        assert not Tiered(_chain("probe_mem")).compiled
+    assert count.read_text().count("run") == runs
+    # no limit: compiled, same values as the virtual machine
+    monkeypatch.setenv("SEATWIN_COMPILE_MAX_MEMORY", "none")
+    ok = Tiered(_chain("probe_mem"))
+    assert ok.compiled
+    x = np.linspace(0.0, 1.0, 200)
+    # the same IEEE operations in the same order (no -ffast-math): equal to rounding
+    np.testing.assert_allclose(np.asarray(ok(x)), np.asarray(t(x)), rtol=1e-12, atol=1e-14)
+    monkeypatch.setenv("SEATWIN_COMPILE_MAX_MEMORY", "lots")
+    with pytest.raises(ValueError, match="SEATWIN_COMPILE_MAX_MEMORY"):
+        Tiered(_chain("probe_mem_bad"))
