@@ -251,6 +251,27 @@ class Model:
                 z[i] = value
         return np.array([start(n) for n in self.x_names], dtype=float), z
 
+    def alias_roots(self) -> dict[str, tuple[str, int, float]]:
+        """Every eliminated alias that is a multiple of one unknown: ``{name: (kind, index,
+        factor)}`` with ``name = factor * x[index]`` (kind ``"x"``) or ``factor * z[index]``
+        (``"z"``). Aliases of constants or of expressions are left out."""
+        if "alias_roots" not in self._cache:
+            pos = {self.x[i].element_hash(): ("x", i) for i in range(self.x.numel())}
+            pos.update({self.z[i].element_hash(): ("z", i) for i in range(self.n_unknowns)})
+            out: dict[str, tuple[str, int, float]] = {}
+            for name, e in self.structure.alias.items():
+                if e.numel() != 1:
+                    continue
+                factor, root = 1.0, e
+                if root.is_op(ca.OP_NEG):
+                    factor, root = -1.0, root.dep(0)
+                elif root.is_op(ca.OP_MUL) and root.dep(0).is_constant():
+                    factor, root = float(root.dep(0)), root.dep(1)
+                if root.is_symbolic() and root.element_hash() in pos and factor != 0.0:
+                    out[name] = (*pos[root.element_hash()], factor)
+            self._cache["alias_roots"] = out
+        return self._cache["alias_roots"]
+
     def _alias_guesses(self) -> dict[int, float]:
         """Index in z -> nonzero start value of an alias ``a = k z_i`` (first declared)."""
         if "alias_guesses" not in self._cache:

@@ -43,6 +43,7 @@ import weakref
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
 
+import casadi as ca
 import numpy as np
 
 from .errors import ConvergenceError, SolverError
@@ -240,9 +241,13 @@ class OperatingPointService(UnitRotation):
 
     def mapped_guess(self, point, settings: Mapping[str, float] | None = None) -> PeriodicPoint:
         """A solved point of another model (the one this model was edited from) as a guess for
-        this one: every state and unknown this model shares with it by name takes its
-        trajectory (resampled when the grids differ), the others their start values, constant
-        over the period. The guess has no factorisation: Newton starts from it."""
+        this one: every state and unknown this model shares with it by name (its own, or that of
+        an alias of it in either model) takes its trajectory (resampled when the grids differ),
+        the others their start values, constant over the period, except algebraic unknowns,
+        which are then completed at every stage point by least squares on the algebraic
+        equations with the shared ones held (:func:`complete_algebraic`): an element inserted at
+        zero strength gets the values that make the old trajectory consistent. The guess has no
+        factorisation: Newton starts from it."""
         sol = point.solution
         m = self.model
         c = RADAU[self.stages][0]
@@ -252,29 +257,62 @@ class OperatingPointService(UnitRotation):
             X_old, Z_old = sol.X, sol.Z
         else:
             X_old, Z_old = resample_periodic(sol, t, self.shift)
-        old_cols = {n: (X_old, i) for i, n in enumerate(sol.model.x_names)}
-        old_cols.update({n: (Z_old, i) for i, n in enumerate(sol.model.z_names)})
+        # the old model's trajectories by every name it can be read by: its unknowns and the
+        # aliases it eliminated (a port's m_flow = -(the pipe's m_flow)), each as
+        # (array, column, factor)
+        old_cols = {n: (X_old, i, 1.0) for i, n in enumerate(sol.model.x_names)}
+        old_cols.update({n: (Z_old, i, 1.0) for i, n in enumerate(sol.model.z_names)})
+        for name, (kind, i, factor) in sol.model.alias_roots().items():
+            old_cols.setdefault(name, (X_old if kind == "x" else Z_old, i, factor))
+        # an unknown of this model that the old one does not have by its own name may be the
+        # kept member of an alias set whose other members it had (an element inserted into a
+        # connection re-forms the sets there and keeps another member's name)
+        members: dict[tuple[str, int], list[tuple[str, float]]] = {}
+        for name, (kind, i, factor) in m.alias_roots().items():
+            members.setdefault((kind, i), []).append((name, factor))
         x0, z0 = m.start_values()
 
-        def columns(names, starts) -> np.ndarray:
-            out = np.empty((len(t), len(names)))
-            for j, n in enumerate(names):
-                if n in old_cols:
-                    A, i = old_cols[n]
-                    out[:, j] = A[:, i]
-                else:
-                    out[:, j] = starts[j]
-            return out
+        def column(kind, j, name):
+            if name in old_cols:
+                A, i, f = old_cols[name]
+                return f * A[:, i]
+            for alias, factor in members.get((kind, j), ()):
+                if alias in old_cols:  # alias = factor * unknown
+                    A, i, f = old_cols[alias]
+                    return f * A[:, i] / factor
+            return None
 
-        X = columns(m.x_names, x0)
-        Z = columns(m.z_names, z0)
+        def columns(kind, names, starts) -> tuple[np.ndarray, np.ndarray]:
+            out = np.empty((len(t), len(names)))
+            found = np.zeros(len(names), bool)
+            for j, n in enumerate(names):
+                col = column(kind, j, n)
+                found[j] = col is not None
+                out[:, j] = starts[j] if col is None else col
+            return out, found
+
+        X, found_x = columns("x", m.x_names, x0)
+        Z, found_z = columns("z", m.z_names, z0)
         names = [*m.x_names, *m.z_names]
-        shared = sum(n in old_cols for n in names)
+        shared = int(found_x.sum() + found_z.sum())
+        meta = {"mapped_from": sol.model.name, "shared_variables": f"{shared}/{len(names)}"}
+        free = np.nonzero(~found_z)[0]
+        if free.size:
+            # the old point's parameters where this model has them (the operating point the
+            # trajectories belong to; inserted elements keep their own, zero-strength values)
+            p = m.parameter_vector(None)
+            index = m.parameter_index
+            for i, n in enumerate(sol.model.param_names):
+                if n in index:
+                    p[index[n]] = sol.p[i]
+            u = sol.u if len(sol.u) == len(m.default_u) else m.default_u
+            Z, rms = complete_algebraic(m, t, X, Z, p, u, free)
+            meta["completed_unknowns"] = len(free)
+            meta["completion_residual"] = rms
         guess = PeriodicSolution(
             m, self.period, self.n_intervals, self.stages, t, X, Z, m.parameter_vector(None),
             m.default_u, None,
         )  # fmt: skip
-        meta = {"mapped_from": sol.model.name, "shared_variables": f"{shared}/{len(names)}"}
         return PeriodicPoint({}, dict(point.settings if settings is None else settings), guess,
                              meta=meta)  # fmt: skip
 
@@ -759,3 +797,73 @@ class OperatingPointService(UnitRotation):
                                              meta={"shipped": where}))  # fmt: skip
             added += 1
         return added
+
+
+def complete_algebraic(
+    model, t, X, Z, p, u, free, iterations: int = 20
+) -> tuple[np.ndarray, float]:
+    """Algebraic unknowns ``free`` (indices into z) at every time ``t[k]`` that best satisfy the
+    model's algebraic equations with the states ``X[k]`` and the other unknowns ``Z[k]`` held:
+    damped Gauss-Newton (Levenberg-Marquardt) on the equations that involve them,
+    min ||g(t, x, z, u, p)||^2 over z[free], all times at once. Returns (the completed copy of
+    ``Z``, the final root-mean-square residual of those equations).
+
+    Used to start a model edited from another (:meth:`OperatingPointService.mapped_guess`):
+    the unknowns both share come from the solved old point, and the new ones (an inserted
+    element's temperatures, a re-formed connection's pressure) are made consistent with them
+    instead of starting from constant guesses.
+    """
+    free = np.asarray(free, int)
+    Z = np.array(Z, dtype=float, copy=True)
+    if free.size == 0 or model.n_unknowns == 0:
+        return Z, 0.0
+    z_free = ca.SX.sym("z_free", free.size)
+    z_full = ca.vertcat(*[model.z[i] for i in range(model.n_unknowns)])
+    z_sub = ca.substitute(z_full, ca.vertcat(*[model.z[int(i)] for i in free]), z_free)
+    g = ca.substitute(model.alg, z_full, z_sub)
+    rows = sorted({r for r in ca.jacobian_sparsity(g, z_free).get_triplet()[0]})
+    if not rows:
+        return Z, 0.0
+    g = g[rows]
+    held = ca.SX.sym("z_held", model.n_unknowns)
+    keep = np.setdiff1d(np.arange(model.n_unknowns), free)
+    g = ca.substitute(g, ca.vertcat(*[model.z[int(i)] for i in keep]), held[keep.tolist()])
+    f = ca.Function(
+        "complete", [model.t, model.x, held, z_free, model.u, model.p], [g, ca.jacobian(g, z_free)]
+    )
+    n = len(t)
+    fm = f.map(n)
+    T = np.asarray(t, float).reshape(1, n)
+    Xt, Zt = np.asarray(X, float).T, Z.T
+    P = np.repeat(np.asarray(p, float).reshape(-1, 1), n, axis=1)
+    U = np.repeat(np.asarray(u, float).reshape(-1, 1), n, axis=1)
+    zf = Z[:, free].copy()
+    m_rows = len(rows)
+
+    def evaluate(zf):
+        r, J = fm(T, Xt, Zt, zf.T, U, P)
+        r = np.asarray(r).T  # (n, rows)
+        # the mapped Jacobian is (rows x n free): time k's block of columns at k free
+        J = np.asarray(J).reshape(m_rows, n, free.size).transpose(1, 0, 2)
+        return r, J
+
+    r, J = evaluate(zf)
+    cost = np.sum(r**2, axis=1)
+    lam = np.full(n, 1e-3)
+    eye = np.eye(free.size)
+    for _ in range(iterations):
+        JT = J.transpose(0, 2, 1)
+        A = JT @ J
+        scale = np.maximum(np.einsum("kii->ki", A), 1e-300)
+        A = A + lam[:, None, None] * scale[:, :, None] * eye
+        step = -np.linalg.solve(A, (JT @ r[:, :, None]))[:, :, 0]
+        r_new, J_new = evaluate(zf + step)
+        cost_new = np.sum(r_new**2, axis=1)
+        better = np.isfinite(cost_new) & (cost_new < cost)
+        zf[better] += step[better]
+        r[better], J[better], cost[better] = r_new[better], J_new[better], cost_new[better]
+        lam = np.where(better, lam / 10.0, lam * 10.0)
+        if np.all(cost < 1e-24) or not np.any(better):
+            break
+    Z[:, free] = zf
+    return Z, float(np.sqrt(np.mean(cost) / m_rows))

@@ -149,3 +149,45 @@ def test_declared_reductions_and_their_sensitivities(model):
     )
     assert isinstance(parse_output("c.T"), Mean) and isinstance(parse_output("min(c.T)"), Minimum)
     assert np.isfinite(out["heat_in"])
+
+
+def pulsed_air_line():
+    """The charge-air line (models/air_line.py) fed at a supply pressure pulsing at F:
+    2.0 +- 0.2 bar, so that its cycle is periodic."""
+    from seatwin.components.fluid import Ambient
+    from seatwin.models.air_line import build_air_line
+
+    s = build_air_line()
+    gas = s["supply"].medium
+    s.replace("supply", Ambient("supply", gas, T=420.0, use_p_in=True), carry_parameters=False)
+    pulse = s.add(Sine("pulse", amplitude=0.2e5, f=F, offset=2.0e5))
+    s.connect(pulse.y, s["supply"].p_in)
+    return s
+
+
+def test_unknowns_an_insertion_adds_are_completed_from_the_parents_cycle():
+    # a pressure loss of zero strength (dp_nominal = 0) inserted between the cooler and the
+    # receiver, as discovery inserts its hypotheses: the loss element's inflow temperatures
+    # and the re-formed connection's unknowns are not variables of the parent by any name.
+    # Completed by least squares on the algebraic equations with the parent's cycle held, the
+    # start is the edited model's solution (the insertion changes nothing at zero strength)
+    from seatwin.components.fluid import QuadraticLoss
+
+    parent = OperatingPointService(pulsed_air_line().build(), 1 / F, 40)
+    parent.solve({})
+    s = pulsed_air_line()
+    loss = QuadraticLoss("extra", s["cooler"].medium, dp_nominal=0.0, m_flow_nominal=0.25)
+    s.insert(loss, between=(s["cooler"].port_b, s["receiver"].port_1))
+    edited = OperatingPointService(s.build(), 1 / F, 40, parent=parent)
+    guess = edited.nearest({})
+    assert guess.meta["completed_unknowns"] >= 2  # at least the loss element's T_a and T_b
+    # the parent's own collocation residual is of order 1e-6 (Newton's tolerance on rows
+    # of order 1e5 W and Pa): the completed rows are as consistent
+    assert guess.meta["completion_residual"] < 1e-3
+    pt = edited.solve({})
+    # measured: 0 Newton iterations (the start is converged); 3 from uncompleted guesses
+    assert pt.iterations <= 1
+    free = [i for i, n in enumerate(edited.model.z_names) if n.startswith("extra.")]
+    assert free  # the inserted element's own unknowns were among the completed ones
+    # temperatures in K: equal to the solver's tolerance
+    np.testing.assert_allclose(guess.solution.Z[:, free], pt.solution.Z[:, free], atol=1e-6)
