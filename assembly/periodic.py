@@ -274,9 +274,10 @@ class PeriodicSolution:
         """Largest value over the stage points."""
         return self.values(names)[list(names)].max()
 
-    def sensitivity(self, wrt: list[str]) -> np.ndarray:
-        """dW/dp of the solved unknowns (implicit function theorem with the factorised Jacobian)."""
-        return self._solver.sensitivity(self, wrt)
+    def sensitivity(self, wrt: list[str], directions: np.ndarray | None = None) -> np.ndarray:
+        """dW/dp of the solved unknowns (implicit function theorem with the factorised Jacobian);
+        along the columns of ``directions`` when given (see :meth:`PeriodicSolver.sensitivity`)."""
+        return self._solver.sensitivity(self, wrt, directions)
 
     @property
     def factorised(self) -> bool:
@@ -843,19 +844,33 @@ class PeriodicSolver:
         return self._sens_cache[key]
 
     @with_solver_blas
-    def sensitivity(self, sol: PeriodicSolution, wrt: list[str]) -> np.ndarray:
-        """dW/dp = -(dR/dW)^-1 dR/dp for the parameters ``wrt`` (implicit function theorem)."""
+    def sensitivity(
+        self, sol: PeriodicSolution, wrt: list[str], directions: np.ndarray | None = None
+    ) -> np.ndarray:
+        """dW/dp = -(dR/dW)^-1 dR/dp for the parameters ``wrt`` (implicit function theorem).
+
+        ``directions``: a (len(wrt), n) matrix V whose columns are directions in those
+        parameters; the result is then dW/dp V, n columns (one for a pattern of parameters moved
+        together, instead of one per parameter). Default: the identity."""
         m = self.model
         self.factorise(sol)
         pidx = [m._pindex[n] for n in wrt]
-        k = len(pidx)
-        # forward mode in the listed parameters, one unit direction each (a broadcast identity)
+        V = np.eye(len(pidx)) if directions is None else np.asarray(directions, float)
+        if V.ndim != 2 or V.shape[0] != len(pidx):
+            raise ValueError(
+                f"directions must have one row per parameter of wrt ({len(pidx)}), got shape "
+                f"{V.shape}"
+            )
+        k = V.shape[1]
+        # forward mode in the listed parameters along the directions (broadcast to every
+        # interval; CasADi reads a matrix input column-major)
         fs = self._parameter_derivative(pidx, k)
         self.pin_values = sol.pin_values
         ins = self._interval_inputs(sol.W, sol.p, sol.u)
+        Vflat = V.ravel(order="F")
         blocks = []
         for g, f in zip(self.groups, fs, strict=True):
-            Jp = f.evaluate(*g.inputs(ins), np.tile(np.eye(k).ravel(), g.count))[0]
+            Jp = f.evaluate(*g.inputs(ins), np.tile(Vflat, g.count))[0]
             # mapped output (n_keep x count k), column-major: interval i's block of k columns
             # is at [(i k + j) n_keep + row]
             blocks.append(

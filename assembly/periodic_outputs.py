@@ -281,10 +281,11 @@ def _variable_jacobians(sol, names, pidx) -> tuple[np.ndarray, np.ndarray]:
     return out[0], out[1]
 
 
-def stage_sensitivities(sol, names, wrt) -> np.ndarray:
+def stage_sensitivities(sol, names, wrt, directions=None) -> np.ndarray:
     """Exact d y / d p of the variables ``names`` at every stage point of the solved cycle
     ``sol`` for the parameters ``wrt``: an array (len(names), stage points, len(wrt)) [unit of
-    y per unit of p].
+    y per unit of p]. With ``directions`` (a (len(wrt), n) matrix V), the derivatives along
+    its columns, d y / d p V: (len(names), stage points, n).
 
     The implicit function theorem on the collocation equations (dW/dp = -R_W^-1 R_p with the
     cycle's factorisation, :meth:`~seatwin.assembly.periodic.PeriodicSolver.sensitivity`)
@@ -297,7 +298,9 @@ def stage_sensitivities(sol, names, wrt) -> np.ndarray:
     nv, npts = m.n_states + m.n_unknowns, len(sol.t)
     pidx = [m.parameter_index[w] for w in wrt]
     Jv, Jp = _variable_jacobians(sol, list(names), pidx)
-    dW = solver.sensitivity(sol, list(wrt))  # (n_w, n_wrt)
-    dWext = np.vstack([dW, np.zeros((len(solver.dead), len(wrt)))])  # dead states: fixed
+    dW = solver.sensitivity(sol, list(wrt), directions)  # (n_w, n_dir)
+    dWext = np.vstack([dW, np.zeros((len(solver.dead), dW.shape[1]))])  # dead states: fixed
     idx = solver.idx.reshape(npts, nv)
+    if directions is not None:
+        Jp = Jp @ np.asarray(directions, float)
     return np.einsum("yiv,ivk->yik", Jv, dWext[idx]) + Jp

@@ -10,6 +10,7 @@ and the held-out chi-square and RMS (whitened) before and after.
     python benchmarks/bench_discovery.py                 # the small gas system (air_line)
     python benchmarks/bench_discovery.py --cases "cooler fouling" clean --json out.json
     python benchmarks/bench_discovery.py --model cooling_circuit   # the cooling circuit
+    python benchmarks/bench_discovery.py --model w8l50df   # the in-line reference engine
     python benchmarks/bench_discovery.py --cases "cooler fouling" --repeats 4   # 48 recordings
 
 Targets of issue 23: location top-1 >= 90 %, named >= 80 %, no discovery on the clean case,
@@ -125,9 +126,21 @@ COOLING_CASES = {
         {},
     ),
 }
+#: the in-line reference engine (models/w8l50df, set-up models/inline_engine_discovery.toml):
+#: the four shop-trial loads x 3 ambient temperatures; every engine value an estimate
+ENGINE_LEVELS = {"load_pct": [100.0, 75.0, 50.0, 25.0], "ambient_T": [288.15, 298.15, 308.15]}
+ENGINE_CASES = {
+    "engine: clean": (None, (None, None, None, "consistent"), {}),
+    "engine: charge-air cooler fouling": (
+        _scale("cac", "UA_nominal", 0.7),
+        ("fouling: UA loss", "cac", 0.3, "missing physics"),
+        {},
+    ),
+}
 MODELS = {
     "seatwin.models.air_line:build_air_line": (CASES, LEVELS),
     "cooling_circuit": (COOLING_CASES, COOLING_LEVELS),
+    "w8l50df": (ENGINE_CASES, ENGINE_LEVELS),
 }
 
 

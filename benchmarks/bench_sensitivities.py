@@ -8,7 +8,9 @@ cylinder). Prints, at the solved point:
 
 - the exact sensitivities (implicit function theorem: one factorisation of the cycle
   Jacobian, one forward-mode parameter Jacobian with a column per parameter, one multi-column
-  solve; ``Engine.sensitivity``) and their wall time;
+  solve; ``Engine.sensitivity``) and their wall time, a call at a point (the factorisation
+  included) and the first call for the parameter set, which also builds its derivative
+  functions;
 - central differences on the same set: two fully converged solves per parameter (relative
   step ``--step``, warm-started from the point, ``crank.p_max`` held at its solved value as the
   exact sensitivity holds it), and their wall time;
@@ -52,12 +54,22 @@ def main(argv=None):
         f"{len(names)} parameters of case {args.case!r} at {args.load:g} %, "
         f"{len(outputs)} outputs: {', '.join(names)}"
     )
-    e.sensitivity(pt, names[:1])  # untimed: builds the mapped derivative functions once
-    sol._lu = None  # the timed call below factorises the cycle Jacobian itself
+    # the first call for a parameter set builds its derivative functions (forward mode in
+    # those parameters, mapped over the intervals; kept for the engine's life): timed apart
+    sol._lu = None
     t0 = time.perf_counter()
     exact = e.sensitivity(pt, names)
-    t_exact = time.perf_counter() - t0
-    print(f"exact (one factorisation, {len(names)} columns): {t_exact:.2f} s")
+    t_first = time.perf_counter() - t0
+    repeats = 5
+    t0 = time.perf_counter()
+    for _ in range(repeats):
+        sol._lu = None  # each call factorises the cycle Jacobian itself, as at a new point
+        exact = e.sensitivity(pt, names)
+    t_exact = (time.perf_counter() - t0) / repeats
+    print(
+        f"exact (one factorisation, one multi-column solve): {t_exact:.2f} s a call "
+        f"(mean of {repeats}); the first call, building the derivative functions: {t_first:.2f} s"
+    )
 
     hold = {"crank.p_max": float(sol.p[index["crank.p_max"]])}
     t0 = time.perf_counter()
@@ -78,7 +90,10 @@ def main(argv=None):
         worst[name] = max(rel) if rel else None
     t_fd = time.perf_counter() - t0
     print(f"central differences ({2 * len(names)} converged solves): {t_fd:.1f} s")
-    print(f"cost ratio central differences / exact: {t_fd / t_exact:.1f}")
+    print(
+        f"cost ratio central differences / exact: {t_fd / t_exact:.1f} "
+        f"(with the first call's function building: {t_fd / t_first:.1f})"
+    )
     for name, w in worst.items():
         if w is None:
             print(f"  {name}: flat (no output moves)")

@@ -741,13 +741,16 @@ class Engine:
         sol = point.solution
         if sol.solver.copy_prefixes and self._tells_cylinders_apart(wrt):
             sol = sol.without_symmetry()
-        patterns = {w: self.expand(w) for w in wrt if "*" in w}
-        if patterns:  # d/d(pattern) = sum of the derivatives by every matching parameter
-            names = list(dict.fromkeys(n for w in wrt for n in self.expand(w)))
-            d = self._sensitivity(sol, names)
-            return {
-                o: {w: sum(row[n] for n in self.expand(w)) for w in wrt} for o, row in d.items()
-            }
+        if any("*" in w for w in wrt):
+            # d/d(pattern) = the derivative along the direction that moves every matching
+            # parameter alike (one column, not one per parameter)
+            members = {w: self.expand(w) for w in wrt}
+            names = list(dict.fromkeys(n for w in wrt for n in members[w]))
+            row = {n: i for i, n in enumerate(names)}
+            V = np.zeros((len(names), len(wrt)))
+            for j, w in enumerate(wrt):
+                V[[row[n] for n in members[w]], j] = 1.0
+            return self._sensitivity(sol, names, V, list(wrt))
         return self._sensitivity(sol, list(wrt))
 
     def _tells_cylinders_apart(self, wrt) -> bool:
@@ -760,8 +763,13 @@ class Engine:
                 return True
         return False
 
-    def _sensitivity(self, sol: PeriodicSolution, wrt: list[str]) -> dict[str, dict[str, float]]:
-        """:meth:`sensitivity` of the solution ``sol`` for parameter names (no patterns)."""
+    def _sensitivity(
+        self, sol: PeriodicSolution, wrt: list[str], directions=None, labels=None
+    ) -> dict[str, dict[str, float]]:
+        """:meth:`sensitivity` of the solution ``sol`` for parameter names (no patterns), or
+        along the columns of ``directions`` (a (len(wrt), n) matrix) named ``labels``."""
+        if directions is None:
+            directions, labels = np.eye(len(wrt)), list(wrt)
         n = self.spec.cylinders
         mean_names = [*CYCLE_MEANS, *self.fuel_names]
         p_names = self._pressure_names
@@ -772,7 +780,7 @@ class Engine:
         }
         names = mean_names + p_names
         names += [v for v in dict.fromkeys(d.variable for d in declared.values()) if v not in names]
-        dy = stage_sensitivities(sol, names, wrt)  # (ny, npts, n_wrt)
+        dy = stage_sensitivities(sol, names, wrt, directions)  # (ny, npts, n_directions)
         wts = sol.weights / sol.period
         dmean = {nm: wts @ dy[j] for j, nm in enumerate(mean_names)}
         vals = sol.values(names)
@@ -787,7 +795,7 @@ class Engine:
         ]
         dPmax = dPcyl[int(np.argmax([pk[0] for pk in peaks]))]
         tau = sol.parameter("crank.load_torque")
-        dtau = np.array([1.0 if w == "crank.load_torque" else 0.0 for w in wrt])
+        dtau = np.array([1.0 if w == "crank.load_torque" else 0.0 for w in wrt]) @ directions
         mdot = sum(means[f] for f in self.fuel_names)
         dmdot = sum(dmean[f] for f in self.fuel_names)
         wbar = means["crank.w"]
@@ -814,4 +822,4 @@ class Engine:
             sign = 1.0 if isinstance(d, Peak) else -1.0
             _, at, lw = peak_of_samples(sol.t, sign * vals[d.variable].to_numpy(), sol.period)
             rows[k] = d.scale * sum(wj * dy[j, i] for i, wj in zip(at, lw, strict=True))
-        return {k: dict(zip(wrt, map(float, v), strict=True)) for k, v in rows.items()}
+        return {k: dict(zip(labels, map(float, v), strict=True)) for k, v in rows.items()}
