@@ -136,6 +136,36 @@ ENGINE_CASES = {
         ("fouling: UA loss", "cac", 0.3, "missing physics"),
         {},
     ),
+    # 500 W/K from the manifold (about 750 K) to a 300 K wall: 0.2 MW at 100 % load
+    "engine: exhaust manifold heat loss": (
+        _wall("exh", 500.0),
+        ("wall heat loss", "exh", 500.0, "missing physics"),
+        {},
+    ),
+    # filter loss x4: the extra loss is 3 k_filter, in the inserted element's units (nominal
+    # point 1 kg/s at 1 kg/m3: its dp_nominal is k)
+    "engine: air filter clogging": (
+        _scale("filter", "dp_nominal", 4.0),
+        ("extra pressure loss", "filter", 3.0 * _filter_k(1.0e3, 15.0, 1.17), "missing physics"),
+        {},
+    ),
+    # the turbine's flow scale is a calibration parameter of the set-up (prior sigma 0.02): a
+    # 5 % capacity loss is a drift of it, 0.41 -> 0.3895
+    "engine: turbine flow-capacity loss": (
+        None,
+        ("parameter drift", "turb", ("turb.flow_scale", 0.3895), "parameter drift"),
+        {"params": {"turb.flow_scale": 0.3895}},
+    ),
+    "engine: CA_T sensor bias": (
+        None,
+        ("sensor bias", "CA_T", 8.0, "sensor fault"),
+        {"sensor": {"CA_T": (8.0, 0.0)}},
+    ),
+    "engine: outside library: cooler UA exponent": (
+        _set("cac", "UA_exponent", 1.0),
+        ("(outside the library)", "cac", None, "missing physics"),
+        {},
+    ),
 }
 MODELS = {
     "seatwin.models.air_line:build_air_line": (CASES, LEVELS),
@@ -162,8 +192,9 @@ def run_case(setup, name, seed, cases=None, levels=None, repeats=1):
             p.startswith(loc + ".") for p in res["drift"]["parameters"]
         )
         if res["drift"]:
-            p = f"{loc}.Cd"
-            err = abs(res["drift"]["values"].get(p, float("nan")) - coef) / coef
+            # the truth as (parameter, value), or the value of <location>.Cd
+            p, value = coef if isinstance(coef, tuple) else (f"{loc}.Cd", coef)
+            err = abs(res["drift"]["values"].get(p, float("nan")) - value) / abs(value)
     elif kind is not None and top is not None:
         where = adopted or top
         comps = where.get("components") or [where["location"]]
