@@ -40,6 +40,7 @@ from .evaluate import evaluator
 from .fit import fit
 from .hypotheses import apply_closure, closure_insertable, is_sensor, library
 from .locate import discriminating_point, score_tests
+from .setup import SetupError
 from .version import base_system, edited_system, version_dict
 
 ALPHA = 0.01
@@ -115,6 +116,13 @@ def _prior_params(setup, evaluator, values=None):
     out = []
     for p in setup.calibration:
         v0 = evaluator.value(p.name)
+        if not p.lower <= v0 <= p.upper:
+            # a refit would start clamped to the bound, far from the commissioning value
+            raise SetupError(
+                f"{setup.source}: calibration parameter {p.name}: its commissioning value "
+                f"{v0:g} is outside the set-up's bounds [{p.lower:g}, {p.upper:g}]; give bounds "
+                "around the model's value"
+            )
         start = v0 if values is None else values.get(p.name, v0)
         out.append(
             {
@@ -177,6 +185,7 @@ def discover(
     aug_sys, links = edited_system(setup, physical, parameter_file, _typical_flow(setup))
     base = evaluator(probe, setup)
     aug = evaluator(aug_sys, setup, links, reference=base)
+    _prior_params(setup, aug)  # the priors' bounds checked before any solve
     theta0 = {p.name: aug.value(p.name) for p in setup.calibration}
     cal_names = [p.name for p in setup.calibration]
     strengths = [h.strength for h in testable]

@@ -266,3 +266,32 @@ def test_setup_file_naming_code_is_refused_before_any_import(tmp_path, monkeypat
     monkeypatch.setattr(importlib, "import_module", no_import)
     with pytest.raises(SetupError, match="not a registered model"):
         read_setup(f)
+
+
+def test_priors_whose_bounds_exclude_the_models_value_are_refused_before_any_solve(
+    setup, tmp_path, monkeypatch
+):
+    # outlet.Cd is 0.8 in the air line: bounds [0.9, 1.0] would start every refit clamped at
+    # 0.9, far from the commissioning value, and the refit would end worse than no fit
+    from seatwin.discovery import SetupError, pipeline
+
+    text = setup_for(MODEL).read_text()
+    start = text.index('name = "outlet.Cd"')
+    end = text.index("lower = 0.5", start)
+    bad = text[:end] + "lower = 0.9" + text[end + len("lower = 0.5") :]
+    f = tmp_path / "air_line_discovery.toml"
+    f.write_text(bad)
+    rec = make_recordings(setup, grid(setup, LEVELS), seed=11)
+    solves = []
+    original = pipeline.evaluator
+
+    def counting(*a, **k):
+        ev = original(*a, **k)
+        solve = ev.solve
+        ev.solve = lambda *x, **y: solves.append(1) or solve(*x, **y)
+        return ev
+
+    monkeypatch.setattr(pipeline, "evaluator", counting)
+    with pytest.raises(SetupError, match=r"outlet.Cd: its commissioning value 0.8 is outside"):
+        discover(read_setup(f), rec)
+    assert not solves
