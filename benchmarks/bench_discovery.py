@@ -71,6 +71,19 @@ def _set(component, parameter, value):
     return edit
 
 
+def _flow_dependent_loss(component, parameter, a, m_ref):
+    """``parameter`` -> ``parameter (1 - a (1 - m_flow / m_ref))`` in ``component``'s equations:
+    a loss that grows as the flow falls (none at m_ref), which no constant strength fits."""
+
+    def edit(s):
+        c = s[component]
+        p, m = c[parameter], c["m_flow"]
+        c.substitute(p, p * (1.0 - a * (1.0 - m / m_ref)), "concealed flow-dependent loss")
+        return {}
+
+    return edit
+
+
 def _filter_k(dp=4.0e3, m=0.25, rho=1.5, frac=0.01):
     return dp * rho / (m * (m * m + (frac * m) ** 2) ** 0.5)
 
@@ -161,9 +174,19 @@ ENGINE_CASES = {
         ("sensor bias", "CA_T", 8.0, "sensor fault"),
         {"sensor": {"CA_T": (8.0, 0.0)}},
     ),
-    "engine: outside library: cooler UA exponent": (
+    # the compressor's efficiency falling with its flow: 2.4 % loss at 16 kg/s (about 100 %
+    # load), 9 % at 5 kg/s; the library's efficiency loss is one constant
+    "engine: outside library: compressor loss growing at low flow": (
+        _flow_dependent_loss("comp", "eff_scale", 0.12, 20.0),
+        ("(outside the library)", "comp", None, "missing physics"),
+        {},
+    ),
+    # the cooler's UA exponent 0.6 -> 1.0 (UA falling faster at part load): below what the
+    # channels can see (measured at 298 K: CA_T -0.40 K at 100 %, +0.06 K at 25 % against a
+    # 2 K sigma; TC speed -6 and +3 rev/min against 85), so nothing is to be discovered
+    "engine: cooler UA exponent (below the noise)": (
         _set("cac", "UA_exponent", 1.0),
-        ("(outside the library)", "cac", None, "missing physics"),
+        (None, None, None, "consistent"),
         {},
     ),
 }
@@ -186,7 +209,7 @@ def run_case(setup, name, seed, cases=None, levels=None, repeats=1):
     top = res["ranking"][0] if res["ranking"] else None
     adopted = res.get("adopted")
     located = named = None
-    err = None
+    err = z = None
     if verdict == "parameter drift":
         named = located = bool(res["drift"]) and any(
             p.startswith(loc + ".") for p in res["drift"]["parameters"]
@@ -209,6 +232,8 @@ def run_case(setup, name, seed, cases=None, levels=None, repeats=1):
             named = where["hypothesis"] in ("sensor bias", "sensor gain")
         if coef is not None and adopted and where["hypothesis"] == kind:
             err = abs(adopted["coefficient"] - coef) / abs(coef)
+            u = adopted.get("uncertainty")
+            z = (adopted["coefficient"] - coef) / u if u else None
     ho = res.get("holdout") or {}
     return {
         "case": name,
@@ -220,6 +245,7 @@ def run_case(setup, name, seed, cases=None, levels=None, repeats=1):
         "located": located,
         "named": named,
         "coefficient_error": err,
+        "coefficient_z": z,
         "chi2_before": ho.get("chi2_before"),
         "chi2_after": ho.get("chi2_after"),
         "rms_before": ho.get("rms_before"),
@@ -257,7 +283,8 @@ def main(argv=None):
         print(
             f"{r['case']:32s} verdict={r['verdict']:16s} top={r['top']:45s} "
             f"located={_fmt(r['located'])} named={_fmt(r['named'])} "
-            f"coef_err={_fmt(r['coefficient_error'])} holdout chi2 {_fmt(r['chi2_before'])} -> "
+            f"coef_err={_fmt(r['coefficient_error'])} (z {_fmt(r['coefficient_z'])}) "
+            f"holdout chi2 {_fmt(r['chi2_before'])} -> "
             f"{_fmt(r['chi2_after'])} (n={r['n_holdout']}), rms {_fmt(r['rms_before'])} -> "
             f"{_fmt(r['rms_after'])}  [{r['seconds']:.1f} s, {r['n_points']} recordings]",
             flush=True,
