@@ -275,19 +275,11 @@ class Model:
     def _alias_guesses(self) -> dict[int, float]:
         """Index in z -> nonzero start value of an alias ``a = k z_i`` (first declared)."""
         if "alias_guesses" not in self._cache:
-            zpos = {self.z[i].element_hash(): i for i in range(self.n_unknowns)}
             out: dict[int, float] = {}
-            for name, e in self.structure.alias.items():
+            for name, (kind, i, factor) in self.alias_roots().items():
                 v = self.flat.variables.get(name)
-                if v is None or v.start == 0.0 or e.numel() != 1:
-                    continue
-                sign, root = 1.0, e
-                if root.is_op(ca.OP_NEG):
-                    sign, root = -1.0, root.dep(0)
-                elif root.is_op(ca.OP_MUL) and root.dep(0).is_constant():
-                    sign, root = float(root.dep(0)), root.dep(1)
-                if root.is_symbolic() and root.element_hash() in zpos and sign != 0.0:
-                    out.setdefault(zpos[root.element_hash()], v.start / sign)
+                if kind == "z" and v is not None and v.start != 0.0:
+                    out.setdefault(i, v.start / factor)
             self._cache["alias_guesses"] = out
         return self._cache["alias_guesses"]
 
