@@ -22,6 +22,13 @@ bootstrap (points resampled with replacement, ``n_boot`` times; Meinshausen & Bu
 a term's inclusion
 probability is the fraction of resamples that keep it, and the recovered form keeps the terms
 included in at least ``keep`` of them, refit by weighted least squares with their covariance.
+
+Why not PySINDy: its STLSQ is :func:`stlsq` here (the same coefficients in every trial of
+``python benchmarks/bench_closure_regression.py``), and it thresholds on magnitude. The closure
+needs a threshold on significance with the known measurement uncertainties. On closure-shaped
+data (the true form 0.3 - 0.1 m^ among the six features), :func:`sparse_t` kept exactly the true
+terms in 24 % of 200 trials with 9 points and 58 % with 36; the magnitude threshold did so in
+0 % and 4 %. The bootstrap above then keeps the stable terms.
 """
 
 from __future__ import annotations
