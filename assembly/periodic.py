@@ -20,6 +20,11 @@ interval k are the representative's at interval k - shift. The copies of a group
 while all their parameters equal the representative's (except the listed phase parameters);
 otherwise the whole group is solved like any other part. This is how identical cylinders are
 computed once.
+
+Size (about 1,300 lines): one solver whose parts share the collocation layout. The interval
+groups' row and column maps, the symmetry reduction over one firing interval, the Newton and
+chord steps, the sensitivities and the solution's column evaluation all index the same cycle
+vector W; split apart, each would need that private layout as a public interface.
 """
 
 from __future__ import annotations

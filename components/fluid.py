@@ -39,6 +39,11 @@ Sources: J. B. Heywood, *Internal Combustion Engine Fundamentals*, McGraw-Hill 1
 Transfer*, 6th ed., Wiley 2007, sec. 11.4 (effectiveness-NTU); Modelica Standard Library 4.0,
 ``Modelica.Fluid`` (Sources.Boundary_pT, Sources.MassFlowSource_T, Vessels.ClosedVolume,
 Fittings, Pipes.DynamicPipe with a staggered grid).
+
+Size (about 1,100 lines): the gas-side component library, one class per component, all built on
+the shared stream-connector helpers (the fluid component and two-port bases, the symbolic
+medium, the inflow-temperature and loss equations), as Modelica.Fluid keeps its parts in one
+package.
 """
 
 from __future__ import annotations

@@ -23,6 +23,10 @@ temperature T of the element. Enthalpy flows through a port are upwind, with the
 and negative parts of the port flow (pos(m) = (m + sqrt(m^2 + m_small^2)) / 2, neg = m - pos) as
 in :mod:`seatwin.components.fluid`, so energy is conserved to round-off across every connection
 in either flow direction. Media: :mod:`seatwin.components.liquid_media`.
+
+Size (about 1,000 lines): the incompressible component library, one class per part, all built on
+the public partial models above (PartialLiquid, TwoPort, PartialVolume), as
+Modelica.Thermal.FluidHeatFlow keeps its parts in one package.
 """
 
 from __future__ import annotations

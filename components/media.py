@@ -86,6 +86,10 @@ References
   (stoichiometry, burnt-gas mixtures).
 - Y. A. Çengel, M. A. Boles: "Thermodynamics: An Engineering Approach", Table A-2 (ideal-gas cp
   of air), used for the validation tests.
+
+Size (about 950 lines): the property models (species polynomials, ideal-gas mixture, fuel, air
+and burnt gas, constant-property media) share the float/numpy/CasADi dispatch and the species
+data; a medium is one interface (ThermoMedium) with its implementations next to it.
 """
 
 from __future__ import annotations

@@ -25,6 +25,12 @@ omega_rated`` [N m], held by the PI speed governor at the rated speed (a generat
 constant speed). The Chen–Flynn friction law needs the cycle's peak pressure ``crank.p_max``;
 it is found by fixed-point iteration on the periodic solution (the friction changes the fuel by
 about 1 % per 10 bar, so two or three solves reach 0.1 bar).
+
+Size (about 830 lines): Engine is the facade that the command line, trust checks, dataset and
+diagnosis use. The solve strategy lives in assembly/operating_points.py, the output reductions
+in assembly/periodic_outputs.py and the cylinder rotation in assembly/unit_rotation.py. What
+remains here is engine-specific: the outputs and their sensitivities by the chain rule,
+transients and reference points.
 """
 
 from __future__ import annotations

@@ -157,6 +157,10 @@ References
 * F. N. Fritsch, R. E. Carlson, Monotone piecewise cubic interpolation, SIAM J. Numer. Anal. 17(2),
   1980.
 * Modelica Standard Library, Modelica.Fluid.Utilities.regRoot.
+
+Size (about 1,250 lines): three map kinds (compressor, turbine, mechanical losses), each an SAE-
+format reader, a validated data class and a C1 CasADi interpolant built on the same spline
+helper and unit conventions; a reader and its interpolant change together.
 """
 
 from __future__ import annotations
