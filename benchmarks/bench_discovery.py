@@ -181,6 +181,13 @@ ENGINE_CASES = {
         ("(outside the library)", "comp", None, "missing physics"),
         {},
     ),
+    # the cooler's fouling growing as its flow falls: UA loss 8 % at 16 kg/s, 30 % at 5 kg/s;
+    # the library's UA loss is one constant
+    "engine: outside library: cooler fouling growing at low flow": (
+        _flow_dependent_loss("cac", "UA_nominal", 0.4, 20.0),
+        ("(outside the library)", "cac", None, "missing physics"),
+        {},
+    ),
     # the cooler's UA exponent 0.6 -> 1.0 (UA falling faster at part load): below what the
     # channels can see (measured at 298 K: CA_T -0.40 K at 100 %, +0.06 K at 25 % against a
     # 2 K sigma; TC speed -6 and +3 rev/min against 85), so nothing is to be discovered
