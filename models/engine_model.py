@@ -46,7 +46,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
-from seatwin.assembly.errors import SolverError
+from seatwin.assembly.errors import ParameterError, SolverError
 from seatwin.assembly.operating_points import Feedback, OperatingPointService
 from seatwin.assembly.periodic import PeriodicSolution, Symmetry
 from seatwin.assembly.periodic_outputs import (
@@ -350,9 +350,26 @@ class Engine:
                     + "`)"
                 )
 
+    #: admissible generator load [% of rated power]: from no load to the 10 % overload of
+    #: ISO 3046-1 (the model absorbs power; motoring, a negative load, is not modelled)
+    load_range = (0.0, 110.0)
+
     def load_torque(self, load_pct: float) -> float:
-        """Generator load torque [N m] at ``load_pct`` % of rated power and rated speed."""
-        return load_pct / 100.0 * self.spec.rated_power / self.spec.omega
+        """Generator load torque [N m] at ``load_pct`` % of rated power and rated speed; a load
+        outside :attr:`load_range` is refused before any solve."""
+        lo, hi = self.load_range
+        try:
+            value = float(load_pct)
+        except (TypeError, ValueError):
+            value = math.nan
+        if not lo <= value <= hi:  # NaN fails too
+            raise ParameterError(
+                f"engine {self.spec.name!r}: load {load_pct!r} % is outside the admissible range "
+                f"[{lo:g}, {hi:g}] % of rated power (crank.load_torque = load / 100 x "
+                f"{self.spec.rated_power:g} W / {self.spec.omega:.4g} rad/s); give a load in that "
+                "range"
+            )
+        return value / 100.0 * self.spec.rated_power / self.spec.omega
 
     def operating_parameters(
         self, load_pct: float, ambient_temperature: float | None = None, overrides=None

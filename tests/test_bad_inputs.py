@@ -74,6 +74,10 @@ CASES = [
         {"p.csv": _W8L_WITHOUT_UA},
     ),
     Case("ambient at 0 K", ["steady", "w8l50df", "--ambient-temperature", "0"], 2, "amb.T"),
+    # the generator load is admissible from 0 to the 10 % overload of ISO 3046-1: 500 % and a
+    # negative load ended as solver failures before (NaN cylinder temperatures, IDAS errors)
+    Case("load far above rated", ["steady", "w8l50df", "--load", "500"], 2, "[0, 110] %"),
+    Case("negative load", ["steady", "w8l50df", "--load", "-20"], 2, "load -20"),
     Case("--set without =", ["steady", "two_masses", "--set", "mass1.C"], 2, "mass1.C"),
     Case(
         "--load-step on a system",
