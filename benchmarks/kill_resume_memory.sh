@@ -35,6 +35,7 @@ sample & sampler=$!
 for k in 1 2 3; do
   setsid bash -c "$(declare -f study); study" > "run$k.log" 2>&1 &
   pid=$!
+  disown "$pid"  # no job-control message when it is killed
   sleep "$gap"
   kill -9 -- "-$pid" 2>/dev/null || true
   echo "run $k killed after $gap s"
