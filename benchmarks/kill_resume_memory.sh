@@ -20,6 +20,7 @@ printf "point,amb.T\n" > design.csv
 for i in $(seq 0 9); do echo "$i,$((290 + 2 * i))" >> design.csv; done
 study() { seatwin study w8l50df --design design.csv --load 100 75 50 25 --out out.parquet --no-progress; }
 sample() {
+  set +e +o pipefail  # ps and pgrep fail when no compiler runs: keep sampling
   while true; do
     used=$(free -m | awk '/Mem:/{print $3}')
     n=$(pgrep -c cc1 || true)
