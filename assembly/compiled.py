@@ -158,7 +158,6 @@ def _build(f: ca.Function, cc: str, folder: Path | None = None) -> ca.Function:
     if lib.exists():
         return ca.external(f.name(), str(lib))
     limit = max_memory()
-    _check_oom_marker(lib, limit)
     # one compiler per library across processes (Dask workers build the same functions), held
     # by the compilation itself: the lock's open file is handed to the detached compiler, so
     # the lock lasts as long as the compiler runs, whoever started it and whether or not that
@@ -169,7 +168,7 @@ def _build(f: ca.Function, cc: str, folder: Path | None = None) -> ca.Function:
     try:
         fcntl.flock(fd, fcntl.LOCK_EX)
         if not lib.exists():
-            _check_oom_marker(lib, limit)  # another process may have failed meanwhile
+            _check_oom_marker(lib, limit)  # an earlier compile ran out of memory: not again
             _compile(src, f.name(), cc, folder, lib, fd, limit)
     finally:
         # closing our descriptor leaves the lock with the compiler's copy until it exits (an

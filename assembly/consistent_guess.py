@@ -30,17 +30,17 @@ def complete_algebraic(
     Z = np.array(Z, dtype=float, copy=True)
     if free.size == 0 or model.n_unknowns == 0:
         return Z, 0.0
+    # the unknowns as two inputs: the held ones (a full-length vector whose free entries are
+    # unused) and the free ones
     z_free = ca.SX.sym("z_free", free.size)
-    z_full = ca.vertcat(*[model.z[i] for i in range(model.n_unknowns)])
-    z_sub = ca.substitute(z_full, ca.vertcat(*[model.z[int(i)] for i in free]), z_free)
-    g = ca.substitute(model.alg, z_full, z_sub)
+    held = ca.SX.sym("z_held", model.n_unknowns)
+    slot = {int(i): j for j, i in enumerate(free)}
+    z = ca.vertcat(*[z_free[slot[i]] if i in slot else held[i] for i in range(model.n_unknowns)])
+    g = ca.substitute(model.alg, model.z, z)
     rows = sorted({r for r in ca.jacobian_sparsity(g, z_free).get_triplet()[0]})
     if not rows:
         return Z, 0.0
     g = g[rows]
-    held = ca.SX.sym("z_held", model.n_unknowns)
-    keep = np.setdiff1d(np.arange(model.n_unknowns), free)
-    g = ca.substitute(g, ca.vertcat(*[model.z[int(i)] for i in keep]), held[keep.tolist()])
     f = ca.Function(
         "complete", [model.t, model.x, held, z_free, model.u, model.p], [g, ca.jacobian(g, z_free)]
     )
