@@ -1,4 +1,14 @@
-"""``seatwin discover``: discrepancy discovery on recordings (see docs/discovery.md)."""
+"""``seatwin discover``: discrepancy discovery on recordings (see docs/discovery.md).
+
+::
+
+    seatwin discover (MODEL | --model PKG.MOD:CALLABLE --setup FILE) --recordings FILE --out DIR
+
+``MODEL`` is a registered model (its set-up file ``<builder module>_discovery.toml`` is found
+next to its builder). A Python builder of the user's own is imported and run only when given
+explicitly with ``--model`` (with its ``--setup`` file); nothing typed as ``MODEL`` or written
+in a file is imported.
+"""
 
 from __future__ import annotations
 
@@ -7,11 +17,25 @@ import sys
 
 
 def cmd_discover(args) -> int:
-    from seatwin.discovery import discover, read_setup, save, setup_for
+    from seatwin.discovery import SetupError, discover, read_setup, save, setup_for
     from seatwin.discovery.report import write_report
     from seatwin.models.recordings import read_recordings
 
-    setup = read_setup(args.setup or setup_for(args.model))
+    if (args.model is None) == (args.builder is None):
+        raise SetupError(
+            "give a registered MODEL, or your own builder explicitly with --model "
+            "PKG.MOD:CALLABLE and its --setup FILE (not both)"
+        )
+    if args.builder is not None:
+        if not args.setup:
+            raise SetupError(
+                f"--model {args.builder} needs its discovery set-up: --setup FILE "
+                "(see seatwin.discovery.setup)"
+            )
+        setup = read_setup(args.setup, builder=args.builder)
+    else:
+        setup = read_setup(args.setup or setup_for(args.model))
+    args.model = args.model or args.builder
     rec = read_recordings(args.recordings, setup.schema())
     log = None if args.json else (lambda msg: print(msg, file=sys.stderr, flush=True))
     result = discover(
@@ -93,7 +117,13 @@ def register(subparsers) -> None:
         "discover",
         help="locate a model/recordings mismatch, name and model the missing physics",
     )
-    p.add_argument("model", help="registered model name or builder 'module:callable'")
+    p.add_argument("model", nargs="?", help="registered model name (seatwin models)")
+    p.add_argument(
+        "--model",
+        dest="builder",
+        metavar="PKG.MOD:CALLABLE",
+        help="your own builder of a System: imports and runs this Python code (needs --setup)",
+    )
     p.add_argument("--recordings", required=True, help="recordings file (.csv or .parquet)")
     p.add_argument("--params", help="parameter file of the model (commissioning values)")
     p.add_argument("--setup", help="discovery set-up TOML (default: next to the model's builder)")

@@ -147,8 +147,14 @@ def _need(table: dict, key: str, where: str, kind=None):
     return v
 
 
-def read_setup(path: str | Path) -> DiscoverySetup:
-    """Read and check a discovery set-up TOML file (see the module docstring)."""
+def read_setup(path: str | Path, builder: str | None = None) -> DiscoverySetup:
+    """Read and check a discovery set-up TOML file (see the module docstring).
+
+    The file's ``[model] builder`` must name a registered model or its builder (checked before
+    anything is imported). ``builder`` (``"module:callable"``), given from Python code or the
+    command line's explicit ``--model``, replaces it: the user's own builder, which is the one
+    way a set-up runs code that is not registered; the file's entry is then optional and not
+    used."""
     path = Path(path)
     if not path.exists():
         raise SetupError(
@@ -162,9 +168,12 @@ def read_setup(path: str | Path) -> DiscoverySetup:
         raise SetupError(f"{path}: not valid TOML: {err}") from None
     src = str(path)
     model = raw.get("model", {})
-    builder = registered_builder(
-        _need(model, "builder", f"{src} [model]"), f"{src} [model] builder"
-    )
+    if builder is None:
+        builder = registered_builder(
+            _need(model, "builder", f"{src} [model]"), f"{src} [model] builder"
+        )
+    elif not isinstance(builder, str) or builder.count(":") != 1:
+        raise SetupError(f"builder must be 'module:callable', got {builder!r}")
     conds = []
     for name, t in raw.get("conditions", {}).items():
         w = f"{src} [conditions.{name}]"
@@ -234,8 +243,8 @@ def read_setup(path: str | Path) -> DiscoverySetup:
 def registered_builder(builder: str, where: str) -> str:
     """The builder a file names, checked before anything is imported: a registered model's name
     or its builder ``module:callable`` (a data file never names code to run). A Python builder
-    of the user's own stays possible from Python code and from ``seatwin discover MODULE:CALLABLE``
-    typed on the command line."""
+    of the user's own stays possible from Python code (``read_setup(path, builder=...)``) and from
+    the command line's explicit ``seatwin discover --model MODULE:CALLABLE``."""
     from seatwin.models.registry import MODELS
 
     if builder in MODELS and MODELS[builder].builder:
@@ -251,22 +260,30 @@ def registered_builder(builder: str, where: str) -> str:
 
 
 def setup_for(model: str) -> Path:
-    """The set-up file of a registered model name or a ``module:callable`` builder:
-    ``<builder module>_discovery.toml`` next to the builder's module."""
+    """The set-up file of a registered model (its name or its builder's ``module:callable``):
+    ``<builder module>_discovery.toml`` next to the module of its builder. Nothing is imported
+    for a name that is not registered (a user's own builder comes with its own ``--setup``
+    file)."""
     import importlib.util
 
-    builder = model
-    if ":" not in model:
-        from seatwin.models.registry import MODELS
+    from seatwin.models.registry import MODELS
 
-        if model not in MODELS:
-            raise SetupError(
-                f"unknown model {model!r}: give a registered name ({', '.join(sorted(MODELS))}) "
-                "or a builder 'module:callable'"
-            )
-        builder = MODELS[model].builder
-        if builder is None:
-            raise SetupError(f"model {model!r} has no builder of a System to edit")
+    known = {e.builder for e in MODELS.values() if e.builder}
+    if model in known:  # a registered model's builder, by its "module:callable"
+        model = next(n for n, e in MODELS.items() if e.builder == model)
+    if model not in MODELS:
+        hint = (
+            f"; a Python builder is imported only when given explicitly: --model {model} "
+            "--setup FILE"
+            if ":" in model
+            else ""
+        )
+        raise SetupError(
+            f"unknown model {model!r}: give a registered name ({', '.join(sorted(MODELS))})" + hint
+        )
+    builder = MODELS[model].builder
+    if builder is None:
+        raise SetupError(f"model {model!r} has no builder of a System to edit")
     module = builder.split(":", 1)[0]
     spec = importlib.util.find_spec(module)
     if spec is None or spec.origin is None:

@@ -311,6 +311,46 @@ CASES = [
         2,
         "no.csv",
     ),
+    # ---------------------------------------------------------------- discover
+    # a builder typed as MODEL is refused before anything is imported (issue 24: user code runs
+    # only behind the explicit --model option)
+    Case(
+        "discover: builder as MODEL",
+        ["discover", "os:system", "--recordings", "{tmp}/r.csv", "--out", "{tmp}/o"],
+        2,
+        "--model os:system",
+    ),
+    Case(
+        "discover: unknown model",
+        ["discover", "air_lin", "--recordings", "{tmp}/r.csv", "--out", "{tmp}/o"],
+        2,
+        "air_lin",
+    ),
+    Case(
+        "discover: --model without --setup",
+        ["discover", "--model", "mypkg.mine:build", "--recordings", "{tmp}/r.csv", "--out", "o"],
+        2,
+        "--setup",
+    ),
+    Case(
+        "discover: MODEL and --model",
+        ["discover", "air_line", "--model", "a.b:c", "--recordings", "r.csv", "--out", "o"],
+        2,
+        "not both",
+    ),
+    Case(
+        "discover: recordings file missing",
+        ["discover", "air_line", "--recordings", "{tmp}/none.csv", "--out", "{tmp}/o"],
+        2,
+        "none.csv",
+    ),
+    Case(
+        "discover: empty recordings file",
+        ["discover", "air_line", "--recordings", "{tmp}/r.csv", "--out", "{tmp}/o"],
+        2,
+        "r.csv",
+        {"r.csv": ""},
+    ),
     # ---------------------------------------------------------------- trust
     Case("trust: unknown model", ["trust", "nosuch", "--workers", "0"], 2, "nosuch"),
     Case(
@@ -398,3 +438,21 @@ def test_a_partly_failed_study_keeps_every_converged_row(tmp_path, capsys):
     # 3 rows: 2 failed (x in the fail region), 1 converged with its outputs
     assert res["status"].tolist() == ["failed", "failed", "converged"]
     assert res.loc[res.status == "converged", "f"].notna().all()
+
+
+def test_a_builder_typed_as_model_is_never_imported(tmp_path, capsys, monkeypatch):
+    """``seatwin discover pkg.mod:fn`` must refuse before importing ``pkg`` (importing runs the
+    package's code): a package on the path that leaves a marker file when imported is named as
+    MODEL, and the marker must not appear."""
+    pkg = tmp_path / "evilpkg"
+    pkg.mkdir()
+    marker = tmp_path / "imported"
+    (pkg / "__init__.py").write_text(f"open({str(marker)!r}, 'w').close()\n")
+    (pkg / "mod.py").write_text("def build():\n    raise SystemExit('ran')\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.delenv("SEATWIN_DEBUG", raising=False)
+    argv = ["discover", "evilpkg.mod:build", "--recordings", "r.csv", "--out", str(tmp_path / "o")]
+    assert main(argv) == 2  # 2: bad input (docs/cli.md)
+    assert "--model evilpkg.mod:build" in capsys.readouterr().err
+    assert not marker.exists()
+    assert "evilpkg" not in sys.modules

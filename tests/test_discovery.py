@@ -212,6 +212,43 @@ def test_cli_discover_json(setup, tmp_path, capsys):
     assert (tmp_path / "o" / "index.html").exists()
 
 
+def test_cli_discover_runs_a_users_own_builder_given_explicitly(setup, tmp_path, capsys):
+    # a builder outside the registry runs from the command line behind --model (issue 24 §5):
+    # the user's module wraps the air line, and its set-up file names no builder at all
+    import sys
+
+    from seatwin.cli import main
+    from seatwin.models.recordings import write_recordings
+
+    pkg = tmp_path / "userpkg"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text("")
+    (pkg / "lines.py").write_text(
+        "from seatwin.models.air_line import build_air_line\n\n"
+        "CALLS = []\n\n\n"
+        "def my_line(**kw):\n    CALLS.append(kw)\n    return build_air_line(**kw)\n"
+    )
+    text = setup_for(MODEL).read_text()
+    line = next(ln for ln in text.splitlines() if ln.strip().startswith("builder"))
+    (tmp_path / "mine.toml").write_text(text.replace(line, ""))
+    rec = make_recordings(
+        setup, grid(setup, {"p_supply": [1.3e5, 2.0e5], "T_coolant": [290.0, 320.0]}), seed=2
+    )
+    path = write_recordings(rec, tmp_path / "rec.csv")
+    sys.path.insert(0, str(tmp_path))
+    try:
+        argv = ["discover", "--model", "userpkg.lines:my_line", "--setup"]
+        argv += [str(tmp_path / "mine.toml"), "--recordings", str(path)]
+        argv += ["--out", str(tmp_path / "o"), "--json"]
+        assert main(argv) == 0
+        assert sys.modules["userpkg.lines"].CALLS  # the user's builder built the model
+    finally:
+        sys.path.remove(str(tmp_path))
+        for name in [m for m in sys.modules if m.startswith("userpkg")]:
+            del sys.modules[name]
+    assert json.loads(capsys.readouterr().out)["verdict"] == "consistent"  # clean recordings
+
+
 def test_a_constant_closure_is_the_constant_hypothesis(setup):
     # s = xi_0 (m/m_ref)^0 written into the cooler's equations equals the UA loss xi_0 itself
     from seatwin.discovery.hypotheses import apply_closure
