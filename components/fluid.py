@@ -64,6 +64,9 @@ __all__ = [
     "Ambient",
     "ChargeAirCooler",
     "ConstantPropertyLiquid",
+    "FluidMassFlowSensor",
+    "FluidPressureSensor",
+    "FluidTemperatureSensor",
     "HeatExchanger",
     "MassFlowSource",
     "Pipe",
@@ -1045,7 +1048,33 @@ class Pipe(Composite):
 
 
 # --------------------------------------------------------------------------------------------------
-# Ideal sensors of a fluid port (no flow through them)
+# Ideal sensors: of a fluid port (no flow through them) and in line (the flow through them)
+
+
+class FluidMassFlowSensor(Component):
+    """Ideal mass-flow sensor in line on a gas or liquid path (Modelica.Fluid.Sensors.
+    MassFlowRate): no pressure drop, no storage, enthalpy and composition pass through::
+
+        port_a.p = port_b.p,   port_a.m_flow + port_b.m_flow = 0
+        port_b.h_outflow = inStream(port_a.h_outflow)   (and a <-> b; xb likewise)
+        m_flow.y = port_a.m_flow                          [kg/s], positive from a to b
+
+    Connect ``m_flow`` (RealOutput) to a :class:`~seatwin.components.sensors.Sensor`'s ``u`` for
+    a measurement with lag, noise and offsets.
+    """
+
+    def __init__(self, name):
+        super().__init__(name)
+        self.port_a = self.add_port("port_a", FluidPort, required=True)
+        self.port_b = self.add_port("port_b", FluidPort, required=True)
+        self.m_flow = self.add_port("m_flow", RealOutput)
+        a, b = self.port_a, self.port_b
+        self.equation(a.p, b.p, "no pressure drop: port_a.p = port_b.p")
+        self.equation(a.m_flow + b.m_flow, 0.0, "no storage: port_a.m_flow + port_b.m_flow = 0")
+        for var in ("h_outflow", "xb_outflow"):
+            self.equation(getattr(a, var), b.in_stream(var), f"port_a.{var} = inStream(port_b)")
+            self.equation(getattr(b, var), a.in_stream(var), f"port_b.{var} = inStream(port_a)")
+        self.equation(self.m_flow.y, a.m_flow, "m_flow = port_a.m_flow")
 
 
 class FluidPressureSensor(Component):

@@ -16,6 +16,7 @@ from seatwin.components.base import ModelDefinitionError
 from seatwin.components.fluid import (
     Ambient,
     ConstantPropertyLiquid,
+    FluidMassFlowSensor,
     FluidTemperatureSensor,
     HeatExchanger,
     MassFlowSource,
@@ -320,6 +321,34 @@ def test_temperature_sensor_reads_the_volume_temperature():
     assert op["ts.T.y"] == pytest.approx(420.0, rel=1e-10)
     assert op["ts.T.y"] == pytest.approx(op["v.T"], rel=1e-10)
     assert op["ts.port.m_flow"] == 0.0
+
+
+def test_mass_flow_sensor_in_line_reads_the_flow_and_changes_nothing():
+    # an ideal in-line sensor between a volume and its outlet orifice: it reads the orifice's
+    # flow, and the system solves to the same state as without it (no drop, no storage)
+    def line(with_sensor):
+        s = System("metered")
+        src = s.add(MassFlowSource("src", AIR, m_flow=0.6, T=420.0, xb=0.2))
+        v = s.add(Volume("v", AIR, V=0.1, p_start=1.5e5, T_start=400.0, xb_start=0.2))
+        r = s.add(Restriction("r", AIR, Cd=0.8, A=5e-3, T_start=400.0))
+        out = s.add(Ambient("out", AIR, p=1e5))
+        s.connect(src.port, v.port_1)
+        if with_sensor:
+            fs = s.add(FluidMassFlowSensor("fs"))
+            s.connect(v.port_2, fs.port_a)
+            s.connect(fs.port_b, r.port_a)
+        else:
+            s.connect(v.port_2, r.port_a)
+        s.connect(r.port_b, out.port)
+        return s.build().steady_state()
+
+    op, bare = line(True), line(False)
+    # steady state: what the source feeds leaves through the orifice (Newton tolerance)
+    assert op["fs.m_flow.y"] == pytest.approx(0.6, rel=1e-9)
+    assert op["fs.m_flow.y"] == pytest.approx(op["r.m_flow"], rel=1e-12)  # alias: round-off
+    # the volume's pressure and temperature as without the sensor (Newton tolerance)
+    assert op["v.p"] == pytest.approx(bare["v.p"], rel=1e-9)
+    assert op["v.T"] == pytest.approx(bare["v.T"], rel=1e-9)
 
 
 # ------------------------------------------------------------------------------- volume
