@@ -65,6 +65,7 @@ from seatwin.components.sensors import Sensor
 from .inline_engine import (
     CYCLE,
     EngineSpec,
+    bank_suffix,
     build_engine,
     cycle_balances,
     layout_symmetry,
@@ -84,7 +85,7 @@ OUTPUTS = {
     "CA_P": ("bar", "charge air (intake receiver) pressure, absolute, cycle mean"),
     "CA_T": ("K", "charge air (intake receiver) temperature, cycle mean"),
     "FOC": ("g/kWh", "brake specific fuel oil consumption"),
-    "air_mass_flow": ("kg/s", "compressor mass flow, cycle mean"),
+    "air_mass_flow": ("kg/s", "air mass flow into the compressors (all banks), cycle mean"),
     "brake_power": ("kW", "brake power (generator load torque times mean speed)"),
     "fuel_per_cycle": ("g", "fuel burnt per cylinder and cycle"),
     "speed_rpm": ("rev/min", "mean crank speed"),
@@ -133,6 +134,25 @@ CYCLE_MEANS = (
     "crank.w",
     "comp.port_a.m_flow",
 )
+
+#: outputs of each further bank of a V engine: name -> (variable of bank A, scale to the output's
+#: unit). Bank B's are ``<name>_b`` of bank B's components (``mean(shaft_b.w)`` ...), in the
+#: units of :data:`OUTPUTS`; ``air_mass_flow`` is then the engine's total (all compressors).
+BANK_OUTPUTS = {
+    "TC_RPM": ("shaft.w", 30.0 / math.pi),
+    "Exh_T": ("exh.T", 1.0),
+    "Exh_T_after_turbine": ("turb.T_out", 1.0),
+    "CA_P": ("rec.p", 1e-5),
+    "CA_T": ("rec.T", 1.0),
+    "air_mass_flow": ("comp.port_a.m_flow", 1.0),
+}
+
+
+def bank_variable(variable: str, suffix: str) -> str:
+    """Bank A's ``variable`` on the bank whose components carry ``suffix``
+    (``bank_variable("shaft.w", "_b") == "shaft_b.w"``)."""
+    component, _, rest = variable.partition(".")
+    return f"{component}{suffix}.{rest}"
 
 
 @dataclass
@@ -634,6 +654,30 @@ class Engine:
         return f"unit{k}.cyl.exhaust.m_flow", f"unit{k}.cyl.T"
 
     @property
+    def bank_outputs(self) -> dict[str, tuple[str, float, str]]:
+        """The default outputs of the further banks of a V engine (none in line): output name
+        (``TC_RPM_b``, ``CA_P_b`` ...) -> (variable, scale, unit), from :data:`BANK_OUTPUTS` on
+        each bank's components, in the units of :data:`OUTPUTS`."""
+        out = {}
+        for b in range(1, len(self.spec.banks)):
+            suffix = bank_suffix(b)
+            for name, (variable, scale) in BANK_OUTPUTS.items():
+                out[name + suffix] = (bank_variable(variable, suffix), scale, OUTPUTS[name][0])
+        return out
+
+    @property
+    def _cycle_means(self) -> list[str]:
+        """Every cycle-mean variable the default outputs are made from, all banks."""
+        return [*CYCLE_MEANS, *(v for v, _, _ in self.bank_outputs.values()), *self.fuel_names]
+
+    @property
+    def _compressor_flows(self) -> list[str]:
+        """Mass flow into every compressor of the layout [kg/s] (one per bank)."""
+        return ["comp.port_a.m_flow"] + [
+            v for k, (v, _, _) in self.bank_outputs.items() if k.startswith("air_mass_flow")
+        ]
+
+    @property
     def fuel_names(self) -> list[str]:
         """The cylinders' fuel burning rates [kg/s]; their cycle means sum to the engine's fuel
         consumption."""
@@ -651,8 +695,8 @@ class Engine:
         n = self.spec.cylinders
         gas_names = [v for k in range(1, n + 1) for v in self._exhaust_names(k)]
         # every variable below in one evaluation (the solution keeps them)
-        sol.columns([*CYCLE_MEANS, *self.fuel_names, *self._pressure_names, *gas_names])
-        means = sol.means([*CYCLE_MEANS, *self.fuel_names])
+        sol.columns([*self._cycle_means, *self._pressure_names, *gas_names])
+        means = sol.means(self._cycle_means)
         pcyl = self._pmax_cyl(sol)
         p = sol.p
         tau = float(p[self.model.parameter_index["crank.load_torque"]])
@@ -680,11 +724,12 @@ class Engine:
             "CA_P": float(means["rec.p"]) / 1e5,
             "CA_T": float(means["rec.T"]),
             "FOC": mdot_f * 3.6e9 / power if power > 0 else float("nan"),
-            "air_mass_flow": float(means["comp.port_a.m_flow"]),
+            "air_mass_flow": float(sum(means[v] for v in self._compressor_flows)),
             "brake_power": power / 1e3,
             "fuel_per_cycle": float(fuel) * 1e3,
             "speed_rpm": float(means["crank.w"]) * 30.0 / math.pi,
         }
+        out.update({k: float(means[v]) * c for k, (v, c, _) in self.bank_outputs.items()})
         if self.declared_outputs:
             out.update(evaluate_outputs(sol, self.declared_outputs))
         return out
@@ -708,6 +753,7 @@ class Engine:
             definition = parse_output(definition, scale, unit or "")
         n = self.spec.cylinders
         taken = {*OUTPUTS, *(f"{o}{k}" for o in ("Pmax_cyl", "Exh_T_cyl") for k in range(1, n + 1))}
+        taken |= set(self.bank_outputs)
         if name in taken:
             raise ValueError(
                 f"output {name!r} is one of the engine's default outputs; choose another name"
@@ -723,6 +769,7 @@ class Engine:
         """Unit of every output of :meth:`outputs`: the defaults (:data:`OUTPUTS`) and the
         declared ones."""
         units = {k: u for k, (u, _) in OUTPUTS.items()}
+        units.update({k: unit for k, (_, _, unit) in self.bank_outputs.items()})
         units.update({k: d.unit for k, d in self.declared_outputs.items()})
         return units
 
@@ -794,7 +841,7 @@ class Engine:
         if directions is None:
             directions, labels = np.eye(len(wrt)), list(wrt)
         n = self.spec.cylinders
-        mean_names = [*CYCLE_MEANS, *self.fuel_names]
+        mean_names = self._cycle_means
         p_names = self._pressure_names
         # declared outputs that are means, peaks or minima of a variable (a flow-weighted mean
         # has no derivative here)
@@ -832,8 +879,9 @@ class Engine:
             "CA_P": dmean["rec.p"] / 1e5,
             "CA_T": dmean["rec.T"],
             "FOC": dfoc,
-            "air_mass_flow": dmean["comp.port_a.m_flow"],
+            "air_mass_flow": sum(dmean[v] for v in self._compressor_flows),
         }
+        rows.update({k: dmean[v] * c for k, (v, c, _) in self.bank_outputs.items()})
         rows.update({f"Pmax_cyl{c + 1}": dPcyl[c] for c in range(n)})
         row_of = {nm: j for j, nm in enumerate(names)}
         for k, d in declared.items():

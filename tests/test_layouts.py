@@ -133,3 +133,23 @@ def test_w12v50df_steady_75_percent_balances_and_bank_symmetry():
     fuel = pt.solution.mean([f"unit{k}.cyl.fuel_burn_rate" for k in range(1, 13)]).to_numpy()
     more_a = fuel[:6].sum() > fuel[6:].sum()
     assert (mean["shaft.w"] > mean["shaft_b.w"]) == more_a
+    # bank B reports its own turbocharger, receiver and exhaust (the outputs' definitions on
+    # bank B's components: equal to the solution's means up to round-off), and the engine's air
+    # flow is both compressors'
+    out = pt.outputs
+    assert out["TC_RPM_b"] == pytest.approx(mean["shaft_b.w"] * 30.0 / math.pi, rel=1e-12)
+    assert out["CA_P_b"] == pytest.approx(mean["rec_b.p"] / 1e5, rel=1e-12)
+    assert {"Exh_T_b", "Exh_T_after_turbine_b", "CA_T_b", "air_mass_flow_b"} <= set(out)
+    flows = pt.solution.mean(["comp.port_a.m_flow", "comp_b.port_a.m_flow"])
+    assert out["air_mass_flow"] == pytest.approx(float(flows.sum()), rel=1e-12)
+    assert out["air_mass_flow_b"] == pytest.approx(float(flows["comp_b.port_a.m_flow"]), rel=1e-12)
+    assert engine.output_units["CA_P_b"] == "bar"
+    with pytest.raises(ValueError, match="default outputs"):
+        engine.declare_output("TC_RPM_b", "mean(shaft_b.w)")
+    # the exact sensitivity of the bank outputs to bank B's turbine flow capacity: a larger
+    # turbine passes the exhaust at a lower expansion ratio, so bank B's turbocharger slows,
+    # and more than bank A's (which feels it only through the shared crankshaft and fuel)
+    d = engine.sensitivity(pt, ["turb_b.flow_scale"])
+    d_b, d_a = d["TC_RPM_b"]["turb_b.flow_scale"], d["TC_RPM"]["turb_b.flow_scale"]
+    assert d_b < 0.0
+    assert abs(d_b) > abs(d_a)
