@@ -14,7 +14,7 @@ import argparse
 import time
 
 from seatwin.models.engine_model import Engine
-from seatwin.trust.verification import grid_convergence
+from seatwin.trust.solution_verification import grid_convergence
 
 OUTS = ("TC_RPM", "Exh_T", "Exh_T_after_turbine", "Pmax", "CA_P", "CA_T", "FOC", "air_mass_flow")
 

@@ -20,7 +20,7 @@ from seatwin.trust.assess import AssessError, _production_level, assess, numeric
 from seatwin.trust.examples import EXAMPLES
 from seatwin.trust.examples.counting import counted
 from seatwin.trust.numerical import conservation_check, grid_checks, numerical_verdict
-from seatwin.trust.verification import grid_convergence
+from seatwin.trust.solution_verification import grid_convergence
 from seatwin.trust_commands import MODELS_DIR
 
 # The differences eps between levels are 1e-3..1e-4 of the values, so about 4 of the 16 digits

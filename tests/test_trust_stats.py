@@ -113,7 +113,7 @@ def test_percentile_agrees_with_scipy_bootstrap_and_degenerate_bca_is_a_point():
     assert ours.low == pytest.approx(ref.confidence_interval.low, abs=0.12 * se)
     assert ours.high == pytest.approx(ref.confidence_interval.high, abs=0.12 * se)
     # a monotone response: every resampled rho is 1; scipy's BCa has no interval (NaN), ours
-    # is the point 1 (why verification.py keeps its own bootstrap)
+    # is the point 1 (why trust/bootstrap.py keeps its own bootstrap)
     x = np.arange(20.0)
     res = ver.bootstrap_spearman(x, x**3, n_boot=500, method="bca", seed=0)
     # (1 to rounding of the rank correlation: 1e-12)

@@ -13,8 +13,10 @@ Modules
 :mod:`seatwin.trust.validation`
     Percentage errors against acceptance limits (Eq. 2, Table 10); the V&V 20 comparison.
 :mod:`seatwin.trust.verification`
-    Spearman coefficients with bootstrap CIs, trade-off checks (Tables 11-13); grid
-    convergence (observed order, Richardson, GCI).
+    Both kinds of verification under one name: Spearman coefficients with bootstrap CIs,
+    trade-off checks (Tables 11-13; :mod:`seatwin.trust.tradeoffs`, the bootstrap in
+    :mod:`seatwin.trust.bootstrap`); grid convergence (observed order, Richardson, GCI;
+    :mod:`seatwin.trust.solution_verification`).
 :mod:`seatwin.trust.robustness`
     Uncertainty ratios (Eqs. 4-6, Table 14), elasticities, ratio convergence, Sobol indices.
 :mod:`seatwin.trust.numerical`
@@ -41,6 +43,7 @@ Nothing here knows about a particular model: results come in as DataFrames of in
 outputs (from any batch runner) and go out as DataFrames and tables.  See ``docs/trust.md``.
 """
 
+from .bootstrap import bootstrap_ci
 from .robustness import (
     elasticity,
     elasticity_regression,
@@ -51,6 +54,7 @@ from .robustness import (
     uncertainty_ratio,
     uncertainty_ratios,
 )
+from .solution_verification import grid_convergence
 from .spec import SpecError, StudySpec, load_spec, parse_spec
 from .table import (
     Assessment,
@@ -62,8 +66,8 @@ from .table import (
     envelope_status,
     write_report,
 )
+from .tradeoffs import spearman, tradeoff_checks
 from .validation import AcceptanceLimit, percentage_validation, vv20_validation
-from .verification import bootstrap_ci, grid_convergence, spearman, tradeoff_checks
 
 __all__ = [
     "AcceptanceLimit",

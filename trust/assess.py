@@ -100,6 +100,7 @@ from .table import (
     plot_histograms,
     write_report,
 )
+from .tradeoffs import tradeoff_checks, tradeoff_verdict
 from .validation import (
     REFERENCE_STATUSES,
     input_uncertainty,
@@ -107,7 +108,6 @@ from .validation import (
     validation_verdict,
     vv20_validation,
 )
-from .verification import tradeoff_checks, tradeoff_verdict
 
 __all__ = [
     "ASSESSMENT_SCHEMA",

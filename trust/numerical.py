@@ -40,7 +40,7 @@ import numpy as np
 import pandas as pd
 
 from ._util import FAIL, NOT_ASSESSED, PASS, fmt_num, verdict_from_flags
-from .verification import grid_convergence
+from .solution_verification import grid_convergence
 
 __all__ = [
     "CONVERGED_CLASSES",

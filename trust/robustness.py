@@ -47,7 +47,7 @@ from SALib.sample import sobol as salib_sobol_sample
 from scipy import stats
 
 from ._util import NOT_ASSESSED, as_rng, fmt_num, verdict_from_flags
-from .verification import bootstrap_ci
+from .bootstrap import bootstrap_ci
 
 #: A ratio within this relative distance below the threshold counts as equal to it (fails), so
 #: that a ratio equal to 1 in exact arithmetic (any affine map) cannot pass by rounding.

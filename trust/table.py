@@ -52,8 +52,8 @@ from ._util import (
     frame_to_markdown,
 )
 from .robustness import ratio_table, robustness_verdict
+from .tradeoffs import tradeoff_table, tradeoff_verdict
 from .validation import table10, validation_verdict
-from .verification import tradeoff_table, tradeoff_verdict
 
 __all__ = [
     "CONDITIONS",
