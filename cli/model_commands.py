@@ -75,6 +75,7 @@ def cmd_steady_engine(args) -> int:
         engine.check_names(sets)
     except KeyError as err:
         raise SystemExit(str(err.args[0])) from None
+    shown = _engine_outputs(engine, args.outputs or [])
     loads = args.load or [75.0]
     records, status = [], 0
     order = sorted(range(len(loads)), key=lambda i: -loads[i])
@@ -82,7 +83,11 @@ def cmd_steady_engine(args) -> int:
     for i in order:
         try:
             pt = engine.steady(loads[i], args.ambient_temperature, sets)
-            results[i] = pt.as_dict()
+            record = pt.as_dict()
+            if shown is not None:
+                keep = {"load_pct", "ambient_temperature", *shown}
+                record = {k: v for k, v in record.items() if k in keep}
+            results[i] = record
         except SolverError as err:  # ConvergenceError is a SolverError
             results[i] = {"load_pct": loads[i], "error": str(err)}
             status = EXIT_NOT_CONVERGED
@@ -92,18 +97,55 @@ def cmd_steady_engine(args) -> int:
     if args.json:
         print(json.dumps(records))
     else:
-        from seatwin.models.engine_model import OUTPUTS
-
+        units = engine.output_units
         for r in records:
             print(f"load {r['load_pct']:g} %")
             if "error" in r:
                 print(f"  did not converge: {r['error']}")
                 continue
-            for k, (unit, _) in OUTPUTS.items():
+            for k, unit in units.items():
+                if k not in r:
+                    continue
                 v = r[k]
                 text = ", ".join(f"{x:.4g}" for x in v) if isinstance(v, list) else f"{v:.6g}"
                 print(f"  {k:22s} {text} {unit}")
     return status
+
+
+def _engine_outputs(engine, items: list[str]) -> list[str] | None:
+    """Declare the ``NAME=REDUCTION`` items of ``--outputs`` on the engine (``Exh_P=mean(exh.p)``,
+    in the variable's own SI unit) and return the output names to report: every output when
+    only declarations (or nothing) are given, else the names listed and the declared ones."""
+    import difflib
+
+    from seatwin.models.engine_model import OUTPUTS
+
+    chosen, declared = [], []
+    for item in items:
+        name, sep, definition = item.partition("=")
+        name = name.strip()
+        if not sep:
+            chosen.append(name)
+            continue
+        if not name or not definition.strip():
+            raise SystemExit(f"--outputs expects NAME or NAME=REDUCTION, got {item!r}")
+        try:
+            engine.declare_output(name, definition.strip())
+        except (KeyError, ValueError) as err:
+            raise SystemExit(f"--outputs {item}: {err.args[0]}") from None
+        declared.append(name)
+    if not chosen:
+        return None
+    known = [*OUTPUTS, *engine.bank_outputs, *engine.declared_outputs]
+    for name in chosen:
+        if name not in known:
+            close = difflib.get_close_matches(name, known, n=3)
+            hint = f" (did you mean {', '.join(close)}?)" if close else ""
+            raise SystemExit(
+                f"--outputs {name}: not an output of {engine.spec.name}{hint}; declare a new "
+                "one as NAME=REDUCTION, e.g. Exh_P=mean(exh.p)"
+            )
+    return [*chosen, *declared]
 
 
 def cmd_steady(args) -> int:
@@ -231,7 +273,13 @@ def register(sub) -> None:
     p = sub.add_parser("steady", help="steady state of a model")
     p.add_argument("model")
     p.add_argument("--set", nargs="*", metavar="NAME=VALUE", help="parameter values in SI")
-    p.add_argument("--outputs", nargs="*")
+    p.add_argument(
+        "--outputs",
+        nargs="*",
+        metavar="NAME[=REDUCTION]",
+        help="variables to report; engines: output names to report, and new outputs declared "
+        "as NAME=REDUCTION (mean(VAR), peak(VAR), min(VAR), weighted_mean(VAR, W)), SI units",
+    )
     p.add_argument("--json", action="store_true")
     p.add_argument("--load", nargs="*", type=float, help="engines: loads [%% of rated power]")
     p.add_argument("--ambient-temperature", type=float, help="engines: ambient temperature [K]")

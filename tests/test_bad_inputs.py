@@ -79,6 +79,15 @@ CASES = [
     Case("load far above rated", ["steady", "w8l50df", "--load", "500"], 2, "[0, 110] %"),
     Case("negative load", ["steady", "w8l50df", "--load", "-20"], 2, "load -20"),
     Case("--set without =", ["steady", "two_masses", "--set", "mass1.C"], 2, "mass1.C"),
+    # engine outputs: a name the engine does not report, a reduction of a missing variable (the
+    # engine is assembled, then the names are checked before any solve)
+    Case("engine: unknown output", ["steady", "w8l50df", "--outputs", "TC_RPMM"], 2, "TC_RPM?"),
+    Case(
+        "engine: output of a missing variable",
+        ["steady", "w8l50df", "--outputs", "Exh_P=mean(exhh.p)"],
+        2,
+        "exhh.p",
+    ),
     Case(
         "--load-step on a system",
         ["simulate", "two_masses", "--load-step", "50:60@1"],

@@ -705,3 +705,19 @@ def test_shipped_reference_points_start_a_new_engine_and_stale_ones_are_ignored(
     stale = {**data, "key": {**data["key"], "parameter_file_sha256": "0" * 64}}
     with pytest.warns(RuntimeWarning, match="parameters.json: ignored, its parameter_file"):
         assert Engine().service.import_points(stale, fresh.reference_key(), str(path)) == 0
+
+
+def test_steady_command_reports_chosen_and_declared_outputs(capsys):
+    # `seatwin steady w8l50df --outputs CA_P Exh_P=mean(exh.p)`: only the outputs asked for,
+    # the declared one in its variable's SI unit [Pa]
+    import json
+
+    from seatwin.cli import main
+
+    assert main(["steady", "w8l50df", "--outputs", "CA_P", "Exh_P=mean(exh.p)", "--json"]) == 0
+    (record,) = json.loads(capsys.readouterr().out)
+    assert set(record) == {"load_pct", "ambient_temperature", "CA_P", "Exh_P"}
+    # a turbocharged four-stroke at 75 % load scavenges: the charge air stands above the exhaust
+    # manifold (about 3.4 against 3.3 bar here), which stands above ambient (the turbine needs
+    # an expansion ratio)
+    assert 1e5 < record["Exh_P"] < record["CA_P"] * 1e5
