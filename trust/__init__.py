@@ -9,7 +9,8 @@ measures and Sobol indices.
 Modules
 -------
 :mod:`seatwin.trust.spec`
-    The study specification (TOML) and its validation.
+    The study specification (TOML) and its validation (its parts: ``spec_schema``,
+    ``spec_toml``, ``spec_types``, ``spec_parse``).
 :mod:`seatwin.trust.validation`
     Percentage errors against acceptance limits (Eq. 2, Table 10); the V&V 20 comparison.
 :mod:`seatwin.trust.verification`
@@ -55,7 +56,9 @@ from .robustness import (
     uncertainty_ratios,
 )
 from .solution_verification import grid_convergence
-from .spec import SpecError, StudySpec, load_spec, parse_spec
+from .spec_parse import load_spec, parse_spec
+from .spec_toml import SpecError
+from .spec_types import StudySpec
 from .table import (
     Assessment,
     Cell,

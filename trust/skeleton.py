@@ -16,7 +16,7 @@ import math
 import re
 from typing import Any
 
-from .spec import SCHEMA
+from .spec_schema import SCHEMA
 
 __all__ = ["study_skeleton"]
 
