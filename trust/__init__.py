@@ -24,7 +24,8 @@ Modules
     Numerical verification of a model: three-level GCI checks at a production level,
     conservation residuals, their verdict.
 :mod:`seatwin.trust.table`
-    The trust table (Tables 5/15), envelope status, non-regression, reports and plots.
+    The trust table (Tables 5/15), envelope status, non-regression, reports and plots (its
+    parts: ``table_model``, ``table_assessment``, ``table_plots``, ``table_report``).
 :mod:`seatwin.trust.compare`
     Non-regression between two saved assessments (``seatwin trust-compare``).
 :mod:`seatwin.trust.assess`
@@ -59,16 +60,9 @@ from .solution_verification import grid_convergence
 from .spec_parse import load_spec, parse_spec
 from .spec_toml import SpecError
 from .spec_types import StudySpec
-from .table import (
-    Assessment,
-    Cell,
-    TrustTable,
-    build_trust_table,
-    carry_over_validation,
-    compare_assessments,
-    envelope_status,
-    write_report,
-)
+from .table_assessment import Assessment, carry_over_validation, compare_assessments
+from .table_model import Cell, TrustTable, build_trust_table, envelope_status
+from .table_report import write_report
 from .tradeoffs import spearman, tradeoff_checks
 from .validation import AcceptanceLimit, percentage_validation, vv20_validation
 

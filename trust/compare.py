@@ -33,17 +33,13 @@ from typing import Any
 import pandas as pd
 
 from ._util import CELL_VERDICTS, NOT_ASSESSED, frame_to_markdown
-from .table import (
+from .table_assessment import (
     _CHANGE_ALIASES,
-    CONDITIONS,
-    STEPS,
-    TRUSTWORTHY,
     Assessment,
-    Cell,
-    TrustTable,
     carry_over_validation,
     compare_assessments,
 )
+from .table_model import CONDITIONS, STEPS, TRUSTWORTHY, Cell, TrustTable
 
 __all__ = [
     "ASSESSMENT_SCHEMA",
