@@ -17,9 +17,10 @@ import argparse
 import tempfile
 import time
 
-import seatwin.trust.assess as assess_module
 from seatwin.models.engine_model import W8L50DF
 from seatwin.studies import load_study
+from seatwin.trust.assess import assess
+from seatwin.trust.assess_run import _Runner
 from seatwin.trust.spec import parse_spec
 
 
@@ -33,16 +34,16 @@ def _study_without(cases=("A1", "H3", "A2")) -> str:
 
 
 def run(variant: str) -> float:
-    original = assess_module._Runner.run
+    original = _Runner.run
     if variant == "workers":
 
         def on_workers(self, *args, in_process=False, **kwargs):
             return original(self, *args, in_process=False, **kwargs)
 
-        assess_module._Runner.run = on_workers
+        _Runner.run = on_workers
     try:
         t0 = time.perf_counter()
-        result = assess_module.assess(
+        result = assess(
             parse_spec(_study_without(), "trust.toml without A1, H3, A2"),
             None,
             tempfile.mkdtemp(prefix="bench_trust_numerical_"),
@@ -51,7 +52,7 @@ def run(variant: str) -> float:
         )
         wall = time.perf_counter() - t0
     finally:
-        assess_module._Runner.run = original
+        _Runner.run = original
     print(f"{variant}: {wall:.1f} s")
     for label, path in result.files.items():
         _, meta = load_study(path)

@@ -271,7 +271,7 @@ def _study(envelope: str, levels: str = "[300.0, 600.0]") -> str:
 
 
 def test_envelope_wider_than_the_reference_data_is_extrapolation():
-    from seatwin.trust.assess import _reference_points
+    from seatwin.trust.assess_points import _reference_points
 
     spec = parse_spec(_study("T_sea = [278.0, 305.0]\nQ = [300.0, 450.0]"), source="e.toml")
     pts = _reference_points(spec, spec.reference_frame())
@@ -284,7 +284,7 @@ def test_envelope_wider_than_the_reference_data_is_extrapolation():
 
 
 def test_validation_points_not_among_the_case_levels_are_listed():
-    from seatwin.trust.assess import _reference_points
+    from seatwin.trust.assess_points import _reference_points
 
     spec = parse_spec(_study("Q = [300.0, 450.0]"), source="l.toml")
     notes = points_off_levels(spec, _reference_points(spec, spec.reference_frame()))
@@ -464,12 +464,8 @@ def test_cli_model_option_and_set(tmp_path, monkeypatch, capsys):
 
 
 def test_resolution_keyword_of_a_named_model_is_its_builders():
-    from seatwin.trust.assess import (
-        _builder_path,
-        _check_keyword,
-        _production_level,
-        model_from_spec,
-    )
+    from seatwin.trust.assess import model_from_spec
+    from seatwin.trust.assess_numerical import _builder_path, _check_keyword, _production_level
 
     text = (
         '[model]\nname = "chain"\n'

@@ -361,7 +361,7 @@ def test_a_one_chunk_step_runs_in_process_beside_workers(tmp_path):
     # where the models of all levels meet (grid-to-grid warm starts); no cluster is started
     # for it even with workers, and the results are those of the runner
     from seatwin.studies import ModelSpec
-    from seatwin.trust.assess import _Runner
+    from seatwin.trust.assess_run import _Runner
 
     log = tmp_path / "count.log"
     model = ModelSpec("seatwin.trust.examples.counting:make_evaluator", {"log": str(log)})

@@ -16,7 +16,8 @@ import numpy as np
 import pandas as pd
 import pytest
 from seatwin.trust import SpecError, load_spec, parse_spec
-from seatwin.trust.assess import AssessError, _production_level, assess, numerical_file
+from seatwin.trust.assess import AssessError, assess, numerical_file
+from seatwin.trust.assess_numerical import _production_level
 from seatwin.trust.examples import EXAMPLES
 from seatwin.trust.examples.counting import counted
 from seatwin.trust.numerical import conservation_check, grid_checks, numerical_verdict
