@@ -177,7 +177,12 @@ def register(subparsers) -> argparse.ArgumentParser:
         metavar="PCT",
         help="engine loads in %%, added as column load_pct and crossed with the design",
     )
-    p.add_argument("--outputs", nargs="+", metavar="NAME", help="outputs to compute (default: all)")
+    p.add_argument(
+        "--outputs",
+        nargs="+",
+        metavar="NAME",
+        help="outputs to compute (default: the model's default outputs, else all)",
+    )
     p.add_argument("--out", required=True, metavar="FILE.parquet", help="result file")
     ex = p.add_mutually_exclusive_group()
     ex.add_argument(

@@ -13,7 +13,10 @@
   ``fuel_per_cycle`` [g], ``speed_rpm`` [rev/min]), ``Pmax_cyl1`` .. ``Pmax_cylN`` [bar],
   ``Exh_T_cyl1`` .. ``Exh_T_cylN`` [K] (exhaust temperature after each cylinder) and
   the cycle's relative conservation residuals ``mass_balance_error``, ``energy_balance_error``
-  [-] (:meth:`Engine.balances`, for numerical verification);
+  [-] (:meth:`Engine.balances`, for numerical verification); these are the
+  ``default_outputs``;
+- array outputs ``Pmax_cyl`` [bar] and ``Exh_T_cyl`` [K], shape ``(N,)``: the same
+  per-cylinder values as one array per point (cylinder 1 first), computed when asked for;
 - kinds ``steady`` and ``sensitivity`` (adds exact ``d(OUT)/d(PARAM)`` columns for the
   parameter columns of the design, see :meth:`Engine.sensitivity`).
 
@@ -72,12 +75,16 @@ class EngineEvaluator:
         # parameters by name, and unit*.NAME for a value shared by all cylinders
         self.input_names = ["load_pct", *engine.parameter_names, *engine.shared_parameter_names]
         n = engine.spec.cylinders
-        self.output_names = (
+        # the scalar columns (the outputs of a study that names none), then the per-cylinder
+        # values as (n,) arrays
+        self.default_outputs = (
             [k for k in OUTPUTS if k not in PER_CYLINDER]
             + [f"{o}{k}" for o in PER_CYLINDER for k in range(1, n + 1)]
             + list(BALANCES)
             + list(engine.declared_outputs)
         )
+        self.output_names = [*self.default_outputs, *PER_CYLINDER]
+        self.output_shapes = {o: (n,) for o in PER_CYLINDER}
         # every input is a number; parameters within their declared bounds, a shared
         # unit*.NAME within those of its cylinders' parameter (checked before any solve)
         self.text_inputs = ()
@@ -98,6 +105,8 @@ class EngineEvaluator:
 
     def evaluate_chunk(self, inputs: pd.DataFrame, kind: str, outputs, seeds) -> pd.DataFrame:
         outputs = list(outputs)
+        arrays = [o for o in outputs if o in self.output_shapes]
+        outputs = [o for o in outputs if o not in self.output_shapes]
         params = [c for c in inputs.columns if c != "load_pct"]
         self.engine.check_names(params)
         cols = list(outputs)
@@ -113,6 +122,7 @@ class EngineEvaluator:
                 old = self.engine.change_scale.get(c, 0.0)
                 self.engine.change_scale[c] = max(old, span)
         values = np.full((len(inputs), len(cols)), np.nan)
+        cells = {o: np.full(len(inputs), None, dtype=object) for o in arrays}
         status = ["converged"] * len(inputs)
         message = [""] * len(inputs)
         for k, (_, row) in enumerate(inputs.iterrows()):
@@ -123,6 +133,8 @@ class EngineEvaluator:
                 if any(o in BALANCES for o in outputs):
                     res.update(self.engine.balances(pt))
                 values[k, : len(outputs)] = [res[o] for o in outputs]
+                for o in arrays:
+                    cells[o][k] = np.asarray(pt.outputs[o], dtype=float)
                 if kind == "sensitivity" and wrt:
                     sens = self.engine.sensitivity(pt, wrt)
                     j = len(outputs)
@@ -134,6 +146,8 @@ class EngineEvaluator:
                 status[k] = "failed"
                 message[k] = f"{type(err).__name__}: {err}"
         out = pd.DataFrame(values, index=inputs.index, columns=cols)
+        for o in arrays:
+            out[o] = cells[o]
         out["status"] = status
         out["message"] = message
         return out

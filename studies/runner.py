@@ -17,9 +17,13 @@ results do not depend on the number of workers or the chunk size.
 
 The model side is a small protocol (:class:`Evaluator`) so the runner knows nothing about the
 acausal core: a factory ``"package.module:callable"`` returns an object with ``input_names``,
-``output_names`` and ``evaluate_chunk``.  :mod:`seatwin.studies.testing` has an analytic
-example.  The designs, the protocol, the worker side, the executors and the files are the
-package's other modules (see :mod:`seatwin.studies`).
+``output_names`` and ``evaluate_chunk``.  An output is one number per point unless the
+evaluator declares it array-valued (``output_shapes``: one value per cylinder, a time series
+with its time vector named in ``output_axes``); such an output is a ``list<double>`` column of
+the result file and comes back as one numpy array per point (see :func:`load_study` and
+:func:`stack_output`).  :mod:`seatwin.studies.testing` has analytic examples of both.  The
+designs, the protocol, the worker side, the executors and the files are the package's other
+modules (see :mod:`seatwin.studies`).
 """
 
 from __future__ import annotations
@@ -57,6 +61,7 @@ from .executors import _Dask, _InProcess, _Progress, local_cluster
 from .protocol import (
     CHUNK_META_KEY,
     FORMAT,
+    FORMAT_ARRAYS,
     KINDS,
     META_KEY,
     RUN_FILE,
@@ -64,6 +69,7 @@ from .protocol import (
     Evaluator,
     EvaluatorContractError,
     RunMismatchError,
+    array_outputs,
 )
 from .storage import (
     _atomic_write_table,
@@ -75,6 +81,7 @@ from .storage import (
     _remove_parts_dir,
     _write_part,
     load_study,
+    stack_output,
 )
 from .workers import _failed_chunk, _model_hash_of, as_spec, get_evaluator
 
@@ -101,6 +108,7 @@ __all__ = [
     "read_design_csv",
     "run_study",
     "sobol_design",
+    "stack_output",
     "validate_design",
 ]
 
@@ -141,7 +149,7 @@ def _now() -> str:
 
 def _compare_run(old: dict, new: dict, where: str) -> None:
     diffs = []
-    for key in ("format", "version_hash", "design_hash", "n_points", "settings"):
+    for key in ("format", "version_hash", "design_hash", "n_points", "settings", "arrays"):
         if old.get(key) != new.get(key):
             if key == "settings":
                 for sk in sorted(set(old.get(key, {})) | set(new.get(key, {}))):
@@ -157,7 +165,10 @@ def _compare_run(old: dict, new: dict, where: str) -> None:
                 ]
                 diffs += sub or [f"model version hash {old.get(key)!r} there, {new.get(key)!r} now"]
             else:
-                what = {"design_hash": "design (hash of inputs and point ids)"}.get(key, key)
+                what = {
+                    "design_hash": "design (hash of inputs and point ids)",
+                    "arrays": "array outputs (shapes, axes)",
+                }.get(key, key)
                 diffs.append(f"{what}: {old.get(key)!r} there, {new.get(key)!r} now")
     if diffs:
         raise RunMismatchError(
@@ -194,7 +205,9 @@ def run_study(
     kind:
         One of :data:`KINDS`.
     outputs:
-        Outputs to compute (default: all ``output_names`` of the model).
+        Outputs to compute (default: the model's ``default_outputs``, else all its
+        ``output_names``).  An array output whose samples have an axis (``output_axes``) needs
+        that axis among them.
     out:
         Result Parquet file.  Finished chunks go to ``<out>.parts/`` until the end.
     chunk_size:
@@ -269,8 +282,9 @@ def run_study(
         text_inputs=getattr(ev, "text_inputs", None),
         bounds=getattr(ev, "input_bounds", None),
     )
+    arrays = array_outputs(ev)  # checked when the model was built
     if outputs is None:
-        outputs = output_names
+        outputs = list(getattr(ev, "default_outputs", None) or output_names)
     outputs = [str(o) for o in ([outputs] if isinstance(outputs, str) else outputs)]
     if not outputs:
         raise StudyError("no outputs requested")
@@ -284,6 +298,16 @@ def run_study(
     clash = [o for o in outputs if o in design.columns or o in RESERVED]
     if dup or clash:
         raise StudyError(f"outputs {dup + clash} are repeated or clash with input/result columns")
+    arrays = {o: arrays[o] for o in outputs if o in arrays}
+    no_axis = [
+        (o, a.axis) for o, a in arrays.items() if a.axis is not None and a.axis not in outputs
+    ]
+    if no_axis:
+        raise StudyError(
+            "; ".join(
+                f"output {o!r} is sampled over {ax!r}: ask for {ax!r} too" for o, ax in no_axis
+            )
+        )
     if isinstance(order_for_continuation, list):
         continuation_order(design.iloc[:0], order_for_continuation)  # validates the names
 
@@ -314,6 +338,9 @@ def run_study(
         "sessions": 1,
         "elapsed_s": 0.0,
     }
+    if arrays:  # a study with scalar outputs only keeps the first format, unchanged
+        run_meta["format"] = FORMAT_ARRAYS
+        run_meta["arrays"] = {o: a.to_json() for o, a in arrays.items()}
 
     out = Path(out)
     parts = _parts_dir(out)
@@ -356,7 +383,7 @@ def run_study(
         if p.name.startswith(".") and ".tmp-" in p.name:
             p.unlink(missing_ok=True)
 
-    schema = _part_schema(outputs)
+    schema = _part_schema(outputs, arrays)
     bounds = [(k * chunk_size, min(n, (k + 1) * chunk_size)) for k in range(n_chunks)]
     todo = []
     for k, (a, b) in enumerate(bounds):
@@ -403,7 +430,7 @@ def run_study(
     def on_done(k: int, res, error: str | None) -> None:
         a, b = bounds[k]
         if error is not None:
-            result = _failed_chunk(design.index.to_numpy()[a:b], seed, outputs, error)
+            result = _failed_chunk(design.index.to_numpy()[a:b], seed, outputs, error, arrays)
             info = {"error": error}
             failed_chunks.append(k)
             log.warning("chunk %d: %s", k, error)
@@ -415,7 +442,7 @@ def run_study(
                     f"hash {info.get('model_hash')!r}, this process with {model_hash!r}: the "
                     "workers' software differs from this process's; update them and rerun"
                 )
-        _write_part(parts, k, result, outputs, info)
+        _write_part(parts, k, result, outputs, info, arrays)
         prog.add(b - a, int((result["status"] != "converged").sum()))
 
     try:
@@ -437,7 +464,8 @@ def run_study(
             failed_chunks.append(k)
         model_s += float(info.get("model_s", 0.0))
         tables.append(t.replace_schema_metadata(None))
-    res = pa.concat_tables(tables).to_pandas().set_index("point")
+    whole = pa.concat_tables(tables)
+    res = whole.to_pandas().set_index("point")
     if not res.index.equals(design.index):
         raise StudyError(  # cannot happen unless someone edits the parts directory
             f"chunk files in {str(parts)!r} do not hold exactly the design's points; "
@@ -446,7 +474,7 @@ def run_study(
     df = pd.concat([res[["seed"]], design, res[[*outputs, "status", "message"]]], axis=1)
     counts = {s: int((df["status"] == s).sum()) for s in STATUSES}
     meta = {
-        "format": FORMAT,
+        "format": run_meta["format"],
         "model": {**run_meta["model"], "version_hash": run_meta["version_hash"]},
         "design_hash": run_meta["design_hash"],
         "n_points": n,
@@ -472,7 +500,12 @@ def run_study(
         "model_s": round(model_s, 3),
         "python": sys.version.split()[0],
     }
+    if arrays:
+        meta["arrays"] = run_meta["arrays"]
     table = pa.Table.from_pandas(df.reset_index(), preserve_index=False)
+    for o in arrays:  # the chunks' list<double> columns as they are (points in design order)
+        i = table.schema.get_field_index(o)
+        table = table.set_column(i, pa.field(o, whole.schema.field(o).type), whole.column(o))
     table = table.replace_schema_metadata(
         {**(table.schema.metadata or {}), META_KEY: json.dumps(meta).encode()}
     )

@@ -18,6 +18,9 @@ stopped by the safety monitor, each with a message.  ``cost`` seconds are spent 
 ``evaluate_chunk`` raise once (the first call that manages to create that file),
 ``raise_region`` makes every chunk containing such a point raise, and ``exit_region`` makes the
 process evaluating such a chunk die at once (``os._exit``, like a solver crashing the worker).
+
+:class:`ArrayEvaluator` (factory ``make_array_evaluator``) has array-valued outputs: one value
+per unit, a two-dimensional table and a time series with its time vector (see its docstring).
 """
 
 from __future__ import annotations
@@ -31,7 +34,7 @@ import time
 import numpy as np
 import pandas as pd
 
-__all__ = ["AnalyticEvaluator", "make_evaluator"]
+__all__ = ["AnalyticEvaluator", "ArrayEvaluator", "make_array_evaluator", "make_evaluator"]
 
 
 def _in_region(row: dict, region: dict | None) -> bool:
@@ -172,3 +175,106 @@ class AnalyticEvaluator:
 def make_evaluator(**kwargs) -> AnalyticEvaluator:
     """Build an :class:`AnalyticEvaluator` (factory of ``study_testing:make_evaluator`` specs)."""
     return AnalyticEvaluator(**kwargs)
+
+
+class ArrayEvaluator:
+    """Closed-form evaluator with array-valued outputs (inputs ``a``, ``b``, ``tau`` [s] and
+    ``n_t`` [-], all required)::
+
+        line[k]    = a * k + b                  k = 0 .. 3       shape (4,): one value per unit
+        grid[i, j] = a * i + b * j              i < 2, j < 3     shape (2, 3)
+        t[m]       = DT * m                     m < n_t          shape (n,): time [s]
+        step[m]    = 1 - exp(-t[m] / tau)                        shape (n,), axis t
+        final      = step[n_t - 1]  (NaN when n_t = 0)           a scalar
+
+    ``step`` is the unit-step response of a first-order lag of time constant ``tau`` sampled at
+    ``n_t`` times ``DT`` apart (``n_t = 0``: empty series).
+
+    Parameters
+    ----------
+    fail_region:
+        ``{input: [low, high]}``; a point inside is ``failed`` and gives no arrays (``None``).
+    stop_region:
+        A point inside is ``stopped`` (the safety monitor ended the run at half of its
+        samples): ``t`` and ``step`` hold the first ``n_t // 2`` samples, ``line`` and ``grid``
+        no value.
+    bad_shape_region:
+        A point inside returns a ``line`` of 3 values instead of 4 (a contract violation, for
+        tests).
+    """
+
+    #: sample spacing of ``t`` [s]
+    DT = 0.5
+    input_names = ["a", "b", "tau", "n_t"]
+    required_inputs = ["a", "b", "tau", "n_t"]
+    output_names = ["line", "grid", "t", "step", "final"]
+    output_shapes = {"line": (4,), "grid": (2, 3), "t": (None,), "step": (None,)}
+    output_axes = {"step": "t"}
+    kinds = ("steady", "transient")
+    text_inputs = ()
+    input_bounds = {"tau": (1e-3, None), "n_t": (0.0, 10_000.0)}
+
+    def __init__(
+        self,
+        fail_region: dict | None = None,
+        stop_region: dict | None = None,
+        bad_shape_region: dict | None = None,
+    ):
+        self.fail_region = fail_region
+        self.stop_region = stop_region
+        self.bad_shape_region = bad_shape_region
+        self.model_hash = hashlib.sha256(b"ArrayEvaluator/1").hexdigest()[:16]
+
+    def evaluate_point(self, row: dict) -> dict:
+        """Outputs, ``status`` and ``message`` of one point (``row``: input name -> value)."""
+        a, b, tau = float(row["a"]), float(row["b"]), float(row["tau"])
+        n_t = int(row["n_t"])
+        if n_t != row["n_t"]:
+            return {"status": "failed", "message": f"n_t = {row['n_t']!r} is not a whole number"}
+        if _in_region(row, self.fail_region):
+            return {
+                "status": "failed",
+                "message": f"did not converge: inside {_region_text(self.fail_region)}",
+            }
+        t = self.DT * np.arange(n_t, dtype=float)
+        step = 1.0 - np.exp(-t / tau)
+        if _in_region(row, self.stop_region):
+            half = n_t // 2
+            return {
+                "t": t[:half],
+                "step": step[:half],
+                "status": "stopped",
+                "message": f"stopped by safety monitor at t = {self.DT * half:g} s",
+            }
+        line = a * np.arange(4.0) + b
+        if _in_region(row, self.bad_shape_region):
+            line = line[:3]
+        grid = a * np.arange(2.0)[:, None] + b * np.arange(3.0)[None, :]
+        final = float(step[-1]) if n_t else math.nan
+        return {
+            "line": line,
+            "grid": grid,
+            "t": t,
+            "step": step,
+            "final": final,
+            "status": "converged",
+            "message": "",
+        }
+
+    def evaluate_chunk(
+        self, inputs: pd.DataFrame, kind: str, outputs: list[str], seeds: np.ndarray
+    ) -> pd.DataFrame:
+        """Evaluate the rows of ``inputs`` in order (see ``seatwin.studies.Evaluator``)."""
+        recs = [self.evaluate_point(r) for r in inputs.to_dict("records")]
+        cols = {}
+        for c in [*outputs, "status", "message"]:
+            cells = np.empty(len(recs), dtype=object)  # one array (or None) per row
+            for i, r in enumerate(recs):
+                cells[i] = r.get(c, math.nan if c == "final" else None)
+            cols[c] = cells
+        return pd.DataFrame(cols, index=inputs.index)
+
+
+def make_array_evaluator(**kwargs) -> ArrayEvaluator:
+    """Build an :class:`ArrayEvaluator` (``seatwin.studies.testing:make_array_evaluator``)."""
+    return ArrayEvaluator(**kwargs)

@@ -1,5 +1,15 @@
 """What runs in every worker process: the per-process (per-thread) cache of built evaluators
 and the evaluation of one chunk of a design, checked against the evaluator protocol.
+
+The check of a chunk's frame (:func:`_check_result`): every requested output and ``status``
+present, the index of the chunk's points, statuses among :data:`STATUSES`; a scalar output's
+column converted to float64; an array output's cells (see
+:func:`~seatwin.studies.protocol.array_outputs`) converted to float64 arrays of the declared
+shape, with no infinite value, and a series as long as its axis at every point.  A violation
+raises :class:`EvaluatorContractError` naming the output, the point (and its row in the chunk)
+and the shape expected and given.  The worker keeps an array cell flattened (row-major) as a
+one-dimensional float64 array; a point that did not converge and gave no array gets an all-NaN
+array of the declared shape, or ``None`` for an output whose length varies.
 """
 
 from __future__ import annotations
@@ -18,7 +28,7 @@ from .design import (
     continuation_order,
     point_seeds,
 )
-from .protocol import STATUSES, EvaluatorContractError
+from .protocol import STATUSES, ArrayOutput, EvaluatorContractError, array_outputs
 
 __all__ = [
     "as_spec",
@@ -89,6 +99,12 @@ def _build_evaluator(spec: ModelSpec):
             f"model factory {spec.factory!r} returned a {type(ev).__name__} without "
             f"{', '.join(missing)}; it must return an Evaluator (see seatwin.studies)"
         )
+    try:
+        array_outputs(ev)
+    except EvaluatorContractError as exc:
+        raise StudyError(
+            f"model factory {spec.factory!r} returned an evaluator whose {exc}"
+        ) from None
     return ev
 
 
@@ -130,7 +146,7 @@ def _evaluate_chunk(
     t2 = time.perf_counter()
     raw = ev.evaluate_chunk(ordered, kind, list(outputs), seeds[pos])
     t3 = time.perf_counter()
-    cols = _check_result(raw, ordered.index, outputs, spec.factory)
+    cols = _check_result(raw, ordered.index, outputs, spec.factory, array_outputs(ev, outputs))
     back = np.empty_like(pos)
     back[pos] = np.arange(len(pos))  # evaluation order -> design order
     result = {"point": points, "seed": seeds}
@@ -150,8 +166,15 @@ def _model_hash_of(ev) -> str | None:
     return None if h is None else str(h)
 
 
-def _check_result(raw, index: pd.Index, outputs: list[str], factory: str) -> dict:
-    """Validate an evaluator's frame; returns its columns as arrays in the order of ``index``."""
+def _check_result(
+    raw, index: pd.Index, outputs: list[str], factory: str, arrays: dict | None = None
+) -> dict:
+    """Validate an evaluator's frame; returns its columns as arrays in the order of ``index``.
+
+    ``arrays`` (``{output: ArrayOutput}``) are the array-valued outputs; their columns come back
+    as object arrays of flattened float64 arrays (or ``None``, see the module docstring).
+    """
+    arrays = arrays or {}
     where = f"evaluator of {factory!r}"
     if not isinstance(raw, pd.DataFrame):
         raise EvaluatorContractError(
@@ -184,19 +207,89 @@ def _check_result(raw, index: pd.Index, outputs: list[str], factory: str) -> dic
             msg[i] = f"{status[i]} (no message from the model)"
     out = {}
     for c in outputs:
+        if c in arrays:
+            out[c] = _check_cells(raw[c].to_numpy(dtype=object), c, arrays[c], index, status, where)
+            continue
         try:
             out[c] = np.asarray(raw[c].to_numpy(), dtype=np.float64)
         except (TypeError, ValueError) as exc:
             raise EvaluatorContractError(f"{where}: output {c!r} is not numeric: {exc}") from None
+    for c, decl in arrays.items():
+        if decl.axis is not None and decl.axis in out:
+            for i, (v, t) in enumerate(zip(out[c], out[decl.axis], strict=True)):
+                if v is not None and t is not None and len(v) // _width(decl) != len(t):
+                    raise EvaluatorContractError(
+                        f"{where}: output {c!r} at point {index[i]} (row {i} of the chunk) has "
+                        f"{len(v) // _width(decl)} samples, its axis {decl.axis!r} {len(t)}"
+                    )
     out["status"] = status
     out["message"] = msg
     return out
 
 
-def _failed_chunk(points: np.ndarray, seed: int, outputs: list[str], message: str) -> dict:
+def _width(decl: ArrayOutput) -> int:
+    """Values per sample of an array output (the product of the dimensions after the first)."""
+    return int(np.prod(decl.shape[1:]))
+
+
+def _missing(v) -> bool:
+    return v is None or (isinstance(v, float | np.floating) and v != v)
+
+
+def _check_cells(
+    cells: np.ndarray, name: str, decl: ArrayOutput, index: pd.Index, status, where: str
+) -> np.ndarray:
+    """One array output's cells as flattened float64 arrays (``None``: no value), checked."""
+    res = np.empty(len(cells), dtype=object)
+    for i, v in enumerate(cells):
+        at = f"{where}: output {name!r} at point {index[i]} (row {i} of the chunk)"
+        if _missing(v):
+            if status[i] == "converged":
+                raise EvaluatorContractError(
+                    f"{at}: no value ({v!r}) for a converged point, expected an array of shape "
+                    f"{decl.text()}"
+                )
+            res[i] = _no_value(decl)
+            continue
+        try:
+            a = np.asarray(v, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise EvaluatorContractError(
+                f"{at}: not an array of numbers of shape {decl.text()}: {exc}"
+            ) from None
+        good = a.ndim == len(decl.shape) and all(
+            d is None or d == g for d, g in zip(decl.shape, a.shape, strict=True)
+        )
+        if not good:
+            raise EvaluatorContractError(
+                f"{at}: shape {a.shape}, expected {decl.text()}"
+                + ("" if decl.fixed else " (n: any length)")
+            )
+        if np.isinf(a).any():
+            raise EvaluatorContractError(f"{at}: infinite value(s); give finite values or NaN")
+        res[i] = np.ascontiguousarray(a).reshape(-1).copy()
+    return res
+
+
+def _no_value(decl: ArrayOutput):
+    """The cell of an array output at a point without a value: NaNs of a fixed shape, or
+    ``None`` when the length varies."""
+    return np.full(decl.size, np.nan) if decl.fixed else None
+
+
+def _failed_chunk(
+    points: np.ndarray, seed: int, outputs: list[str], message: str, arrays: dict | None = None
+) -> dict:
     n = len(points)
+    arrays = arrays or {}
     out = {"point": np.asarray(points, np.int64), "seed": point_seeds(seed, points)}
-    out.update({c: np.full(n, np.nan) for c in outputs})
+    for c in outputs:
+        if c in arrays:
+            out[c] = np.empty(n, dtype=object)
+            for i in range(n):
+                out[c][i] = _no_value(arrays[c])
+        else:
+            out[c] = np.full(n, np.nan)
     out["status"] = np.full(n, "failed", dtype=object)
     out["message"] = np.full(n, message, dtype=object)
     return out

@@ -13,7 +13,9 @@ def _blocks(path: Path) -> str:
     return "\n".join(re.findall(r"```python\n(.*?)```", text, flags=re.S))
 
 
-@pytest.mark.parametrize("doc", ["README.md", "docs/core.md", "docs/components.md"])
+@pytest.mark.parametrize(
+    "doc", ["README.md", "docs/core.md", "docs/components.md", "docs/studies.md"]
+)
 def test_examples_run(doc, capsys):
     code = _blocks(ROOT / doc)
     assert code.strip(), f"{doc} has no python example"
