@@ -484,3 +484,20 @@ def test_resolution_keyword_of_a_named_model_is_its_builders():
     bad = _builder_path(parse_spec(text.replace('"n"', '"nn"'), source="c.toml"), model)
     with pytest.raises(AssessError, match="'nn' is not a keyword argument of the model's builder"):
         _check_keyword(bad, model)
+
+
+def test_skeleton_of_an_evaluator_leaves_array_outputs_out():
+    # the assessment compares scalar outputs: an evaluator's array outputs (per-cylinder
+    # values, time series; studies.array_outputs) get no [outputs.X] section, only a comment
+    class Evaluator:
+        input_names = ["x"]
+        output_names = ["speed", "Pmax_cyl"]
+        output_shapes = {"Pmax_cyl": (8,)}
+
+        def evaluate_chunk(self, inputs, kind, outputs, seeds):  # pragma: no cover
+            raise NotImplementedError
+
+    text = study_skeleton(Evaluator)
+    assert "[outputs.speed]" in text
+    assert "[outputs.Pmax_cyl]" not in text
+    assert "left out" in text and "Pmax_cyl" in text

@@ -258,6 +258,16 @@ def _evaluator_only(ev: Any) -> list[str]:
     out = ["# The model's evaluator gives names only (no units, values or bounds): complete them."]
     for n in ev.input_names:
         out += [f"[inputs.{_key(n)}]", 'kind = "environment"', f'model_name = "{_text(n)}"', ""]
+    from seatwin.studies import array_outputs
+
+    arrays = array_outputs(ev)  # the assessment compares scalars: arrays are left out
+    if arrays:
+        out.append(
+            f"# Array-valued outputs left out (the assessment compares scalars): "
+            f"{', '.join(arrays)}; their elements are outputs of their own where the model has "
+            "them (e.g. Pmax_cyl1)."
+        )
     for n in ev.output_names:
-        out += [f"[outputs.{_key(n)}]", f'model_name = "{_text(n)}"', ""]
+        if n not in arrays:
+            out += [f"[outputs.{_key(n)}]", f'model_name = "{_text(n)}"', ""]
     return out
