@@ -45,7 +45,7 @@ Nothing here knows about a particular model: results come in as DataFrames of in
 outputs (from any batch runner) and go out as DataFrames and tables.  See ``docs/trust.md``.
 """
 
-from .bootstrap import bootstrap_ci
+# from the facades (spec, table, verification), so that importing the package binds them
 from .robustness import (
     elasticity,
     elasticity_regression,
@@ -56,15 +56,19 @@ from .robustness import (
     uncertainty_ratio,
     uncertainty_ratios,
 )
-from .solution_verification import grid_convergence
-from .spec_parse import load_spec, parse_spec
-from .spec_toml import SpecError
-from .spec_types import StudySpec
-from .table_assessment import Assessment, carry_over_validation, compare_assessments
-from .table_model import Cell, TrustTable, build_trust_table, envelope_status
-from .table_report import write_report
-from .tradeoffs import spearman, tradeoff_checks
+from .spec import SpecError, StudySpec, load_spec, parse_spec
+from .table import (
+    Assessment,
+    Cell,
+    TrustTable,
+    build_trust_table,
+    carry_over_validation,
+    compare_assessments,
+    envelope_status,
+    write_report,
+)
 from .validation import AcceptanceLimit, percentage_validation, vv20_validation
+from .verification import bootstrap_ci, grid_convergence, spearman, tradeoff_checks
 
 __all__ = [
     "AcceptanceLimit",
