@@ -93,6 +93,22 @@ def test_replace_names_a_missing_component(engine_system):
         engine_system.replace("unit3.cly", Cylinder("cyl"))
 
 
+def test_gas_exchange_is_replaced_as_a_valve_component(engine_system):
+    # gas exchange is made of components joined by ports (docs/components.md): replacing one
+    # cylinder's exhaust valve by one with another discharge-coefficient law (a flat Cd = 0.6
+    # over L/d) keeps the parameter file's valve timing and lash and every connection
+    from seatwin.components.engine import Valve
+
+    s = engine_system
+    old = s["unit8.ev"]
+    timing = {k: old._parameters[k].value for k in ("opening", "closing", "lash", "diameter")}
+    flat = ((0.0, 0.3), (0.6, 0.6))
+    new = s.replace("unit8.ev", Valve("ev", diameter=0.1, lash=0.0, cd_table=flat))
+    assert {k: new._parameters[k].value for k in timing} == timing  # the file's, carried
+    assert new.parent is s["unit8"] and old.parent is None
+    assert s.check() == []  # cylinder, manifold and crank-angle signal connected to the new one
+
+
 # ------------------------------------------------------------------------------ sub-models
 def test_combustion_sub_model_is_replaced_by_its_slot_name(engine_system):
     s = engine_system
