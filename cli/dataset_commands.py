@@ -6,14 +6,16 @@ of the seed paper's data generation (Sections 5.2 and 7.2; ``docs/scenarios.md``
     seatwin fmeca w8l50df [--json]
     seatwin dataset w8l50df --case DG1|DG2|DG3|all [--samples N] --out DIR
                             [--workers N | --scheduler ADDRESS] [--seed S] [--loads L ...]
-                            [--params FILE] [--design-only] [--no-progress]
+                            [--params FILE] [--design-only] [--directions] [--no-progress]
 
 ``fmeca`` prints the engine's FMECA table (``models/<engine>/fmeca.csv``) ranked by the risk
 priority number RPN = O S D; ``--json`` prints ``{"engine", "failure_modes": [{..., "rpn"}]}``
 in that order. ``dataset`` writes the design (``DIR/design/<case>.csv``, the composition table)
 first, then evaluates it (resumable: run the same command again after an interruption) and
 writes the dataset (``DIR/dataset/case=<case>/part-0.parquet``, ``DIR/metadata.json``); it
-prints the summary as JSON on stdout. Exit code 0 when every sample converged, 4 when some
+prints the summary as JSON on stdout; ``--directions`` adds the dataset's Spearman checks
+against the engine's trust study (``DIR/directions.csv``, :mod:`seatwin.scenarios.directions`)
+under ``"directions"``. Exit code 0 when every sample converged, 4 when some
 did not (they are counted in the summary and kept in ``DIR/failed.parquet``), 2 on bad input
 (a malformed FMECA table, another design in DIR, ...), as every command (``docs/cli.md``).
 """
@@ -69,6 +71,8 @@ def cmd_dataset(args) -> int:
         design_only=args.design_only,
         loads=args.loads,
     )
+    if args.directions and not args.design_only:
+        summary["directions"] = _directions(args)
     print(json.dumps(summary, indent=1))
     failed = summary.get("totals", {}).get("failed", 0)
     if failed:
@@ -79,6 +83,20 @@ def cmd_dataset(args) -> int:
         )
         return EXIT_PARTIAL
     return EXIT_OK
+
+
+def _directions(args) -> dict:
+    """The dataset's Spearman checks against the engine's trust study (Tables 12-13), written
+    to ``DIR/directions.csv``; their summary."""
+    from pathlib import Path
+
+    from seatwin.scenarios import read_dataset
+    from seatwin.scenarios.directions import dataset_directions, directions_summary
+
+    checks = dataset_directions(read_dataset(args.out), _folder(args.engine) / "trust.toml")
+    path = Path(args.out) / "directions.csv"
+    checks.to_csv(path, index=False)
+    return {"file": str(path), **directions_summary(checks)}
 
 
 def register(subparsers) -> None:
@@ -106,5 +124,11 @@ def register(subparsers) -> None:
         help="parameter file (default: the engine's calibrated one, parameters_calibrated.csv)",
     )
     p.add_argument("--design-only", action="store_true", help="write the design and stop")
+    p.add_argument(
+        "--directions",
+        action="store_true",
+        help="then check the dataset's trade-off directions (Spearman, noise-free values) "
+        "against the engine's trust study (Tables 12-13): DIR/directions.csv",
+    )
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=cmd_dataset)

@@ -343,3 +343,30 @@ def test_relabelled_outputs_move_the_leak_with_the_firing_order():
         assert sorted(out["Exh_T_cyl"]) == sorted(base["Exh_T_cyl"])
         for q, c in enumerate(order):
             assert out["Exh_T_cyl"][c - 1] == base["Exh_T_cyl"][order[(q - m) % 8] - 1]
+
+
+def test_dataset_directions_judge_the_analytic_trends_against_tables_12_13(tmp_path):
+    # the analytic stand-in makes every channel rise with the ambient temperature and the leaks
+    # (scenarios/testing.py), so against the reference engine's Tables 12-13 every expected +1
+    # is confirmed and every expected -1 contradicted
+    from seatwin.scenarios import read_dataset
+    from seatwin.scenarios.directions import dataset_directions, directions_summary
+
+    _generate(tmp_path, cases=["DG1"], samples=240, loads=[75.0])
+    checks = dataset_directions(read_dataset(tmp_path), W8L50DF / "trust.toml", n_boot=200)
+    assert set(checks["input"]) == {"amb_T", "EV_leak", "IV_leak"}
+    assert set(checks["group"]) == {75.0}
+    amb = checks["input"] == "amb_T"
+    assert np.allclose(checks.loc[amb, "rho"], 1.0)  # only T varies among the healthy rows
+    # the leak rows' ambient temperatures (25-35 degC) weigh 0.02 against the leaks' 0.005 at
+    # most: a positive coefficient well below 1, still resolved by the interval
+    assert ((checks.loc[~amb, "rho"] > 0.1) & (checks.loc[~amb, "rho"] < 0.9)).all()
+    want = np.where(checks["expected"] > 0, "confirmed", "contradicted")
+    assert (checks["verdict"].to_numpy() == want).all()
+    # the study's Pmax is cylinder 1's peak: its channel, noise-free
+    assert set(checks.loc[checks["output"] == "Pmax", "channel"]) == {"Pmax_cyl1_true"}
+    s = directions_summary(checks)
+    assert s["checks"] == len(checks) == 18  # 3 inputs x 6 outputs at one load
+    # Tables 12-13 expect Pmax down with each of the three inputs and CA_P down with ambient
+    # temperature: four contradicted by the stand-in's rising trends
+    assert s["confirmed"] == 14 and len(s["not_confirmed"]) == 4
