@@ -11,7 +11,8 @@
   (``TC_RPM`` [rev/min], ``Exh_T`` [K], ``Exh_T_after_turbine`` [K], ``Pmax`` [bar], ``CA_P``
   [bar], ``CA_T`` [K], ``FOC`` [g/kWh], ``air_mass_flow`` [kg/s], ``brake_power`` [kW],
   ``fuel_per_cycle`` [g], ``speed_rpm`` [rev/min]), ``Pmax_cyl1`` .. ``Pmax_cylN`` [bar],
-  ``Exh_T_cyl1`` .. ``Exh_T_cylN`` [K] (exhaust temperature after each cylinder) and
+  ``Exh_T_cyl1`` .. ``Exh_T_cylN`` [K] (exhaust temperature after each cylinder), a V
+  engine's bank-B outputs (:attr:`Engine.bank_outputs`: ``TC_RPM_b``, ``CA_P_b`` ...) and
   the cycle's relative conservation residuals ``mass_balance_error``, ``energy_balance_error``
   [-] (:meth:`Engine.balances`, for numerical verification); these are the
   ``default_outputs``;
@@ -80,6 +81,7 @@ class EngineEvaluator:
         self.default_outputs = (
             [k for k in OUTPUTS if k not in PER_CYLINDER]
             + [f"{o}{k}" for o in PER_CYLINDER for k in range(1, n + 1)]
+            + list(engine.bank_outputs)
             + list(BALANCES)
             + list(engine.declared_outputs)
         )
