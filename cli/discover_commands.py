@@ -80,6 +80,8 @@ def cmd_discover(args) -> int:
         }
         for r in result["ranking"]
     ]
+    if result.get("experiment"):
+        short["experiment"] = result["experiment"]
     ho = result.get("holdout")
     short["holdout"] = (
         {k: ho[k] for k in ("chi2_before", "chi2_after", "rms_before", "rms_after")} if ho else None
@@ -98,6 +100,14 @@ def cmd_discover(args) -> int:
             )
         if ho:
             print(f"held out: chi2 {ho['chi2_before']:.1f} -> {ho['chi2_after']:.1f}")
+        exp = result.get("experiment") or {}
+        if exp.get("sensors"):
+            s = exp["sensors"][0]
+            print(
+                f"to tell {' from '.join(exp['between'])}: record {s['variable']} "
+                f"(sigma {s['sigma']:.3g} {s['unit']}, expected chi2 separation "
+                f"{s['expected_chi2_separation']:.3g})"
+            )
         print(f"report: {args.out}/index.html")
     return 0
 

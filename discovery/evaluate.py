@@ -4,7 +4,9 @@
 steady state at each recorded operating point (conditions set as parameters, see
 :mod:`seatwin.discovery.setup`), warm-started from the last solution of the same point.
 Sensitivities ``d channel / d parameter`` come from the implicit function theorem
-(:meth:`OperatingPoint.sensitivity`), exact to rounding.
+(:meth:`OperatingPoint.sensitivity`), exact to rounding. :meth:`SteadyEvaluator.measure`
+gives values and sensitivities of any variable of the model (the candidate sensors of
+:mod:`seatwin.discovery.sensors`).
 
 The measurement model adds the sensor hypotheses on top of the physics::
 
@@ -135,18 +137,18 @@ class SteadyEvaluator:
         return op
 
     # ------------------------------------------------------------------ many points
-    def predict(self, conditions: pd.DataFrame, channels, params=None, wrt=()):
-        """Predicted channels (a frame: the conditions' index x channels) and, with ``wrt``,
-        the sensitivities as an array (points, channels, wrt) [channel unit / parameter unit].
-
-        Sensor parameters in ``params`` / ``wrt`` act by the measurement model."""
+    def measure(self, conditions: pd.DataFrame, variables, wrt=(), params=None):
+        """Any model ``variables`` (dotted names) at the conditions' points: the values
+        (points x variables) and the sensitivities (points x variables x wrt) [variable unit /
+        parameter unit], the physics only (no measurement model: a sensor strength in ``wrt``
+        has zero sensitivity on a variable). Repeated recordings of one point are solved once."""
         params = dict(params or {})
-        wrt = list(wrt)
-        variables = [self.setup.channel(c).variable for c in channels]
+        variables, wrt = list(variables), list(wrt)
         phys = [w for w in wrt if not is_sensor(w)]
-        Y = np.empty((len(conditions), len(channels)))
-        D = np.zeros((len(conditions), len(channels), len(wrt)))
-        done: dict = {}  # repeated recordings of one operating point are solved once
+        Y = np.empty((len(conditions), len(variables)))
+        D = np.zeros((len(conditions), len(variables), len(wrt)))
+        cols = [j for j, w in enumerate(wrt) if not is_sensor(w)]
+        done: dict = {}
         for i, (_, row) in enumerate(conditions.iterrows()):
             key = tuple(round(float(row[c]), 9) for c in self.setup.condition_names)
             if key not in done:
@@ -157,9 +159,18 @@ class SteadyEvaluator:
             y, S = done[key]
             Y[i] = y
             if phys:
-                for j, w in enumerate(wrt):
-                    if not is_sensor(w):
-                        D[i, :, j] = S[:, phys.index(w)]
+                D[i][:, cols] = S
+        return Y, D
+
+    def predict(self, conditions: pd.DataFrame, channels, params=None, wrt=()):
+        """Predicted channels (a frame: the conditions' index x channels) and, with ``wrt``,
+        the sensitivities as an array (points, channels, wrt) [channel unit / parameter unit].
+
+        Sensor parameters in ``params`` / ``wrt`` act by the measurement model."""
+        params = dict(params or {})
+        wrt = list(wrt)
+        variables = [self.setup.channel(c).variable for c in channels]
+        Y, D = self.measure(conditions, variables, wrt, params)
         Yp = Y.copy()
         for k, ch in enumerate(channels):
             g = float(params.get(f"sensor:gain:{ch}", 0.0))

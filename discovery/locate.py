@@ -16,8 +16,9 @@ existing parameters; under "h absent" it is chi-square with one degree of freedo
 hypothesis (a loss cannot be negative) whose best strength ``beta_h = g~^T r~ / g~^T g~`` has the
 wrong sign scores 0. Hypotheses whose projected signatures are nearly parallel
 (``|cos(g~_a, g~_b)| >= ALIAS_COS``) cannot be told apart by these recordings: they are reported
-as aliased, with a discriminating experiment (the operating point or the sensor whose expected
-signature difference ``sum ((g_a beta_a - g_b beta_b) / s)^2`` is largest).
+as aliased, with a discriminating experiment: the operating point where the expected signature
+difference ``sum ((g_a beta_a - g_b beta_b) / s)^2`` is largest (:func:`discriminating_point`),
+and the sensors that would separate them (:mod:`seatwin.discovery.sensors`).
 """
 
 from __future__ import annotations
@@ -118,25 +119,3 @@ def discriminating_point(evaluator, channels, sigma_of, candidates, a: Score, b:
     val = np.sum((diff / s) ** 2, axis=1)
     i = int(np.argmax(val))
     return candidates.index[i], candidates.iloc[i].to_dict(), float(val[i])
-
-
-def discriminating_sensor(evaluator, conditions, variables: dict, a: Score, b: Score):
-    """The extra sensor (a model variable, ``{name: (variable, sigma)}``) at the recorded
-    conditions whose readings would separate a and b most (expected chi-square)."""
-    if not variables:
-        return None, 0.0
-    best, val = None, 0.0
-    names = [a.hypothesis.strength, b.hypothesis.strength]
-    for name, (var, sigma) in variables.items():
-        try:
-            D = []
-            for key, row in conditions.iterrows():
-                op = evaluator.solve(key, row.to_dict(), {})
-                D.append(op.sensitivity([var], names).to_numpy()[0])
-        except Exception:  # a variable that cannot be differentiated is not a sensor choice
-            continue
-        D = np.asarray(D)
-        v = float(np.sum(((D[:, 0] * a.beta - D[:, 1] * b.beta) / sigma) ** 2))
-        if v > val:
-            best, val = name, v
-    return best, val

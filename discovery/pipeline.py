@@ -15,7 +15,8 @@ one recordings format (:mod:`seatwin.models.recordings`) and never sees how they
    than twice their posterior uncertainty.
 4. **Locate and name**: score tests of every library hypothesis at zero strength on one
    augmented model holding them all (:mod:`seatwin.discovery.locate`), aliased hypotheses and a
-   discriminating experiment.
+   discriminating experiment: an operating point, and the sensors not recorded that would
+   separate the two best (:mod:`seatwin.discovery.sensors`).
 5. **Model it**: the best ``confirm`` hypotheses are each inserted alone as a new model version
    and refit (strength free, existing parameters held near their commissioning values by their
    priors); the one with the smallest chi-square is adopted. Explained when ``chi2 <=
@@ -40,6 +41,7 @@ from .evaluate import evaluator
 from .fit import fit
 from .hypotheses import apply_closure, closure_insertable, is_sensor, library
 from .locate import discriminating_point, score_tests
+from .sensors import rank_sensors
 from .setup import SetupError
 from .version import base_system, edited_system, version_dict
 
@@ -377,6 +379,7 @@ def discover(
             ]
             if experiments and rivals:
                 result["experiment"] = _experiment(aug, setup, channels, train, top, rivals[0])
+                result["experiment"].update(_sensors(aug, probe, setup, train, top, rivals[0]))
             if closure and not explained and not h.is_sensor:
                 from .closure import sparse_closure
 
@@ -534,6 +537,20 @@ def _experiment(aug, setup, channels, train, a, b) -> dict:
         "operating_point": row,
         "expected_chi2_separation": val,
     }
+
+
+def _sensors(aug, probe, setup, train, a, b) -> dict:
+    """The sensors that would separate a and b (:mod:`seatwin.discovery.sensors`): ``sensors``
+    (best first) and ``recorded_chi2_separation`` (what the recorded channels give alone)."""
+    if not hasattr(aug, "measure"):  # the engine evaluator reads its outputs only
+        return {"sensors": [], "sensors_note": "the evaluator reads no variables but its outputs"}
+    try:
+        rows, recorded = rank_sensors(aug, probe, setup, train.conditions, a, b)
+    except SetupError:
+        raise
+    except Exception as err:  # a variable the model cannot differentiate is no suggestion
+        return {"sensors": [], "sensors_note": str(err)}
+    return {"sensors": rows, "recorded_chi2_separation": recorded}
 
 
 def save(result: dict, out: str | Path, parameter_file=None) -> Path:

@@ -2,7 +2,9 @@
 
 Plots: whitened residuals by channel x held-out point before and after (heat maps), the
 hypothesis ranking with its scores, parity of measured against predicted (held out, before and
-after), and the sparse closure's inclusion probabilities when one was fitted.
+after), and the sparse closure's inclusion probabilities when one was fitted. Tables: the
+ranking, and the sensors that would separate the two best hypotheses (when they are aliased or
+nearly tied).
 """
 
 from __future__ import annotations
@@ -30,6 +32,25 @@ def _heat(ax, table, title, lim):
     ax.set_xticks(range(len(table["ids"])), table["ids"], fontsize=7, rotation=90)
     ax.set_title(f"{title}: chi2 {table['chi2']:.1f}, RMS {table['rms']:.2f}", fontsize=9)
     return im
+
+
+def _sensor_table(exp: dict) -> str:
+    """The sensors that would separate the experiment's two hypotheses, as an HTML table."""
+    a, b = exp["between"]
+    rows = "".join(
+        f"<tr><td>{html.escape(s['variable'])}</td><td>{html.escape(s['unit'])}</td>"
+        f"<td>{s['sigma']:.3g} ({html.escape(s['sigma_rule'])})</td>"
+        f"<td>{s['expected_chi2_separation']:.3g}</td></tr>"
+        for s in exp["sensors"]
+    )
+    rec = exp.get("recorded_chi2_separation")
+    told = f" (the recorded channels give {rec:.3g})" if rec is not None else ""
+    return (
+        f"<h2>Which sensor would tell {html.escape(a)} from {html.escape(b)}</h2>"
+        f"<p>Expected chi-square separation a sensor adds at the training conditions{told}.</p>"
+        "<table border=1 cellpadding=3><tr><th>variable</th><th>unit</th><th>sigma</th>"
+        f"<th>expected chi2 separation</th></tr>{rows}</table>"
+    )
 
 
 def write_report(result: dict, out: str | Path) -> Path:
@@ -111,12 +132,16 @@ def write_report(result: dict, out: str | Path) -> Path:
             f"{ho['chi2_after']:.1f}, RMS {ho['rms_before']:.2f} &rarr; {ho['rms_after']:.2f} "
             "(whitened; 1 = noise level).</p>"
         )
-    if result.get("experiment"):
+    exp = result.get("experiment")
+    if exp:
+        point = {k: v for k, v in exp.items() if k != "sensors"}
         body.append(
             "<p>Discriminating experiment: <pre>"
-            + html.escape(json.dumps(result["experiment"], indent=1, default=str))
+            + html.escape(json.dumps(point, indent=1, default=str))
             + "</pre></p>"
         )
+        if exp.get("sensors"):
+            body.append(_sensor_table(exp))
     if rows:
         body.append(
             "<h2>Ranking</h2><table border=1 cellpadding=3><tr><th>#</th><th>hypothesis</th>"

@@ -33,6 +33,15 @@ executed) next to the model's builder, ``<builder module>_discovery.toml``::
     schedules = []
     exclude = []                   # locations (component names) not to test
 
+    [sensors.m_filter]             # optional: the sensors a plant could add ...
+    variable = "filter.m_flow"     # ... a variable of the solved model, not recorded
+    unit = "kg/s"
+    sigma = 0.003                  # the sensor's standard uncertainty [unit]
+
+Without ``[sensors.X]`` tables, the candidate sensors of the discriminating experiment are the
+model's own pressures, temperatures and mass flows at default uncertainties
+(:mod:`seatwin.discovery.sensors`); with them, only the declared ones.
+
 Everything is SI. :func:`read_setup` checks the file and names the key at fault.
 """
 
@@ -80,6 +89,18 @@ class PriorSpec:
     upper: float
 
 
+@dataclass(frozen=True)
+class SensorSpec:
+    """A sensor a plant could add (a candidate of the discriminating experiment): the model
+    ``variable`` it would read, its ``unit`` and standard uncertainty ``sigma`` [unit]."""
+
+    name: str
+    variable: str
+    unit: str
+    sigma: float
+    description: str = ""
+
+
 @dataclass
 class DiscoverySetup:
     name: str
@@ -94,6 +115,7 @@ class DiscoverySetup:
     source: str = ""
     kind: str = "steady"
     engine_folder: str | None = None
+    sensors: list[SensorSpec] = field(default_factory=list)
 
     @property
     def condition_names(self) -> list[str]:
@@ -218,6 +240,17 @@ def read_setup(path: str | Path, builder: str | None = None) -> DiscoverySetup:
         if not (p.prior_sigma > 0 and p.lower < p.upper):
             raise SetupError(f"{w}: need prior_sigma > 0 and lower < upper")
         cal.append(p)
+    sensors = []
+    for name, t in raw.get("sensors", {}).items():
+        w = f"{src} [sensors.{name}]"
+        sigma = _need(t, "sigma", w, float)
+        if not sigma > 0:
+            raise SetupError(f"{w}: sigma must be positive, got {sigma}")
+        sensors.append(
+            SensorSpec(
+                name, _need(t, "variable", w), _need(t, "unit", w), sigma, t.get("description", "")
+            )
+        )
     hyp = raw.get("hypotheses", {})
     kwargs = dict(model.get("kwargs", {}))
     if model.get("kind") == "engine" and "folder" in model:
@@ -237,6 +270,7 @@ def read_setup(path: str | Path, builder: str | None = None) -> DiscoverySetup:
         engine_folder=(
             str((path.parent / model["folder"]).resolve()) if "folder" in model else None
         ),
+        sensors=sensors,
     )
 
 

@@ -5,6 +5,7 @@ never sees it (only the recordings go in)."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -332,3 +333,187 @@ def test_priors_whose_bounds_exclude_the_models_value_are_refused_before_any_sol
     with pytest.raises(SetupError, match=r"outlet.Cd: its commissioning value 0.8 is outside"):
         discover(read_setup(f), rec)
     assert not solves
+
+
+# ------------------------------------------------------------------ which sensor separates them
+def _plenum_leak(s):
+    # a 50 mm2 leak from the plenum to the room, concealed (5 % of the inflow: 0.010 of 0.210
+    # kg/s at 1.3 bar, 0.024 of 0.492 kg/s at 2.5 bar)
+    from seatwin.components.fluid import Ambient, Restriction
+
+    vol = s["plenum"]
+    leak = s.add(Restriction("truth_leak", vol.medium, Cd=1.0, A=5.0e-5))
+    env = s.add(Ambient("truth_env", vol.medium, p=1.0e5, T=300.0))
+    s.connect(vol.port_3, leak.port_a)
+    s.connect(leak.port_b, env.port)
+    return {"truth_env.T": "temperature"}
+
+
+def _reduced_setup_file(folder):
+    """The air line's set-up without the plenum and coolant-outlet thermometers, and without
+    the supply's flow path: a leak at the plenum and an extra pressure loss ahead of it then
+    read alike (both lower the outlet flow and the pressures), and the loss between supply and
+    filter (the same pressure drop ahead of the filter instead of behind it, which no sensor of
+    the model tells from the filter-plenum loss) is not tested."""
+    text = setup_for(MODEL).read_text()
+    for ch in ("T_plenum", "T_coolant_out"):
+        start = text.index(f"[channels.{ch}]")
+        end = text.index("\n\n", start)
+        text = text[:start] + text[end + 2 :]
+    text = text.replace("exclude = []", 'exclude = ["supply"]')
+    path = folder / "air_line_discovery.toml"
+    path.write_text(text)
+    return path
+
+
+@pytest.fixture(scope="module")
+def aliased(tmp_path_factory):
+    path = _reduced_setup_file(tmp_path_factory.mktemp("aliased"))
+    reduced = read_setup(path)
+    rec = make_recordings(reduced, grid(reduced, LEVELS), _plenum_leak, seed=6)
+    return path, reduced, rec, discover(reduced, rec, closure=False)
+
+
+def test_aliased_hypotheses_get_the_sensor_that_separates_them(aliased):
+    _, _, _, res = aliased
+    top, second = (f"{r['hypothesis']} @ {r['location']}" for r in res["ranking"][:2])
+    pair = {"leakage orifice @ plenum", "extra pressure loss @ filter.port_b -- plenum.port_1"}
+    assert {top, second} == pair  # the concealed leak and the loss ahead of the plenum lead
+    assert second in res["ranking"][0]["aliased_with"]  # |cos| >= 0.98 on the recorded channels
+    exp = res["experiment"]
+    assert set(exp["between"]) == pair
+    assert {"operating_point", "expected_chi2_separation"} <= set(exp)  # the point stays
+    # the recorded channels give them less than one unit of chi-square apart: within noise
+    assert exp["recorded_chi2_separation"] < 1.0
+    best = exp["sensors"][0]
+    # a flow meter ahead of the plenum: the leak makes the inflow exceed the outlet flow, a
+    # loss does not (the one candidate upstream of the leak; cooler.m_flow reads the outlet's)
+    assert best["variable"] == "filter.m_flow" and best["unit"] == "kg/s"
+    # default sigma: 1 % of the reading, the median over the training points of inflows of
+    # 0.21 to 0.49 kg/s (1.3 to 2.5 bar)
+    assert 0.0021 < best["sigma"] < 0.0049
+    # far above chi2_0.99(1) = 6.6, the level at which one more value tells them apart
+    assert best["expected_chi2_separation"] > 10 * stats.chi2.ppf(0.99, 1)
+    assert min(best["by_truth"].values()) == best["expected_chi2_separation"]
+    # a sensor known not to help: the adiabatic plenum is fed at the supply temperature, and
+    # at steady state neither a leak from it nor an isenthalpic loss ahead of it changes its
+    # temperature (the secant signatures vanish to the solver's tolerance)
+    plenum_t = next(s for s in exp["sensors"] if s["variable"] == "plenum.T")
+    assert plenum_t["sigma_rule"] == "1 K"
+    assert plenum_t["expected_chi2_separation"] < 1e-3 * best["expected_chi2_separation"]
+
+
+def test_recording_the_suggested_sensor_locates_the_concealed_leak(aliased):
+    # the same recordings with the suggested variable recorded too (its noise drawn after the
+    # others', so theirs are unchanged) at the suggested sensor's sigma
+    from seatwin.discovery.setup import ChannelSpec
+
+    _, reduced, _, res = aliased
+    best = res["experiment"]["sensors"][0]
+    extra = ChannelSpec("m_filter", best["variable"], best["unit"], best["sigma"], (0.0, 5.0))
+    more = dataclasses.replace(reduced, channels=[*reduced.channels, extra])
+    rec = make_recordings(more, grid(more, LEVELS), _plenum_leak, seed=6)
+    res2 = discover(more, rec, closure=False)
+    a = res2["adopted"]
+    top = res2["ranking"][0]
+    assert (top["hypothesis"], top["location"]) == ("leakage orifice", "plenum")
+    assert (a["hypothesis"], a["location"]) == ("leakage orifice", "plenum")
+    assert a["explained"]
+    # the concealed area (50 mm2) within 3 standard uncertainties
+    assert abs(a["coefficient"] - 5.0e-5) < 3 * a["uncertainty"]
+    # the loss is no longer aliased with the leak
+    assert not res2["ranking"][0]["aliased_with"]
+
+
+def test_cli_json_and_report_list_the_sensors(aliased, tmp_path, capsys, monkeypatch):
+    # the command line's short JSON and the HTML page carry the suggestion (the chain's result
+    # is the fixture's: discover itself is not run again)
+    import seatwin.discovery as disc
+    from seatwin.cli import main
+    from seatwin.models.recordings import write_recordings
+
+    path, _, rec, res = aliased
+    monkeypatch.setattr(disc, "discover", lambda *a, **k: res)
+    csv = write_recordings(rec, tmp_path / "rec.csv")
+    argv = ["discover", MODEL, "--setup", str(path), "--recordings", str(csv)]
+    assert main([*argv, "--out", str(tmp_path / "o"), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["experiment"]["sensors"][0]["variable"] == "filter.m_flow"
+    assert set(out["experiment"]["sensors"][0]) >= {
+        "variable",
+        "unit",
+        "sigma",
+        "expected_chi2_separation",
+    }
+    page = (tmp_path / "o" / "index.html").read_text()
+    assert "Which sensor would tell" in page and "<td>filter.m_flow</td>" in page
+    assert main([*argv, "--out", str(tmp_path / "o2")]) == 0
+    assert ": record filter.m_flow (sigma " in capsys.readouterr().out
+
+
+def test_sensor_gain_is_what_the_recorded_fit_cannot_reproduce():
+    # two hypotheses with the same signature g on the recorded rows, told apart by a new
+    # sensor that reads only b (u): the closed forms of the two linear least-squares fits
+    from seatwin.discovery.sensors import gains
+
+    rng = np.random.default_rng(1)
+    g, u = rng.normal(size=30), rng.normal(size=5)
+    R = np.column_stack([g, g])
+    N = np.column_stack([np.zeros(5), u])
+    ba, bb = 0.7, 1.3
+    d_ab, d_ba, s_ab, s_ba = gains(R, N, (ba, bb), 0)
+    assert s_ab == pytest.approx(0.0, abs=1e-20) and s_ba == pytest.approx(0.0, abs=1e-20)
+    # b true, a fitted: a reproduces g exactly and reads nothing on the sensor: |u|^2 beta_b^2
+    assert d_ab == pytest.approx(bb**2 * (u @ u), rel=1e-10)
+    # a true, b fitted: b's strength trades the recorded rows against the sensor's
+    gg, uu = g @ g, u @ u
+    assert d_ba == pytest.approx(ba**2 * gg * uu / (gg + uu), rel=1e-10)
+    # a calibration parameter (flat prior) that moves the sensor alone absorbs it all
+    R1 = np.column_stack([np.zeros(30), g, g])
+    N1 = np.column_stack([u, np.zeros(5), u])
+    assert max(gains(R1, N1, (ba, bb), 1)[:2]) == pytest.approx(0.0, abs=1e-18)
+    # with a prior of sigma 0.1 it absorbs only part: (1/0.1)^2 = 100 per unit^2 of the shift
+    partial = gains(R1, N1, (ba, bb), 1, prior_sigma=[0.1])[0]
+    assert 0.0 < partial < bb**2 * uu
+
+
+def test_candidate_sensors_and_declared_ones(setup, tmp_path):
+    from seatwin.discovery import SetupError
+    from seatwin.discovery.sensors import candidates
+
+    base = base_system(setup)
+    names = [c.variable for c in candidates(base, setup)]
+    # the components' own pressures, temperatures and mass flows less the six recorded ones
+    # (plenum.p/T, receiver.p/T, outlet.m_flow, cooler.T_coolant_out); no port variables, no
+    # boundary (an Ambient declares none), no inserted element
+    assert set(names) == {
+        "filter.m_flow",
+        "filter.T_a",
+        "filter.T_b",
+        "cooler.m_flow",
+        "cooler.T_a",
+        "cooler.T_b",
+        "outlet.T_a",
+        "outlet.T_b",
+    }
+    text = setup_for(MODEL).read_text()
+    table = '\n[sensors.m_filter]\nvariable = "filter.m_flow"\nunit = "kg/s"\nsigma = 0.003\n'
+    f = tmp_path / "air_line_discovery.toml"
+    f.write_text(text + table)
+    declared = read_setup(f)
+    assert [(s.name, s.variable, s.sigma) for s in declared.sensors] == [
+        ("m_filter", "filter.m_flow", 0.003)
+    ]
+    (c,) = candidates(base, declared)
+    assert (c.variable, c.sigma_at(np.array([0.3]))[0], c.rule) == (
+        "filter.m_flow",
+        0.003,
+        "declared",
+    )
+    f.write_text(text + table.replace("filter.m_flow", "filter.nothing"))
+    model = base.build()
+    with pytest.raises(SetupError, match=r"\[sensors.m_filter\]: variable 'filter.nothing'"):
+        candidates(base, read_setup(f), model)
+    f.write_text(text + table.replace("0.003", "0.0"))
+    with pytest.raises(SetupError, match="sigma must be positive"):
+        read_setup(f)
