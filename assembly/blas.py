@@ -5,8 +5,9 @@ scales, predictors): too small for threads to help, but OpenBLAS starts them any
 them spin-wait between calls. On a 2-core machine a spinning thread takes the core that CasADi's
 mapped functions (two threads) and a second worker process need. Measured on the W8L50DF
 engine (``python benchmarks/bench_engine.py`` back to back, ``OPENBLAS_NUM_THREADS=1`` against
-the default): a warm steady point 46-50 ms against 53-61 ms, and the 20 s transient used 18.9 s of CPU in 18.9 s against
-36 s in 19.6 s (the same wall time: the second core was only spinning).
+the default): a warm steady point 46-50 ms against 53-61 ms, and the 20 s transient used
+18.9 s of CPU in 18.9 s against 36 s in 19.6 s (the same wall time: the second core was only
+spinning).
 
 The limit is set once per process, when the first solver call starts (:func:`use_solver_blas`,
 by ``threadpoolctl``, the scikit-learn project's library for this; the solver calls are
