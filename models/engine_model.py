@@ -26,7 +26,7 @@ constant speed). The Chen–Flynn friction law needs the cycle's peak pressure `
 it is found by fixed-point iteration on the periodic solution (the friction changes the fuel by
 about 1 % per 10 bar, so two or three solves reach 0.1 bar).
 
-Size (about 830 lines): Engine is the facade that the command line, trust checks, dataset and
+Size (about 900 lines): Engine is the facade that the command line, trust checks, dataset and
 diagnosis use. The solve strategy lives in assembly/operating_points.py, the output reductions
 in assembly/periodic_outputs.py and the cylinder rotation in assembly/unit_rotation.py. What
 remains here is engine-specific: the outputs and their sensitivities by the chain rule,
