@@ -12,6 +12,10 @@ and the held-out chi-square and RMS (whitened) before and after.
     python benchmarks/bench_discovery.py --model cooling_circuit   # the cooling circuit
     python benchmarks/bench_discovery.py --model w8l50df   # the in-line reference engine
     python benchmarks/bench_discovery.py --cases "cooler fouling" --repeats 4   # 48 recordings
+    python benchmarks/bench_discovery.py --model w8l50df --repeats 2 \
+        --cases "engine: charge-air cooler fouling" \
+        --params models/w8l50df/parameters_calibrated.csv --write-recordings rec.csv
+        # the recordings only, for `seatwin discover w8l50df --recordings rec.csv --params ...`
 
 Targets of issue 23: location top-1 >= 90 %, named >= 80 %, no discovery on the clean case,
 the sensor bias called a sensor fault, held-out RMS after <= 1.2 (noise level), coefficient
@@ -28,6 +32,7 @@ import pandas as pd
 from seatwin.components.fluid import Ambient, Restriction
 from seatwin.components.thermal import FixedTemperature, ThermalConductor
 from seatwin.discovery import discover, grid, make_recordings, read_setup, setup_for
+from seatwin.models.recordings import write_recordings
 
 LEVELS = {"p_supply": [1.3e5, 1.6e5, 2.0e5, 2.5e5], "T_coolant": [290.0, 305.0, 320.0]}
 
@@ -204,14 +209,22 @@ MODELS = {
 }
 
 
-def run_case(setup, name, seed, cases=None, levels=None, repeats=1):
+def case_recordings(setup, name, seed, cases=None, levels=None, repeats=1, params=None):
+    """The recordings of one case (its concealed effect, noise of seed ``seed``) on the model
+    with parameter file ``params`` (default: the model's own)."""
     cases, levels = cases or CASES, levels or LEVELS
-    conceal, (kind, loc, coef, verdict), kw = cases[name]
+    conceal, _, kw = cases[name]
     cond = grid(setup, levels)
     cond = pd.concat([cond] * repeats, ignore_index=True)  # repeated recordings of each point
-    rec = make_recordings(setup, cond, conceal, seed=seed, case=name, **kw)
+    return make_recordings(setup, cond, conceal, seed=seed, case=name, parameter_file=params, **kw)
+
+
+def run_case(setup, name, seed, cases=None, levels=None, repeats=1, params=None):
+    cases, levels = cases or CASES, levels or LEVELS
+    _, (kind, loc, coef, verdict), _ = cases[name]
+    rec = case_recordings(setup, name, seed, cases, levels, repeats, params)
     t0 = time.perf_counter()
-    res = discover(setup, rec, holdout=0.25, seed=0)
+    res = discover(setup, rec, parameter_file=params, holdout=0.25, seed=0)
     secs = time.perf_counter() - t0
     top = res["ranking"][0] if res["ranking"] else None
     adopted = res.get("adopted")
@@ -279,13 +292,28 @@ def main(argv=None):
     ap.add_argument("--cases", nargs="*", help="case names (default: all of the model's)")
     ap.add_argument("--json")
     ap.add_argument("--repeats", type=int, default=1, help="recordings per operating point")
+    ap.add_argument("--params", help="parameter file of the model (recordings and discovery)")
+    ap.add_argument(
+        "--write-recordings",
+        metavar="FILE",
+        help="write the recordings of the one case given (.csv or .parquet) instead of running "
+        "discovery on them (for `seatwin discover MODEL --recordings FILE`)",
+    )
     args = ap.parse_args(argv)
     setup = read_setup(setup_for(args.model))
     cases, levels = MODELS[args.model]
+    if args.write_recordings:
+        if not args.cases or len(args.cases) != 1:
+            ap.error("--write-recordings needs exactly one case (--cases NAME)")
+        name = args.cases[0]
+        seed = 100 + list(cases).index(name)
+        rec = case_recordings(setup, name, seed, cases, levels, args.repeats, args.params)
+        print(f"{write_recordings(rec, args.write_recordings)}: {len(rec)} recordings of {name!r}")
+        return
     rows = []
     for name in args.cases or list(cases):
         seed = 100 + list(cases).index(name)
-        rows.append(run_case(setup, name, seed, cases, levels, args.repeats))
+        rows.append(run_case(setup, name, seed, cases, levels, args.repeats, args.params))
         r = rows[-1]
         print(
             f"{r['case']:32s} verdict={r['verdict']:16s} top={r['top']:45s} "

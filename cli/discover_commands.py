@@ -48,7 +48,7 @@ def cmd_discover(args) -> int:
         log=log,
     )
     save(result, args.out, args.params)
-    study = None if args.no_trust else _trust_study(args.model)
+    study = None if args.no_trust else (args.trust_study or _trust_study(args.model))
     if study is not None and result.get("version") and result["verdict"] != "sensor fault":
         from seatwin.discovery.trust_check import holdout_reference, trust_nonregression
 
@@ -58,7 +58,7 @@ def cmd_discover(args) -> int:
         if result.get("holdout_ids"):
             held = rec.subset([i for i in rec.ids if str(i) in set(result["holdout_ids"])])
             ref = holdout_reference(study, setup, held)
-        trust = trust_nonregression(study, f"{args.out}/version.json", args.out, ref)
+        trust = trust_nonregression(study, f"{args.out}/version.json", args.out, ref, setup)
         result["nonregression"] = {**(result.get("nonregression") or {}), "trust": trust}
         if trust["verdict"] != "pass":
             result["nonregression"]["verdict"] = "fail"
@@ -146,5 +146,11 @@ def register(subparsers) -> None:
         "--no-trust",
         action="store_true",
         help="skip the trust non-regression (run when the model has a trust study)",
+    )
+    p.add_argument(
+        "--trust-study",
+        metavar="FILE",
+        help="trust study of the non-regression instead of the registered model's (e.g. one "
+        "cut down to fewer loads and samples)",
     )
     p.set_defaults(func=cmd_discover)

@@ -93,6 +93,14 @@ def hypotheses_of(version: dict) -> list[Hypothesis]:
 def build_version(version: str | Path, **_ignored):
     """The System of a discovered version file (base model, edits, the version's values of the
     physical parameters; sensor corrections are not part of the physics)."""
+    return version_system(version)[0]
+
+
+def version_system(version: str | Path) -> tuple:
+    """``(system, links, data)`` of a discovered version file: the System of
+    :func:`build_version`, the links ``{parameter: environment key}`` of the elements the edits
+    inserted (a wall's or an ambient's temperature, which discovery set at each point from the
+    set-up's ``[environment]``; here left at their constructor values) and the file's data."""
     path = Path(version)
     data = json.loads(path.read_text())
     if data.get("schema") != SCHEMA:
@@ -102,8 +110,9 @@ def build_version(version: str | Path, **_ignored):
     if data.get("base_parameter_file"):
         f = data["base_parameter_file"]
         apply_parameters(system, read_parameter_file(f), f, defaults_for_missing=True)
+    links: dict = {}
     for h in hypotheses_of(data):
-        apply(system, h, 0.0)
+        links.update(apply(system, h, 0.0))
     for c in data.get("closures", []):
         h = hypotheses_of({"edits": [c["hypothesis"]]})[0]
         apply_closure(system, h, c["coefficients"], c["m_ref"])
@@ -114,4 +123,4 @@ def build_version(version: str | Path, **_ignored):
         if name in params:
             params[name].value = float(value)
             params[name].provenance = "discovered"
-    return system
+    return system, links, data

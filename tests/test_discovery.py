@@ -285,6 +285,77 @@ def test_holdout_recordings_as_trust_reference():
     assert set(ref["status"]) == {"synthetic"}  # generated recordings carry their truth
 
 
+def test_engine_holdout_recordings_as_trust_reference():
+    # the engine's load condition sets the design column load_pct (set-up parameter
+    # "@load_pct", study input load with model_name load_pct) and its outputs without a
+    # model_name are the engine's by their own names; Pmax (the engine's highest cylinder) is
+    # not the study's Pmax (cylinder 1, model_name Pmax_cyl1), and Exh_T_after_turbine and
+    # air_mass_flow are no study outputs, so 5 of the 8 channels map
+    from seatwin.discovery.trust_check import holdout_reference
+    from seatwin.models.recordings import recordings_from_frame
+    from seatwin.models.registry import MODELS
+
+    es = read_setup(setup_for("w8l50df"))
+    row = {"id": "p00", "load_pct": 75.0, "ambient_T": 298.15}
+    row.update({c.name: 0.5 * sum(c.plausible) for c in es.channels})
+    rec = recordings_from_frame(pd.DataFrame([row]), es.schema(), source="hand-made")
+    ref = holdout_reference(MODELS["w8l50df"].study, es, rec)
+    assert set(ref["output"]) == {"TC_RPM", "Exh_T", "CA_P", "CA_T", "FOC"}
+    assert set(ref["condition"]) == {"load=75,amb_T=298.15"}
+    # no <channel>_true columns: recorded data, the trust module's "published" status
+    assert set(ref["status"]) == {"published"}
+    # the channel's sigma of the set-up (no <channel>_sigma column) is the reference's u_meas
+    assert ref.set_index("output").at["TC_RPM", "u_meas"] == es.channel("TC_RPM").sigma
+    # two recordings of one condition are one reference (the trust module refuses two per
+    # output and condition): their mean, with the uncertainty of a mean of two, sigma / sqrt 2
+    second = {**row, "id": "p01", "TC_RPM": row["TC_RPM"] + 100.0}
+    rec2 = recordings_from_frame(pd.DataFrame([row, second]), es.schema(), source="hand-made")
+    ref2 = holdout_reference(MODELS["w8l50df"].study, es, rec2).set_index("output")
+    assert len(ref2) == 5
+    assert ref2.at["TC_RPM", "value"] == pytest.approx(row["TC_RPM"] + 50.0, rel=1e-12)
+    assert ref2.at["TC_RPM", "u_meas"] == pytest.approx(es.channel("TC_RPM").sigma / np.sqrt(2))
+
+
+def test_engine_trust_models_of_a_version(tmp_path):
+    # the engine's non-regression assesses the engine study evaluator, not the generic DAE one:
+    # the original with the version's base parameter file ("calibrated" by name, the study's
+    # own [model]), the version by the discovery factory with the version file's hash
+    import hashlib
+
+    from seatwin.discovery.engine_version import FACTORY
+    from seatwin.discovery.trust_check import engine_models
+    from seatwin.models.engine_study import CALIBRATED
+    from seatwin.models.registry import MODELS
+
+    es = read_setup(setup_for("w8l50df"))
+    study = MODELS["w8l50df"].study
+    v = {
+        "schema": "seatwin.discovery.version/1",
+        "model": "w8l50df",
+        "builder": es.builder,
+        "builder_kwargs": es.builder_kwargs,
+        "base_parameter_file": str(CALIBRATED),
+        "edits": [],
+        "parameters": {"turb.flow_scale": 0.43},
+        "uncertainties": {},
+    }
+    f = tmp_path / "version.json"
+    f.write_text(json.dumps(v))
+    old, new, note = engine_models(study, f, es)
+    assert old.factory == "seatwin.models.engine_study:engine_evaluator"
+    assert old.kwargs == {"parameter_file": "calibrated"} and note == ""
+    assert new.factory == FACTORY
+    assert new.kwargs == {"version": str(f.resolve()), "setup": str(setup_for("w8l50df"))}
+    assert new.model_hash == hashlib.sha256(f.read_bytes()).hexdigest()[:16]
+    # a version discovered on the folder's parameters.csv: both assessments use that file (the
+    # original is the model discovery started from), and the result says so
+    v["base_parameter_file"] = None
+    f.write_text(json.dumps(v))
+    old, new2, note = engine_models(study, f, es)
+    assert old.kwargs == {} and "calibrated" in note
+    assert new2.model_hash != new.model_hash  # a rewritten version is another model
+
+
 @pytest.mark.parametrize("target", ["os:system", "subprocess:run", "seatwin.models.air_line:other"])
 def test_setup_file_naming_code_is_refused_before_any_import(tmp_path, monkeypatch, target):
     # a set-up file is data: it may name a registered model's builder only (issue 24 §5);
