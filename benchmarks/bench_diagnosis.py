@@ -3,6 +3,14 @@ accuracies in distribution and on shifted data (issue 22 section 3).
 
     python benchmarks/bench_diagnosis.py [--work DIR] [--draws K] [--model-rows N]
                                          [--dataset DIR] [--json]
+    python benchmarks/bench_diagnosis.py --quick [--work DIR] [--json]
+
+``--quick`` times the model-based method alone: the 10 rows of :data:`QUICK` (every set:
+loads 50-100 %, ambient 298-313 K, healthy and exhaust / intake leaks of 0.1-0.7 mm; their
+noise-free points solved into ``WORK/points_quick.csv``), diagnosed in a new engine with the
+default options (as ``seatwin diagnose``), twice: the first noise draw of every row, then the
+second. It prints the seconds of every row and their median and range per pass (the first
+pass solves the anchors its rows start from, the second meets them solved).
 
 Without ``--dataset`` it generates a REDUCED engine dataset itself (resumable: the solved
 noise-free points are appended to ``WORK/points.csv`` as they come):
@@ -85,15 +93,37 @@ def key(p) -> str:
     return f"{p['set']}|{p['load_pct']}|{p['ambient_T']}|{p['fault']}|{p['cylinder']}|{p['mm']}"
 
 
-def generate(engine, work: Path) -> pd.DataFrame:
-    """Solve every design point not yet in ``work/points.csv`` (appended one by one)."""
+#: the rows of ``--quick``, in this order: (set, load [%], ambient [K], fault, cylinder, leak [mm])
+#: of every set, one noise draw each
+QUICK = [
+    ("in", 75.0, 308.15, "ev_leak", 5, 0.3),
+    ("in", 50.0, 298.15, "iv_leak", 2, 0.5),
+    ("in", 75.0, 298.15, "", 0, 0.0),
+    ("severity_0.2_0.4_0.7", 75.0, 303.15, "ev_leak", 3, 0.7),
+    ("load_60_90", 60.0, 303.15, "ev_leak", 1, 0.3),
+    ("in", 100.0, 308.15, "iv_leak", 8, 0.3),
+    ("ambient_40C", 75.0, 313.15, "iv_leak", 6, 0.3),
+    ("in", 50.0, 308.15, "ev_leak", 4, 0.1),
+    ("load_60_90", 90.0, 303.15, "", 0, 0.0),
+    ("in", 75.0, 298.15, "iv_leak", 7, 0.3),
+]
+
+
+def quick_design() -> list[dict]:
+    names = ("set", "load_pct", "ambient_T", "fault", "cylinder", "mm")
+    return [dict(zip(names, q, strict=True)) for q in QUICK]
+
+
+def generate(engine, work: Path, points=None, name: str = "points.csv") -> pd.DataFrame:
+    """Solve every design point (default: :func:`design`) not yet in ``work/<name>``
+    (appended one by one)."""
     from seatwin.models.recordings import flatten_outputs
     from tqdm import tqdm
 
-    path = work / "points.csv"
+    path = work / name
     done = pd.read_csv(path) if path.exists() else pd.DataFrame()
     have = set(done["key"]) if len(done) else set()
-    todo = [p for p in design() if key(p) not in have]
+    todo = [p for p in (design() if points is None else points) if key(p) not in have]
     t0 = time.perf_counter()
     for p in tqdm(todo, desc="engine points", file=sys.stderr):
         over = {f"unit{p['cylinder']}.{VALVES[p['fault']]}": p["mm"] * 1e-3} if p["fault"] else {}
@@ -188,6 +218,82 @@ def isolability_report(fm, work: Path, as_json: bool) -> int:
     return 0
 
 
+def quick_report(params, work: Path, seed: int, as_json: bool) -> int:
+    """The model-based method on the :data:`QUICK` rows in a new engine (as ``seatwin
+    diagnose`` in a new process, default options), twice: the first noise draw of every row,
+    then the second (the points its first pass solved are there: what the rows of a longer
+    recording meet). Seconds per row, median and range of each pass."""
+    import gc
+
+    from seatwin.diagnosis.engine_faults import EngineFaultModel
+    from seatwin.diagnosis.model_based import ModelDiagnoser
+    from seatwin.models.engine_model import W8L50DF, Engine
+    from seatwin.models.recordings import recordings_from_frame
+
+    gen = Engine(W8L50DF, parameter_file=params)
+    points = generate(gen, work, quick_design(), "points_quick.csv")
+    schema = EngineFaultModel(gen, W8L50DF).schema
+    del gen  # its solved points must not start the diagnosis
+    gc.collect()
+    order = {key(p): i for i, p in enumerate(quick_design())}
+    frame = noisy(points[points["key"].isin(order)], schema, 2, seed)
+    healthy = frame["condition"] == "healthy"
+    case = frame["case"].where(~healthy, frame["case"].replace({"DG1": "DG3", "DG3": "-"}))
+    frame = frame[(frame["sample"] <= 1) & (case == "DG3")]  # DG1 of a healthy point
+    ids = zip(frame["sample"], frame["id"], strict=True)
+    rank = [(s, order[i.rsplit("|", 2)[0]]) for s, i in ids]
+    frame = frame.iloc[sorted(range(len(frame)), key=lambda i: rank[i])].reset_index(drop=True)
+    rec = recordings_from_frame(frame, schema, "quick rows")
+    t = time.perf_counter()
+    fm = EngineFaultModel(Engine(W8L50DF, parameter_file=params), W8L50DF)
+    print(f"engine built in {time.perf_counter() - t:.1f} s", file=sys.stderr)
+    diag = ModelDiagnoser(fm)
+    rows = []
+    for i, row in enumerate(frame.itertuples(index=False)):
+        cond = {"load_pct": float(row.load_pct), "ambient_T": float(row.ambient_T)}
+        d = diag.diagnose_row(
+            cond, rec.values.iloc[i][CHANNELS], rec.sigma.iloc[i][CHANNELS], row.id
+        )
+        js = d.as_dict("cylinder", "mm")
+        leak = row.condition != "healthy"
+        out = {
+            "id": row.id,
+            "pass": int(row.sample) + 1,
+            "set": row.message,
+            "true": f"{row.fault}@{int(row.cylinder)}" if leak else "healthy",
+            "true_mm": row.ev_leak_mm + row.iv_leak_mm,
+            "diagnosis": f"{js['fault']}@{js['cylinder']}" if js["fault"] else js["condition"],
+            "severity_mm": js["severity_mm"],
+            "severity_sigma_mm": js["severity_sigma_mm"],
+            "confidence": js["confidence"],
+            "chi2_best": float(d.best.chi2),
+            "alternatives": js["alternatives"],
+            "evaluations": sum(f.evaluations for f in d.fits),
+            "seconds": d.seconds,
+        }
+        rows.append(out)
+        print(f"row {i + 1}: {out['seconds']:.2f} s  {out}", file=sys.stderr)
+    pd.DataFrame(rows).to_csv(work / "model_based_quick.csv", index=False)
+
+    def spread(x):
+        x = np.asarray(x, float)
+        return {"median": float(np.median(x)), "min": float(np.min(x)), "max": float(np.max(x))}
+
+    report: dict = {"rows": len(rows)}
+    for k in (1, 2):
+        sec = [r["seconds"] for r in rows if r["pass"] == k]
+        report[f"pass{k}_seconds_per_row"] = [round(float(v), 2) for v in sec]
+        report[f"pass{k}"] = spread(sec)
+    report["all_rows"] = spread([r["seconds"] for r in rows])
+    report["isolated"] = (
+        f"{sum(r['diagnosis'] == r['true'] for r in rows)}/{len(rows)} (fault and cylinder, "
+        "or healthy)"
+    )
+    (work / "report_quick.json").write_text(json.dumps({**report, "diagnoses": rows}, indent=2))
+    print(json.dumps(report, indent=None if as_json else 2, default=float))
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--work", default="benchmarks/out/diagnosis")
@@ -207,6 +313,13 @@ def main(argv=None) -> int:
         help="only the isolability table at 75 %% and 308.15 K (the paper's channels; the "
         "per-cylinder exhaust temperatures and the rest as candidate channels)",
     )
+    ap.add_argument(
+        "--quick",
+        action="store_true",
+        help="only the model-based method on the 10 rows of QUICK, two noise draws each "
+        "(their points solved into WORK/points_quick.csv), in a new engine: seconds per row, "
+        "median and range",
+    )
     args = ap.parse_args(argv)
     from seatwin.diagnosis.engine_faults import EngineFaultModel
     from seatwin.diagnosis.engine_tasks import engine_tasks
@@ -219,6 +332,8 @@ def main(argv=None) -> int:
     work = Path(args.work)
     work.mkdir(parents=True, exist_ok=True)
     params = W8L50DF / "parameters_calibrated.csv"
+    if args.quick:
+        return quick_report(params if params.exists() else None, work, args.seed, args.json)
     t = time.perf_counter()
     engine = Engine(W8L50DF, parameter_file=params if params.exists() else None)
     print(f"engine built in {time.perf_counter() - t:.1f} s", file=sys.stderr)

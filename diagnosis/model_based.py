@@ -21,7 +21,11 @@ values ``y`` and uncertainties ``sigma`` over the recorded channels:
 3. **Fit.** Each hypothesis is fitted first linearly (``min |r - S_h s|^2`` within the
    severity bounds), then the most likely ones nonlinearly: ``min_s |(y - f(c, s)) / sigma|^2``
    by Gauss-Newton steps with the signature as the first Jacobian and Broyden updates from the
-   model evaluations (a secant in one dimension: no further derivatives are needed).
+   model evaluations (a secant in one dimension: no further derivatives are needed). A
+   nonlinear fit starts from the linear one's severity, or, when a hypothesis fitted
+   nonlinearly before moves a superset or a subset of its parameters (a combined fault and
+   its part), from that fit's parameter changes: the same minimum from a closer start (the
+   linear estimate of a strongly nonlinear response can be twice the true severity).
 4. **Detection and isolation.** The generalised likelihood ratio of the best hypothesis
    against the healthy engine, ``chi2_0 - chi2_h``, is chi-square with k_h degrees of freedom
    under the healthy hypothesis; the row is anomalous when it exceeds ``c_detect`` =
@@ -199,6 +203,22 @@ def _bounded_lsq(S: np.ndarray, r: np.ndarray, bounds) -> np.ndarray:
         return np.clip(np.array([s]), lo, hi)
     res = lsq_linear(S, r, bounds=(lo, hi), method="bvls")
     return res.x
+
+
+def _nested_start(h: FaultHypothesis, refined: Sequence[HypothesisFit]) -> np.ndarray | None:
+    """The severity of ``h`` that makes the parameter changes of the best nonlinear fit so far
+    whose parameters contain or are contained in h's (a combined fault and its part; the
+    parameters h does not move are left out, those the fit does not move are 0), within h's
+    bounds; None when there is none."""
+    mine = set(h.parameters)
+    for f in sorted(refined, key=lambda f: f.chi2):
+        g = f.hypothesis
+        if mine <= set(g.parameters) or set(g.parameters) <= mine:
+            dp = g.parameter_values(f.severity)
+            target = np.array([dp.get(p, 0.0) for p in h.parameters])
+            s = np.linalg.lstsq(h.matrix(), target, rcond=None)[0]
+            return np.clip(s, *h.bounds)
+    return None
 
 
 def _covariance(J: np.ndarray) -> np.ndarray:
@@ -382,12 +402,16 @@ class ModelDiagnoser:
             )
         order = sorted(range(len(fits)), key=lambda i: fits[i].score)
         best_lin = fits[order[0]].score
+        refined: list[HypothesisFit] = []
         for i in order[: self.refine]:
             # only hypotheses that could beat the healthy engine and the best linear fit
             if fits[i].score > min(best_lin, chi2_0) + self.refine_margin:
                 break
             h = fits[i].hypothesis
-            fits[i] = self._nonlinear(h, conditions, channels, y, sg, fits[i].severity, sig[h.id])
+            s0 = _nested_start(h, refined)
+            s0 = fits[i].severity if s0 is None else s0
+            fits[i] = self._nonlinear(h, conditions, channels, y, sg, s0, sig[h.id])
+            refined.append(fits[i])
         healthy = HypothesisFit(None, np.zeros(0), np.zeros(0), chi2_0, chi2_0)
         every = [healthy, *fits]
         q = np.array([f.score for f in every])

@@ -1,5 +1,6 @@
 """Model-based diagnosis of the reference engine on a few solved points (slow: each leak point
-solves the eight-cylinder cycle; about a minute on a quiet 2-core machine)."""
+solves the eight-cylinder cycle, and the first rows solve the anchors they start from; about a
+minute on a quiet 2-core machine)."""
 
 from __future__ import annotations
 
@@ -66,3 +67,34 @@ def test_engine_intake_leak_with_noise_and_healthy_row(model):
     assert abs(d.best.severity[0] - 0.4) < 4 * d.best.severity_sigma[0]
     y, s = _recording(model, 75.0, 303.15, {}, rng)
     assert diag.diagnose_row(cond, y, s).condition == "healthy"
+
+
+def test_engine_rotated_predictions_and_signatures(model):
+    """A leak on cylinder k is the first cylinder's relabelled (docs/diagnosis.md, Speed): the
+    prediction agrees with a direct solve to the solver's tolerance, the signatures with the
+    direct derivatives at the healthy point to the phase pinning of the full cycle (the direct
+    ones differ from cylinder to cylinder by up to 2 % on the peak pressures, the relabelled
+    ones are alike by construction)."""
+    assert model.rotate
+    cond = {"load_pct": 75.0, "ambient_T": 303.15}
+    change = {"unit5.ev.leak_lift": 2e-4}
+    pred = model.predict(cond, change)
+    direct = flatten_outputs(model.engine.steady(75.0, 303.15, change).outputs)
+    for c in CHANNELS:
+        assert pred[c] == pytest.approx(direct[c], rel=2e-5), c
+    # the per-cylinder channels moved: cylinder 5 is the one that leaks
+    assert np.argmax([pred[f"Exh_T_cyl{k}"] for k in range(1, 9)]) == 4
+    params = ["unit1.ev.leak_lift", "unit5.ev.leak_lift", "unit7.iv.leak_lift"]
+    rotated = model.sensitivity(cond, {}, params)
+    pt = model.engine.steady(75.0, 303.15, {})
+    exact = model.engine.sensitivity(pt, params)
+    frame = pd.DataFrame({"load_pct": [75.0]})
+    for c in [c for c in CHANNELS if c in exact]:
+        sigma = model.schema.channel(c).sigma_for(frame)[0]
+        for p in params:
+            # at 0.3 mm within 0.1 standard uncertainties of the channel
+            assert abs(rotated[c][p] - exact[c][p]) * 3e-4 / sigma < 0.1, (c, p)
+        # the first cylinder's own: the same derivative (the point's solve apart)
+        assert rotated[c]["unit1.ev.leak_lift"] == pytest.approx(
+            exact[c]["unit1.ev.leak_lift"], rel=1e-3, abs=1e-6 * sigma / 3e-4
+        )

@@ -252,3 +252,33 @@ def test_isolability_table_names_the_channel_that_separates():
     # 5.367 (the smaller direction; p1 explaining p2's leaves 0.3 x 20 = 6)
     assert not row.isolable and row.extra_channel == "y5"
     assert row.distance_with_extra == pytest.approx(0.3 * 40 * 20 / np.hypot(40, 20), rel=1e-9)
+
+
+def test_combined_fault_fit_starts_from_its_part():
+    """The nonlinear fit of a combined fault starts from the fitted part (the same minimum from
+    a closer start: its first evaluation is the part's optimum, already evaluated)."""
+    model = LinearModel(SEPARATE, quadratic=1.0)
+    model.hypotheses.append(
+        FaultHypothesis("both", 12, ("p1", "p2"), (1e-3, 1e-3), (0.0, 2.0), "mm")
+    )
+    evaluated = []
+    predict = model.predict
+
+    def recording(cond, changes):
+        evaluated.append(dict(changes))
+        return predict(cond, changes)
+
+    cond = {"load_pct": 75.0}
+    y, s = _row(model, cond, "p1", 0.5)
+    model.predict = recording
+    diag = ModelDiagnoser(model, tol=1e-6, max_iterations=20)
+    d = diag.diagnose_row(cond, y, s)
+    part = next(f for f in d.fits if f.hypothesis and f.hypothesis.id == "leak@1")
+    both = next(f for f in d.fits if f.hypothesis and f.hypothesis.id == "both@12")
+    assert part.nonlinear and both.nonlinear
+    assert part.severity[0] == pytest.approx(0.5, abs=1e-4)
+    # after the part's evaluations, the combined fit's first is at (part, 0)
+    first = evaluated[part.evaluations + 1]  # after the healthy point and the part's
+    assert first == {"p1": pytest.approx(part.severity[0] * 1e-3, rel=1e-12), "p2": 0.0}
+    np.testing.assert_allclose(both.severity, [0.5, 0.0], atol=1e-4)
+    assert d.best.hypothesis.id == "leak@1"
