@@ -324,7 +324,8 @@ def test_study_file_reference_in_docs_is_generated_from_the_spec():
 
     doc = Path(__file__).resolve().parents[1] / "docs" / "trust_study.md"
     assert doc.read_text(encoding="utf-8") == study_reference(), (
-        "docs/trust_study.md is out of date: python -m seatwin.trust.spec > docs/trust_study.md"
+        "docs/trust_study.md is out of date: python -c 'from seatwin.trust.spec import "
+        'study_reference as r; print(r(), end="")\' > docs/trust_study.md'
     )
     # every key the parser accepts is documented (the parser takes its keys from FIELDS): an
     # unknown key is refused and the message lists exactly the documented keys
