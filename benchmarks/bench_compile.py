@@ -79,7 +79,6 @@ def compile_one(f: ca.Function, folder: Path) -> dict:
     c = folder / f"{f.name()}.c"
     c.write_text(src)
     lib = folder / f"{f.name()}.so"
-    before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
     t0 = time.perf_counter()
     cc = compiled.compiler()
     res = subprocess.run(
@@ -91,9 +90,9 @@ def compile_one(f: ca.Function, folder: Path) -> dict:
         return {"compile_error": res.stderr.strip()[-300:]}
     return {
         "compile_s": round(seconds, 1),
-        # the largest child so far: exact for the first compile of a run, and a compile that
-        # peaks below an earlier one shows that earlier peak (the list is in growing size)
-        "compiler_peak_mb": round(max(peak_kb, before) / 1024.0, 0),
+        # the largest child so far (getrusage keeps the maximum): this compile's peak, as the
+        # functions are compiled in growing size
+        "compiler_peak_mb": round(peak_kb / 1024.0, 0),
         "library": str(lib),
     }
 
@@ -135,7 +134,7 @@ def main() -> int:
     largest = max(rows, key=lambda r: r["source_mb"])
     print(
         f"largest generated source: {largest['function']} {largest['source_mb']} MB "
-        f"({largest['operations']} operations); target: no source above 2 MB (issue 26)"
+        f"({largest['operations']} operations); target: no source above 2 MB"
     )
     return 0
 

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # A seatwin study SIGKILLed three times mid-compile and resumed: memory in use, compilers at
-# once, and the rows kept (issue 24 §6).
+# once, and the rows kept.
 #
 # Run (with the project's environment active, `seatwin` on the PATH):
 #     bash benchmarks/kill_resume_memory.sh [SECONDS_BETWEEN_KILLS]   (default 45)

@@ -118,8 +118,6 @@ def _engine_outputs(engine, items: list[str]) -> list[str] | None:
     only declarations (or nothing) are given, else the names listed and the declared ones."""
     import difflib
 
-    from seatwin.models.engine_model import OUTPUTS
-
     chosen, declared = [], []
     for item in items:
         name, sep, definition = item.partition("=")
@@ -136,7 +134,7 @@ def _engine_outputs(engine, items: list[str]) -> list[str] | None:
         declared.append(name)
     if not chosen:
         return None
-    known = [*OUTPUTS, *engine.bank_outputs, *engine.declared_outputs]
+    known = list(engine.output_units)  # the defaults, a V engine's bank B, the declared ones
     for name in chosen:
         if name not in known:
             close = difflib.get_close_matches(name, known, n=3)

@@ -274,6 +274,16 @@ def read_setup(path: str | Path, builder: str | None = None) -> DiscoverySetup:
     )
 
 
+def _registered(name: str) -> str | None:
+    """The builder ``module:callable`` of a registered model given by its name or by that
+    builder itself; None for anything else (nothing is imported)."""
+    from seatwin.models.registry import MODELS
+
+    if name in MODELS:
+        return MODELS[name].builder
+    return name if any(e.builder == name for e in MODELS.values()) else None
+
+
 def registered_builder(builder: str, where: str) -> str:
     """The builder a file names, checked before anything is imported: a registered model's name
     or its builder ``module:callable`` (a data file never names code to run). A Python builder
@@ -281,11 +291,9 @@ def registered_builder(builder: str, where: str) -> str:
     the command line's explicit ``seatwin discover --model MODULE:CALLABLE``."""
     from seatwin.models.registry import MODELS
 
-    if builder in MODELS and MODELS[builder].builder:
-        return MODELS[builder].builder
-    known = {e.builder for e in MODELS.values() if e.builder}
-    if builder in known:
-        return builder
+    found = _registered(builder)
+    if found:
+        return found
     raise SetupError(
         f"{where}: {builder!r} is not a registered model or its builder; a file never names code "
         f"to import. Name one of {', '.join(sorted(n for n, e in MODELS.items() if e.builder))}, "
@@ -302,10 +310,10 @@ def setup_for(model: str) -> Path:
 
     from seatwin.models.registry import MODELS
 
-    known = {e.builder for e in MODELS.values() if e.builder}
-    if model in known:  # a registered model's builder, by its "module:callable"
-        model = next(n for n, e in MODELS.items() if e.builder == model)
-    if model not in MODELS:
+    builder = _registered(model)
+    if builder is None and model in MODELS:
+        raise SetupError(f"model {model!r} has no builder of a System to edit")
+    if builder is None:
         hint = (
             f"; a Python builder is imported only when given explicitly: --model {model} "
             "--setup FILE"
@@ -315,9 +323,6 @@ def setup_for(model: str) -> Path:
         raise SetupError(
             f"unknown model {model!r}: give a registered name ({', '.join(sorted(MODELS))})" + hint
         )
-    builder = MODELS[model].builder
-    if builder is None:
-        raise SetupError(f"model {model!r} has no builder of a System to edit")
     module = builder.split(":", 1)[0]
     spec = importlib.util.find_spec(module)
     if spec is None or spec.origin is None:

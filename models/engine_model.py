@@ -673,9 +673,8 @@ class Engine:
     @property
     def _compressor_flows(self) -> list[str]:
         """Mass flow into every compressor of the layout [kg/s] (one per bank)."""
-        return ["comp.port_a.m_flow"] + [
-            v for k, (v, _, _) in self.bank_outputs.items() if k.startswith("air_mass_flow")
-        ]
+        flow = BANK_OUTPUTS["air_mass_flow"][0]
+        return [bank_variable(flow, bank_suffix(b)) for b in range(len(self.spec.banks))]
 
     @property
     def fuel_names(self) -> list[str]:

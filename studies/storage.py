@@ -148,7 +148,7 @@ def load_study(path: str | os.PathLike) -> tuple[pd.DataFrame, dict]:
         per status, ``chunks`` (total, failed, evaluated_last_session), ``sessions``,
         ``started_at``, ``finished_at``, ``elapsed_s`` (wall time of all sessions), ``model_s``
         (time spent inside ``evaluate_chunk``, summed over chunks and workers), ``executor`` of
-        the last session; with array-valued outputs, ``arrays``
+        the most recent run of the study; with array-valued outputs, ``arrays``
         (``{output: {"shape": [...], "axis": name}}``).
 
         A scalar output's column is float64.  An array output's column holds one float64

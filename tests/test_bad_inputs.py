@@ -321,8 +321,8 @@ CASES = [
         "no.csv",
     ),
     # ---------------------------------------------------------------- discover
-    # a builder typed as MODEL is refused before anything is imported (issue 24: user code runs
-    # only behind the explicit --model option)
+    # a builder typed as MODEL is refused before anything is imported (user code runs only
+    # behind the explicit --model option)
     Case(
         "discover: builder as MODEL",
         ["discover", "os:system", "--recordings", "{tmp}/r.csv", "--out", "{tmp}/o"],

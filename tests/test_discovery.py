@@ -214,8 +214,8 @@ def test_cli_discover_json(setup, tmp_path, capsys):
 
 
 def test_cli_discover_runs_a_users_own_builder_given_explicitly(setup, tmp_path, capsys):
-    # a builder outside the registry runs from the command line behind --model (issue 24 §5):
-    # the user's module wraps the air line, and its set-up file names no builder at all
+    # a builder outside the registry runs from the command line behind --model: the user's
+    # module wraps the air line, and its set-up file names no builder at all
     import sys
 
     from seatwin.cli import main

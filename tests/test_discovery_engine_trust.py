@@ -1,4 +1,4 @@
-"""Trust non-regression of a discovered engine version (issue 23), on a cut-down trust study.
+"""Trust non-regression of a discovered engine version, on a cut-down trust study.
 
 A version of the reference engine is written by hand with one inserted hypothesis at a known
 strength (a wall heat loss of the exhaust manifold, 500 W/K to the ambient: the strength of

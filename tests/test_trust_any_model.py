@@ -488,17 +488,13 @@ def test_resolution_keyword_of_a_named_model_is_its_builders():
 
 
 def test_skeleton_of_an_evaluator_leaves_array_outputs_out():
-    # the assessment compares scalar outputs: an evaluator's array outputs (per-cylinder
-    # values, time series; studies.array_outputs) get no [outputs.X] section, only a comment
-    class Evaluator:
-        input_names = ["x"]
-        output_names = ["speed", "Pmax_cyl"]
-        output_shapes = {"Pmax_cyl": (8,)}
+    # the assessment compares scalar outputs: an evaluator's array outputs (per-unit values,
+    # time series; studies.array_outputs) get no [outputs.X] section, only a comment. The
+    # batch runner's closed-form array evaluator has four array outputs and one scalar
+    from seatwin.studies.testing import make_array_evaluator
 
-        def evaluate_chunk(self, inputs, kind, outputs, seeds):  # pragma: no cover
-            raise NotImplementedError
-
-    text = study_skeleton(Evaluator)
-    assert "[outputs.speed]" in text
-    assert "[outputs.Pmax_cyl]" not in text
-    assert "left out" in text and "Pmax_cyl" in text
+    text = study_skeleton(make_array_evaluator)
+    assert "[outputs.final]" in text
+    for name in ("line", "grid", "t", "step"):
+        assert f"[outputs.{name}]" not in text
+    assert "left out" in text and "line, grid, t, step" in text
