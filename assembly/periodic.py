@@ -301,13 +301,6 @@ class PeriodicSolution:
         cycle)."""
         return replace(self, _lu=None)
 
-    def with_factorisation_of(self, other: PeriodicSolution) -> PeriodicSolution:
-        """The same solution with ``other``'s factorised Jacobian and row scale for warm starts
-        (a nearby solution of the same solver: chord steps converge with it)."""
-        if other.key != self.key:
-            raise ValueError("with_factorisation_of: the solutions are of different solvers")
-        return replace(self, _lu=other._lu, lu_exact=False, scale=other.scale)
-
     def without_symmetry(self) -> PeriodicSolution:
         """The same cycle as a solution of the solver without symmetric copies (every subsystem
         solved for, over the whole period), its factorisation still to be made; ``self`` when it

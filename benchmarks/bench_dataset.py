@@ -21,6 +21,15 @@ peak memory, and the extrapolated time of the full ~80,000-sample dataset.
 
 The figures are of this machine at the time of the run (shared, 2 cores): the extrapolation is
 an estimate, not a measured full run.
+
+    python benchmarks/bench_dataset.py --full DIR [--workers 2]
+
+generates the full dataset instead (``seatwin.scenarios.generate_dataset``, the calibrated
+engine, seed 0; resumable: the same command again continues a killed run) and prints, from its
+``metadata.json`` and the runner's files: wall time, samples and failures per case, the
+per-sample cost of each case (the runner's model time per sample, summed over the workers),
+the parallel speed-up (model time over wall time) and the peak resident memory of this process
+and of the largest worker.
 """
 
 from __future__ import annotations
@@ -73,6 +82,36 @@ def one_leak(ev, n: int = 12) -> dict:
     }
 
 
+def full_dataset(out: str, workers: int) -> int:
+    """Part 5 (``--full``): the full dataset generated, its figures printed."""
+    from seatwin.models.engine_model import W8L50DF
+    from seatwin.scenarios import generate_dataset
+
+    t0 = time.perf_counter()
+    summary = generate_dataset(W8L50DF, out=out, workers=workers, seed=0, progress=True)
+    wall = time.perf_counter() - t0
+    report = {"out": out, "wall_s_this_session": round(wall, 1), "totals": summary["totals"]}
+    cases = {}
+    for case, run in summary["runs"].items():
+        n = summary["counts"][case]["samples"]
+        model_s = float(run.get("model_s") or 0.0)
+        cases[case] = {
+            "samples": n,
+            "failed": summary["counts"][case]["failed"],
+            "wall_s": run.get("elapsed_s"),
+            "model_s_per_sample_ms": round(1e3 * model_s / max(n, 1), 1),
+            "speedup": round(model_s / run["elapsed_s"], 2) if run.get("elapsed_s") else None,
+        }
+    report["cases"] = cases
+    report["peak_rss_mb"] = {
+        "this_process": round(_rss_mb(), 0),
+        "largest_child": round(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0, 0),
+    }
+    print(json.dumps(report, indent=1))
+    Path(out, "bench_report.json").write_text(json.dumps(report, indent=1))
+    return 0
+
+
 def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--samples", type=int, default=300)
@@ -83,7 +122,10 @@ def main() -> int:
     ap.add_argument(
         "--loads", type=float, nargs="+", default=[75.0, 25.0], help="loads of the reduced design"
     )
+    ap.add_argument("--full", metavar="DIR", help="generate the full dataset into DIR")
     args = ap.parse_args()
+    if args.full:
+        return full_dataset(args.full, args.workers)
 
     import pandas as pd
     from seatwin.models.engine_model import W8L50DF
@@ -170,18 +212,22 @@ def main() -> int:
     n_mid = sum(1 for k in plan if k[4] == AMBIENT_MID)
     n_level = len(plan) - n_mid
     full = {c: len(d) for c, d in full_designs.items()}
-    samples_s = sum(full[c] * per_case[c]["per_sample_median_ms"] / 1e3 for c in CASES)
+    # the mean, not the median: the samples that factorise again (0.5-1 s) are the tail
+    samples_s = sum(full[c] * per_case[c]["per_sample_mean_ms"] / 1e3 for c in CASES)
     anchors_s = n_mid * mean_anchor["middle"] + n_level * mean_anchor["level"]
     workers = args.workers if speedup > 1 else 1
-    est = samples_s / speedup + anchors_s  # every worker solves the anchors of its chunks
+    # the runner gives each worker one contiguous block of chunks (the loads in order), so each
+    # solves about its share of the anchors
+    est = (samples_s + anchors_s) / speedup
     report["extrapolated_full_dataset"] = {
         "samples": sum(full.values()),
         "sample_cost_s": round(samples_s, 0),
         "anchors": {"middle": n_mid, "level": n_level, "cost_s_per_worker": round(anchors_s, 0)},
         "workers": workers,
         "estimated_wall_min": round(est / 60.0, 1),
-        "note": "estimate from the reduced run (per-case median sample cost at the measured "
-        "loads, anchors at their measured mean cost), not a full run",
+        "note": "estimate from the reduced run (per-case mean sample cost at the measured "
+        "loads, anchors at their measured mean cost, shared among the workers), not a full "
+        "run: --full DIR generates the dataset",
     }
     report["peak_rss_mb"] = {
         "this_process": round(_rss_mb(), 0),

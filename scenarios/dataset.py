@@ -50,7 +50,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 from seatwin.models.engine_recordings import engine_recording_schema
 from seatwin.models.recordings import Recordings, RecordingSchema, read_recordings
-from seatwin.studies import ModelSpec, run_study
+from seatwin.studies import ModelSpec, local_cluster, run_study
 
 from .design import CASES, LOADS, build_design, composition, write_design
 from .fmeca import check_fmeca, load_fmeca
@@ -266,44 +266,24 @@ def generate_dataset(
     }
     summary["counts"], summary["runs"] = {}, {}
     failed_frames = []
-    for case in cases:
-        res, meta = run_study(
-            spec,
-            designs[case],
-            kind="steady",
-            out=out / "runs" / f"{case}.parquet",
-            workers=workers,
-            scheduler=scheduler,
-            seed=int(seed),
-            progress=progress,
-            order_for_continuation=False,
-            chunk_size=chunk_size,
-        )
-        frame = dataset_frame(case, res, schema, bias)
-        ok = frame["converged"].to_numpy()
-        counts = {
-            "samples": int(len(frame)),
-            "converged": int(ok.sum()),
-            "failed": int((~ok).sum()),
-            "by_class": {
-                str(k): int(v) for k, v in frame[ok].groupby("class", sort=False).size().items()
-            },
-        }
-        summary["counts"][case] = counts
-        summary["runs"][case] = {
-            k: meta[k]
-            for k in ("design_hash", "counts", "chunks", "sessions", "elapsed_s", "model_s")
-            if k in meta
-        }
-        summary["runs"][case]["version_hash"] = meta["model"]["version_hash"]
-        if (~ok).any():
-            failed_frames.append(frame[~ok])
-        part = frame[ok].drop(columns=["case"])
-        table = pa.Table.from_pandas(part, preserve_index=False)
-        table = table.replace_schema_metadata(
-            {META_KEY: json.dumps({"case": case, "counts": counts, "seed": int(seed)}).encode()}
-        )
-        _atomic_parquet(table, out / "dataset" / f"case={case}" / "part-0.parquet")
+    cluster = None
+    if scheduler is None and workers:
+        # one local cluster for every case: each worker keeps its evaluator, and with it the
+        # anchors it solved, from one case to the next
+        cluster, scheduler = local_cluster(int(workers))
+    try:
+        for case in cases:
+            failed = _generate_case(
+                case, designs[case], spec, out, schema, bias, summary,
+                None if cluster is not None else workers, scheduler,
+                seed, progress, chunk_size,
+            )  # fmt: skip
+            if failed is not None:
+                failed_frames.append(failed)
+    finally:
+        if cluster is not None:
+            scheduler.close()
+            cluster.close()
     failed_path = out / "failed.parquet"
     if failed_frames:
         _atomic_parquet(
@@ -317,6 +297,49 @@ def generate_dataset(
     summary["elapsed_s"] = round(time.monotonic() - t0, 3)
     _atomic_text(json.dumps(summary, indent=1), out / "metadata.json")
     return summary
+
+
+def _generate_case(
+    case, design, spec, out, schema, bias, summary, workers, scheduler, seed, progress, chunk_size
+) -> pd.DataFrame | None:
+    """Evaluate one case's design through the batch runner and write its dataset partition;
+    its counts and runner metadata go into ``summary``. Returns its failed samples (or None)."""
+    res, meta = run_study(
+        spec,
+        design,
+        kind="steady",
+        out=out / "runs" / f"{case}.parquet",
+        workers=workers,
+        scheduler=scheduler,
+        seed=int(seed),
+        progress=progress,
+        order_for_continuation=False,
+        chunk_size=chunk_size,
+    )
+    frame = dataset_frame(case, res, schema, bias)
+    ok = frame["converged"].to_numpy()
+    counts = {
+        "samples": int(len(frame)),
+        "converged": int(ok.sum()),
+        "failed": int((~ok).sum()),
+        "by_class": {
+            str(k): int(v) for k, v in frame[ok].groupby("class", sort=False).size().items()
+        },
+    }
+    summary["counts"][case] = counts
+    summary["runs"][case] = {
+        k: meta[k]
+        for k in ("design_hash", "counts", "chunks", "sessions", "elapsed_s", "model_s")
+        if k in meta
+    }
+    summary["runs"][case]["version_hash"] = meta["model"]["version_hash"]
+    part = frame[ok].drop(columns=["case"])
+    table = pa.Table.from_pandas(part, preserve_index=False)
+    table = table.replace_schema_metadata(
+        {META_KEY: json.dumps({"case": case, "counts": counts, "seed": int(seed)}).encode()}
+    )
+    _atomic_parquet(table, out / "dataset" / f"case={case}" / "part-0.parquet")
+    return frame[~ok] if (~ok).any() else None
 
 
 def _parameter_names(folder: Path) -> list[str]:

@@ -14,15 +14,16 @@ its process solved before:
   the first cylinder in the firing order (``SEED_LEAK`` = 1e-7 m: the cylinder solved apart,
   one or two Newton steps from the healthy cycle), then up a ladder of 0.1 mm leak steps
   (first the exhaust leak, then the intake leak), at the middle ambient level; the anchors at
-  the other levels from the next level towards the middle one (steps of 2.5 K). Each anchor at
-  the middle level is given the factorised Jacobian at its own solution
-  (:meth:`PeriodicSolver.factorise`), so what a child starts from depends only on the parent's
-  solution. A process keeps the solutions of
-  the most recent anchors (``keep_points``) and the factorisations of the most recent few
+  the other levels from the next level towards the middle one (steps of 2.5 K). Every anchor
+  is given the factorised Jacobian at its own solution (:meth:`PeriodicSolver.factorise`), so
+  what a child starts from depends only on the parent's solution. A process keeps the solutions
+  of the most recent anchors (``keep_points``) and the factorisations of the most recent few
   (``keep_factorisations``), and solves or factorises an anchor again when needed (the same
   parent, the same matrix, the same fill-reducing ordering: ``periodic.ORDERING_CHOICE =
-  "fill"``: the same bits). The anchors at the other ambient levels use the factorisation of
-  the middle level's anchor (deterministic too, and one factorisation instead of five);
+  "fill"``: the same bits). Each level has a factorisation of its own, not one shared by
+  the five levels of a load and leak: with a shared one, chord steps from the outer levels
+  contracted too slowly for about a quarter of the leak samples, which then factorised again
+  (0.5-1 s each; the per-sample costs of ``benchmarks/bench_dataset.py``, docs/scenarios.md);
 - **a sample** is solved from the anchor of its load and leaks at the ambient level nearest to
   its ambient temperature (:data:`AMBIENT_LEVELS`), with the anchor's factorisation (tangent
   predictor and chord steps; :meth:`Engine.steady` with ``guess=anchor``). A leak on another
@@ -102,7 +103,7 @@ def files_hash(folder: str | Path, parameter_file: str | Path | None = None) -> 
 class Anchors:
     """The anchor points of one engine (see the module docstring), solved on demand."""
 
-    def __init__(self, engine: Engine, keep_factorisations: int = 6, keep_points: int = 48):
+    def __init__(self, engine: Engine, keep_factorisations: int = 8, keep_points: int = 48):
         self.engine = engine
         self.rep = engine.spec.firing_order[0]
         self.points: OrderedDict[tuple, EnginePoint] = OrderedDict()
@@ -159,15 +160,10 @@ class Anchors:
         return leak_overrides(self.rep, ev, iv)
 
     def get(self, key: tuple) -> EnginePoint:
-        """The anchor ``key`` with a factorised Jacobian: at its own solution for an anchor at
-        the middle ambient level, that of the middle level's anchor of the same load and
-        leaks for the other levels (ambient steps of 2.5 K are nearly linear: chord steps
-        with it converge as with their own, and a factorisation costs as much as tens of
-        chord steps)."""
-        kind, load, ev, iv, T = key
-        mid = None if T == AMBIENT_MID else self.get((kind, load, ev, iv, AMBIENT_MID))
+        """The anchor ``key`` with the factorised Jacobian at its own solution."""
         pt = self.points.get(key)
         if pt is None:
+            kind, load, ev, iv, T = key
             parent_key = self.parent(key)
             parent = None if parent_key is None else self.get(parent_key)
             t0 = time.perf_counter()
@@ -187,28 +183,25 @@ class Anchors:
             dt = time.perf_counter() - t0
             self.solve_seconds += dt
             self.solved += 1
-            kind_ = self.by_kind["middle" if mid is None else "level"]
+            kind_ = self.by_kind["middle" if T == AMBIENT_MID else "level"]
             kind_[0] += 1
             kind_[1] += dt
         self.points.move_to_end(key)
         sol = pt.solution
-        if mid is not None:
-            pt.solution = sol.with_factorisation_of(mid.solution)
-            return pt
         if not sol.lu_exact or not sol.factorised:
             t0 = time.perf_counter()
             sol.lu_exact = False  # a chord solution: the factors are its start's
             sol.factorise()
-            self.solve_seconds += time.perf_counter() - t0
-            self.by_kind["middle"][1] += time.perf_counter() - t0
+            dt = time.perf_counter() - t0
+            self.solve_seconds += dt
+            self.by_kind["middle" if key[4] == AMBIENT_MID else "level"][1] += dt
         self.factorised[key] = None
         self.factorised.move_to_end(key)
         while len(self.factorised) > self.keep_factorisations:
             old, _ = self.factorised.popitem(last=False)
-            # memory (24-48 MB each): the middle anchor's factors and the other levels' links
-            for k, other in self.points.items():
-                if k[:4] == old[:4]:
-                    other.solution = other.solution.without_factorisation()
+            # memory (24-48 MB each); factorised again when needed
+            if old in self.points:
+                self.points[old].solution = self.points[old].solution.without_factorisation()
         return pt
 
 
