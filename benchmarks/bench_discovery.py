@@ -60,6 +60,26 @@ def _leak(volume, area):
     return edit
 
 
+def _blowby(area, Cd=0.7, p_crankcase=1.02e5, T_crankcase=330.0):
+    """Blow-by past the rings of every cylinder: an orifice of geometric area ``area`` [m2] and
+    discharge coefficient ``Cd`` from each unit's cylinder leak port to its own crankcase at
+    ``p_crankcase`` [Pa], ``T_crankcase`` [K] (a vented, warm crankcase), added inside every unit
+    so that the units stay copies of each other. The effective area is ``Cd area``."""
+
+    def edit(s):
+        units = sorted(n for n in s.children if n.startswith("unit"))
+        for u in units:
+            unit = s[u]
+            cyl = unit["cyl"]
+            leak = unit.add(Restriction("truth_blowby", cyl.medium, Cd=Cd, A=area, T_start=700.0))
+            case = unit.add(Ambient("truth_crankcase", cyl.medium, p=p_crankcase, T=T_crankcase))
+            unit.connect(cyl.leak, leak.port_a)
+            unit.connect(leak.port_b, case.port)
+        return {}
+
+    return edit
+
+
 def _scale(component, parameter, factor):
     def edit(s):
         s[component]._parameters[parameter].value *= factor
@@ -174,6 +194,24 @@ ENGINE_CASES = {
         ("parameter drift", "turb", ("turb.flow_scale", 0.3895), "parameter drift"),
         {"params": {"turb.flow_scale": 0.3895}},
     ),
+    # blow-by past worn rings: a geometric 14.3 mm2 per cylinder at Cd 0.7 (effective area
+    # 1.0e-5 m2, a 3.6 mm hole) to a vented crankcase at 1.02 bar, 330 K; measured 1.2 % of the
+    # charge air at 100 % load (0.023 kg/s per cylinder against 15.5 kg/s of air), 1.3 % at 25 %;
+    # at 298 K: TC speed -36 rev/min at 100 %, -175 at 25 % (sigma 85), Exh_T +7 and +11 K
+    # (sigma 5), FOC +2.1 and +3.0 g/kWh (sigma 1.9). The library's orifice has Cd = 1: its area
+    # is the effective one
+    "engine: blow-by": (
+        _blowby(1.0e-5 / 0.7),
+        ("blow-by", "unit*.cyl", 1.0e-5, "missing physics"),
+        {},
+    ),
+    # the compressor's efficiency scale 1.0 -> 0.97 (a 3 % drift of an existing parameter, a
+    # calibration prior of the set-up, sigma 0.02)
+    "engine: compressor efficiency drift": (
+        None,
+        ("parameter drift", "comp", ("comp.eff_scale", 0.97), "parameter drift"),
+        {"params": {"comp.eff_scale": 0.97}},
+    ),
     "engine: CA_T sensor bias": (
         None,
         ("sensor bias", "CA_T", 8.0, "sensor fault"),
@@ -219,25 +257,45 @@ def case_recordings(setup, name, seed, cases=None, levels=None, repeats=1, param
     return make_recordings(setup, cond, conceal, seed=seed, case=name, parameter_file=params, **kw)
 
 
-def run_case(setup, name, seed, cases=None, levels=None, repeats=1, params=None):
+def run_case(setup, name, seed, cases=None, levels=None, repeats=1, params=None, log=None):
     cases, levels = cases or CASES, levels or LEVELS
     _, (kind, loc, coef, verdict), _ = cases[name]
     rec = case_recordings(setup, name, seed, cases, levels, repeats, params)
     t0 = time.perf_counter()
-    res = discover(setup, rec, parameter_file=params, holdout=0.25, seed=0)
+    res = discover(setup, rec, parameter_file=params, holdout=0.25, seed=0, log=log)
     secs = time.perf_counter() - t0
     top = res["ranking"][0] if res["ranking"] else None
     adopted = res.get("adopted")
     located = named = None
     err = z = None
+    aliased = None
+    shift_err = None
     if verdict == "parameter drift":
-        named = located = bool(res["drift"]) and any(
-            p.startswith(loc + ".") for p in res["drift"]["parameters"]
-        )
-        if res["drift"]:
-            # the truth as (parameter, value), or the value of <location>.Cd
-            p, value = coef if isinstance(coef, tuple) else (f"{loc}.Cd", coef)
-            err = abs(res["drift"]["values"].get(p, float("nan")) - value) / abs(value)
+        drift = res["drift"] or {}
+        named_params = drift.get("parameters", [])
+        named = located = bool(drift) and any(p.startswith(loc + ".") for p in named_params)
+        # the truth as (parameter, value), or the value of <location>.Cd
+        p, value = coef if isinstance(coef, tuple) else (f"{loc}.Cd", coef)
+        if drift and not named:
+            # the truth's parameter reported as aliased with a named one: the recordings fix
+            # their combination, and the report says so
+            aliased = any(p in drift.get("aliased_with", {}).get(q, []) for q in named_params)
+            named = located = aliased
+        if drift:
+            err = abs(drift["values"].get(p, float("nan")) - value) / abs(value)
+            shifts = drift.get("shifts") or {}
+            group = [p] + [q for q in named_params if p in drift.get("aliased_with", {}).get(q, [])]
+            if p in drift.get("aliased_with", {}):
+                group += drift["aliased_with"][p]
+            group = list(dict.fromkeys(g for g in group if g in shifts))
+            refit = res["retune"]["parameters"]
+            if group and p in shifts:
+                # the aliased group's summed relative shift against the truth's (a product
+                # of efficiencies moves by the sum of the relative shifts, to first order)
+                rel = sum(shifts[g] / (refit[g] - shifts[g]) for g in group)
+                truth0 = refit[p] - shifts[p]  # the commissioning value
+                true_rel = (value - truth0) / truth0
+                shift_err = abs(rel - true_rel) / abs(true_rel)
     elif kind is not None and top is not None:
         where = adopted or top
         comps = where.get("components") or [where["location"]]
@@ -266,6 +324,9 @@ def run_case(setup, name, seed, cases=None, levels=None, repeats=1, params=None)
         "named": named,
         "coefficient_error": err,
         "coefficient_z": z,
+        "drift": res.get("drift"),
+        "drift_aliased": aliased,
+        "drift_combined_shift_error": shift_err,
         "chi2_before": ho.get("chi2_before"),
         "chi2_after": ho.get("chi2_after"),
         "rms_before": ho.get("rms_before"),
@@ -293,6 +354,7 @@ def main(argv=None):
     ap.add_argument("--json")
     ap.add_argument("--repeats", type=int, default=1, help="recordings per operating point")
     ap.add_argument("--params", help="parameter file of the model (recordings and discovery)")
+    ap.add_argument("--log", action="store_true", help="print the chain's progress")
     ap.add_argument(
         "--write-recordings",
         metavar="FILE",
@@ -313,7 +375,8 @@ def main(argv=None):
     rows = []
     for name in args.cases or list(cases):
         seed = 100 + list(cases).index(name)
-        rows.append(run_case(setup, name, seed, cases, levels, args.repeats, args.params))
+        log = (lambda msg: print(f"  {msg}", flush=True)) if args.log else None
+        rows.append(run_case(setup, name, seed, cases, levels, args.repeats, args.params, log))
         r = rows[-1]
         print(
             f"{r['case']:32s} verdict={r['verdict']:16s} top={r['top']:45s} "

@@ -11,7 +11,9 @@ An edited engine (hypotheses inserted) is started from the unedited one's solved
 
 The set-up (``[model] kind = "engine"``, ``folder``) names the conditions ``load_pct`` [%] and
 ``ambient_T`` [K] (``parameter = "@load_pct"`` and ``"amb.T"``); channels are engine outputs
-(``variable`` = the output's name, e.g. ``TC_RPM``).
+(``variable`` = the output's name, e.g. ``TC_RPM``). A parameter or strength may be a ``*``
+pattern (``unit*.disc_blowby_cyl.A``): ``Engine.steady`` sets every match to its value and
+``Engine.sensitivity`` differentiates along the direction that moves them all alike.
 """
 
 from __future__ import annotations
@@ -108,8 +110,15 @@ class EngineEvaluator:
         return (frame, D) if wrt else frame
 
     def value(self, name: str, params=None) -> float:
+        """A parameter's current value; a ``*`` pattern (a strength shared by repeated units,
+        every match set alike) gives its first match's."""
         if params and name in params:
             return float(params[name])
         if name in self.params:
             return float(self.params[name])
+        if "*" in name:
+            members = self.engine.expand(name)
+            if not members:
+                raise KeyError(f"engine {self.setup.name!r}: no parameter matches {name!r}")
+            name = members[0]
         return float(self.model.default_p[self.model.parameter_index[name]])

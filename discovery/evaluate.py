@@ -13,10 +13,14 @@ The measurement model adds the sensor hypotheses on top of the physics::
     y_meas[c] = (1 + g_c) y[c] + b_c          (bias b_c [channel unit], gain g_c [-])
 
 with ``g = b = 0`` unless a sensor hypothesis is adopted; their parameters are named
-``sensor:bias:<channel>`` and ``sensor:gain:<channel>``.
+``sensor:bias:<channel>`` and ``sensor:gain:<channel>``. A parameter or strength may be a
+``*`` pattern (a strength shared by repeated units): every match is set to its value, and its
+sensitivity is the sum of the matches' (the direction that moves them all alike).
 """
 
 from __future__ import annotations
+
+import fnmatch
 
 import numpy as np
 import pandas as pd
@@ -53,12 +57,25 @@ class SteadyEvaluator:
                 )
 
     # ------------------------------------------------------------------ one point
+    def expand(self, name: str) -> list[str]:
+        """The parameters a name stands for: itself, or every match of a ``*`` pattern (a
+        strength shared by repeated units); a pattern matching nothing is an error naming it."""
+        if "*" not in name:
+            return [name]
+        found = [n for n in self.model.param_names if fnmatch.fnmatchcase(n, name)]
+        if not found:
+            raise KeyError(f"{self.system.name}: no parameter matches {name!r}")
+        return found
+
     def point_parameters(self, row: dict, params: dict) -> dict:
-        p = {k: v for k, v in {**self.params, **params}.items() if not is_sensor(k)}
+        p = {}
+        for k, v in {**self.params, **params}.items():
+            if not is_sensor(k):
+                p.update(dict.fromkeys(self.expand(k), v))
         for c in self.setup.conditions:
             p[c.parameter] = float(row[c.name])
         for par, key in self.links.items():
-            p[par] = self.setup.environment_value(key, row)
+            p.update(dict.fromkeys(self.expand(par), self.setup.environment_value(key, row)))
         return p
 
     def solve(self, key, row: dict, params: dict):
@@ -154,7 +171,14 @@ class SteadyEvaluator:
             if key not in done:
                 op = self.solve(key, row.to_dict(), params)
                 y = op.values(variables).to_numpy()
-                S = op.sensitivity(variables, phys).to_numpy() if phys else None
+                S = None
+                if phys:
+                    # a pattern moves all its matches alike: the sum of their columns
+                    members = [self.expand(w) for w in phys]
+                    flat = list(dict.fromkeys(n for m in members for n in m))
+                    Sf = op.sensitivity(variables, flat).to_numpy()
+                    col = {n: i for i, n in enumerate(flat)}
+                    S = np.stack([Sf[:, [col[n] for n in m]].sum(axis=1) for m in members], 1)
                 done[key] = (y, S)
             y, S = done[key]
             Y[i] = y
@@ -191,6 +215,7 @@ class SteadyEvaluator:
             return float(params[name])
         if name in self.params:
             return float(self.params[name])
+        name = self.expand(name)[0]  # a pattern's matches are set alike
         return float(self.model.default_p[self.model.parameter_index[name]])
 
 

@@ -22,6 +22,12 @@ extra pressure loss    any fluid connection        a QuadraticLoss inserted into
 leakage orifice        any gas Volume              a Restriction (Cd = 1, area A [m2]) from a port
                                                    of the volume to the environment (pressure and
                                                    temperature of [environment])
+blow-by                a gas chamber with a free   a Restriction (Cd = 1, area A [m2]) from the
+                       ``leak`` FluidPort (a       chamber's leak port to a crankcase at the
+                       cylinder: own states m, T)  environment's pressure and temperature, inserted
+                       in every copy of a repeated into every unit of the group with one shared
+                       unit                        A (a ``*`` pattern over the units, so the units
+                                                   stay copies of each other)
 flow-capacity loss     any turbomachine (a         flow_scale -> flow_scale (1 - f) (f [-])
                        component with flow_scale)
 efficiency loss        a turbomachine (eff_scale)  eff_scale -> eff_scale (1 - f) (f [-])
@@ -38,6 +44,25 @@ the named component and substitute ``p -> p (1 - f)`` (or ``p + d``) in that com
 equations (:func:`modify_parameter`): a local graph edit that extends a component's equations
 without touching the assembly layer. Connected and inserted elements use
 :meth:`System.connect` / :meth:`System.insert`.
+
+**Repeated units** (blow-by). Chambers that sit at the same local path (``cyl``) inside sibling
+subsystems of one type (the units ``unit1`` ... ``unit8`` of an engine, all ``CylinderUnit``)
+form one group, named by the ``*`` pattern of the units' names (``unit*.cyl``: the names'
+common prefix and suffix around ``*``, used only when it matches exactly the group's units).
+The edit adds the same elements to every unit and the strength is the pattern
+``unit*.disc_blowby_cyl.A``: the evaluator sets every unit's area to the one value and
+differentiates along the direction that moves them all alike, so the units keep equal
+parameters (a periodic solver that solves one cylinder for all keeps doing so). A chamber not in
+repeated units is a group of one. An orifice's response at zero area is not its derivative
+there: the upwind enthalpy transport of a port is smoothed over the flow reversal
+(:func:`seatwin.components.engine_functions.enthalpy_flow`), so at zero flow the derivative
+carries half the chamber's and half the crankcase's enthalpy out, where any real leak carries
+the chamber's. Blow-by is therefore scored on its secant signature ``(y(A) - y(0)) / A``
+(``signature = "secant"``, :mod:`seatwin.discovery.pipeline`).
+
+A set-up's ``[hypotheses] exclude`` patterns leave components out; ``include`` patterns take
+components back in although an ``exclude`` pattern matches them (``exclude = ["unit*"]`` with
+``include = ["unit*.cyl"]``: of the units only their cylinders are tested).
 """
 
 from __future__ import annotations
@@ -88,7 +113,14 @@ class Hypothesis:
     reason: str = ""
     # how to apply: ("conduct", volume, port) / ("leak", volume, port) / ("loss", a, b)
     # / ("modify", component, parameter, mode) / ("sensor", channel, mode)
+    # / ("blowby", local tag, chamber, chamber, ...) (one chamber per unit of the group)
     edit: tuple = ()
+    #: how the score test takes the signature: "derivative" (at zero strength) or "secant"
+    #: ((y(beta) - y(0)) / beta at a trial strength: for an orifice, module docstring)
+    signature: str = "derivative"
+    #: a strength of moderate effect [unit], where a secant signature is first taken when
+    #: the derivative's estimate is not positive (None: from the derivative's norm)
+    typical: float | None = None
 
     @property
     def key(self) -> str:
@@ -108,6 +140,7 @@ class Hypothesis:
             "verdict": self.verdict,
             "description": self.description,
             "edit": [str(e) for e in self.edit],
+            "signature": self.signature,
         }
 
 
@@ -143,15 +176,110 @@ def _is_heat_lump(comp) -> bool:
     return type(comp).__name__ == "HeatCapacitor" and "port" in comp.ports
 
 
+def _is_leaky_chamber(comp) -> bool:
+    """A gas chamber with a spare leak path: a component with a medium, its own states ``m``
+    (gas mass [kg]) and ``T`` [K] (a control volume such as an engine cylinder) and an optional
+    FluidPort named ``leak`` (unconnected: closed)."""
+    port = comp.ports.get("leak")
+    if port is None or port.connector is not FluidPort or port.required:
+        return False
+    v = comp.variables
+    return getattr(comp, "medium", None) is not None and all(
+        k in v and v[k].kind == "state" for k in ("m", "T")
+    )
+
+
+def _port_free(system: System, dotted: str, port: str) -> bool:
+    """Whether the port ``port`` of the component ``dotted`` is connected at no level from its
+    parent subsystem up to ``system``."""
+    parts = dotted.split(".")
+    target = _component(system, dotted).ports[port]
+    for k in range(len(parts) - 1, -1, -1):
+        level = _component(system, ".".join(parts[:k])) if k else system
+        if isinstance(level, System) and level.is_connected(target):
+            return False
+    return True
+
+
+def _name_pattern(names: list[str]) -> str:
+    """``prefix*suffix`` of names (their common prefix and suffix around one ``*``)."""
+    import os
+
+    prefix = os.path.commonprefix(names)
+    suffix = os.path.commonprefix([n[len(prefix) :][::-1] for n in names])[::-1]
+    return f"{prefix}*{suffix}"
+
+
+def _chamber_groups(system: System, chambers: list[str]) -> list[tuple[str, str, list[str]]]:
+    """The chambers grouped by repeated unit: ``(location, tag, members)``. Chambers at the
+    same local name inside sibling subsystems of one type (with the same component type) form
+    one group located at ``<units pattern>.<local>`` when the pattern of the units' names
+    matches exactly those siblings; any other chamber is a group of one."""
+    groups: dict[tuple, list[str]] = {}
+    for name in chambers:
+        parts = name.split(".")
+        if len(parts) < 2:
+            groups[(name,)] = [name]
+            continue
+        unit = _component(system, ".".join(parts[:-1]))
+        key = (".".join(parts[:-2]), type(unit), parts[-1], type(_component(system, name)))
+        groups.setdefault(key, []).append(name)
+    out = []
+    for key, members in groups.items():
+        if len(key) == 1 or len(members) < 2:
+            out.extend((m, _tag(m.split(".")[-1]), [m]) for m in members)
+            continue
+        outer, _, local, _ = key
+        holder = _component(system, outer) if outer else system
+        units = [m.split(".")[-2] for m in members]
+        pattern = _name_pattern(units)
+        matched = [c for c in holder.children if fnmatch.fnmatchcase(c, pattern)]
+        if sorted(matched) != sorted(units):  # the pattern would reach other subsystems
+            out.extend((m, _tag(local), [m]) for m in members)
+            continue
+        where = f"{outer}.{pattern}" if outer else pattern
+        out.append((f"{where}.{local}", _tag(local), sorted(members)))
+    return out
+
+
 def library(system: System, setup, channels: list[str]) -> list[Hypothesis]:
     """Every hypothesis of the library that applies to ``system`` (top level and nested
     components) and to the recorded ``channels``, at zero strength (nothing is edited)."""
     out: list[Hypothesis] = []
     exclude = set(setup.exclude)
+    include = set(getattr(setup, "include", ()) or ())
 
     def excluded(name: str) -> bool:
+        if any(fnmatch.fnmatchcase(name, i) for i in include):
+            return False
         top = name.split(".")[0]
         return any(fnmatch.fnmatchcase(n, e) for e in exclude for n in (name, top))
+
+    chambers = [
+        name
+        for name, comp in _walk(system)
+        if not excluded(name) and _is_leaky_chamber(comp) and _port_free(system, name, "leak")
+    ]
+    for location, tag, members in _chamber_groups(system, chambers):
+        unit = location.rpartition(".")[0]
+        prefix = f"{unit}." if unit else ""
+        kind = type(_component(system, members[0])).__name__
+        n = len(members)
+        out.append(
+            Hypothesis(
+                "blow-by",
+                location,
+                f"{prefix}{PREFIX}blowby_{tag}.A",
+                "m2",
+                f"blow-by: gas of {'each of the ' + str(n) + ' ' if n > 1 else ''}{kind} "
+                f"{location} leaking through its leak port to a crankcase at the environment "
+                "pressure and temperature, one orifice of area A (Cd = 1) per chamber"
+                + (", the same A in every unit" if n > 1 else ""),
+                tuple(members),
+                edit=("blowby", tag, *members),
+                signature="secant",
+            )
+        )
 
     for name, comp in _walk(system):
         if excluded(name):
@@ -394,6 +522,25 @@ def apply(system: System, hyp: Hypothesis, value: float = 0.0, typical_flow: flo
         env, links = _environment_components(system, hyp, vol.medium)
         system.connect(port, leak.port_a)
         system.connect(leak.port_b, env.port)
+        return links
+    if kind == "blowby":
+        from seatwin.components.fluid import Ambient
+
+        _, tag, *members = hyp.edit
+        links = {}
+        unit_pattern = hyp.strength.rsplit(".", 2)[0] if hyp.strength.count(".") > 1 else ""
+        for cname in members:
+            chamber = _component(system, cname)
+            parent = cname.rpartition(".")[0]
+            holder = _component(system, parent) if parent else system
+            el = f"{PREFIX}blowby_{tag}"
+            leak = holder.add(Restriction(el, chamber.medium, Cd=1.0, A=value))
+            leak.parameters["A"].provenance = "discovered"
+            env = holder.add(Ambient(f"{el}_env", chamber.medium, p=1.01325e5, T=293.15))
+            holder.connect(chamber.ports["leak"], leak.port_a)
+            holder.connect(leak.port_b, env.port)
+            where = f"{unit_pattern}." if unit_pattern else ""
+            links.update({f"{where}{el}_env.p": "pressure", f"{where}{el}_env.T": "temperature"})
         return links
     if kind == "loss":
         _, a, b = hyp.edit

@@ -12,11 +12,15 @@ one recordings format (:mod:`seatwin.models.recordings`) and never sees how they
 3. **Re-tune**: the existing calibration parameters refit within their priors
    (:mod:`seatwin.discovery.fit`); if the refit leaves ``chi2 <= chi2_{1-alpha}(n)`` (data plus
    prior terms) the verdict is "parameter drift", naming the parameters that moved by more
-   than twice their posterior uncertainty.
+   than twice their posterior uncertainty, each with the parameters it is aliased with
+   (posterior correlation of magnitude at least ``ALIAS_COS``: the recordings fix only their
+   combination).
 4. **Locate and name**: score tests of every library hypothesis at zero strength on one
    augmented model holding them all (:mod:`seatwin.discovery.locate`), aliased hypotheses and a
    discriminating experiment: an operating point, and the sensors not recorded that would
-   separate the two best (:mod:`seatwin.discovery.sensors`).
+   separate the two best (:mod:`seatwin.discovery.sensors`). A hypothesis whose derivative
+   at zero strength misleads (an orifice, ``signature = "secant"``) is scored on its secant
+   signature instead (:func:`secant_signatures`).
 5. **Model it**: the best ``confirm`` hypotheses are each inserted alone as a new model version
    and refit (strength free, existing parameters held near their commissioning values by their
    priors); the one with the smallest chi-square is adopted. Explained when ``chi2 <=
@@ -40,7 +44,7 @@ from scipy import stats
 from .evaluate import evaluator
 from .fit import fit
 from .hypotheses import apply_closure, closure_insertable, is_sensor, library
-from .locate import discriminating_point, score_tests
+from .locate import ALIAS_COS, discriminating_point, score_tests
 from .sensors import rank_sensors
 from .setup import SetupError
 from .version import base_system, edited_system, version_dict
@@ -154,6 +158,50 @@ def _strength_param(h, beta, u):
     }
 
 
+def secant_signatures(aug, rec, channels, Y0, r0, J, G, hypotheses, prior_sigma, say=None):
+    """The whitened signature columns of ``G`` with the derivative at zero strength replaced by
+    the secant ``(y(beta) - y(0)) / beta`` for every hypothesis whose ``signature`` is
+    ``"secant"`` (an orifice: :mod:`seatwin.discovery.hypotheses`). The trial strength beta is
+    first the score test's estimate from the derivative (else the hypothesis' ``typical``
+    strength, else the strength whose derivative moves the whitened residuals by a norm of
+    1); when the estimate from the secant lies outside ``[beta / 2, 2 beta]``, the secant is
+    taken once more at it. Returns ``(G, {hypothesis key: {"trial", "beta_derivative",
+    "beta"}})`` (one evaluation of the augmented model at ``rec``'s points per secant)."""
+    idx = [k for k, h in enumerate(hypotheses) if getattr(h, "signature", "") == "secant"]
+    if not idx:
+        return G, {}
+    G = np.array(G, float, copy=True)
+    r = r0.ravel()
+    sig = rec.sigma[channels].to_numpy()
+    y0 = Y0[channels].to_numpy()
+    info = {}
+    for k in idx:
+        h = hypotheses[k]
+        (first,) = score_tests(r, J, G[:, [k]], [h], prior_sigma=prior_sigma)
+        b0 = first.beta
+        norm = float(np.linalg.norm(G[:, k]))
+        if np.isfinite(b0) and b0 > 0:
+            trial = b0
+        elif h.typical:
+            trial = float(h.typical)
+        else:
+            trial = 1.0 / max(norm, 1e-300)
+        for _ in range(2):
+            y1 = aug.predict(rec.conditions, channels, {h.strength: trial})[channels].to_numpy()
+            G[:, k] = ((y1 - y0) / trial / sig).ravel()
+            (sk,) = score_tests(r, J, G[:, [k]], [h], prior_sigma=prior_sigma)
+            info[h.key] = {"trial": trial, "beta_derivative": b0, "beta": sk.beta}
+            if say:
+                say(
+                    f"secant signature of {h.key} at {trial:.4g} {h.unit}: strength estimate "
+                    f"{sk.beta:.4g} (derivative at zero: {b0:.4g})"
+                )
+            if not (np.isfinite(sk.beta) and sk.beta > 0) or 0.5 <= sk.beta / trial <= 2.0:
+                break
+            trial = sk.beta
+    return G, info
+
+
 def _typical_flow(setup) -> float:
     return float(setup.environment.get("typical_flow", 1.0))
 
@@ -213,6 +261,7 @@ def discover(
         "drift": None,
         "retune": None,
         "experiment": None,
+        "signatures": {},
         "closure": None,
         "train_ids": [str(i) for i in train_ids],
         "holdout_ids": [str(i) for i in hold_ids],
@@ -254,6 +303,9 @@ def discover(
         J = Dw[:, :, : len(cal_names)].reshape(n, -1)
         G = Dw[:, :, len(cal_names) :].reshape(n, -1)
         Lam = np.array([p.prior_sigma for p in setup.calibration])
+        G, result["signatures"] = secant_signatures(
+            aug, train, channels, Y0, r0, J, G, testable, Lam, say
+        )
         scores = score_tests(r0.ravel(), J, G, testable, prior_sigma=Lam)
         result["ranking"] = [
             {
@@ -307,6 +359,17 @@ def discover(
             named = [k for k, z in moved.items() if abs(z) >= 2.0] or [
                 max(moved, key=lambda k: abs(moved[k]))
             ]
+            # parameters the recordings cannot tell apart: posterior correlation |rho| >=
+            # ALIAS_COS (the score tests' aliasing level); a drift of one of them is
+            # reported with the others (the recordings fix only their combination)
+            cov = np.asarray(rt.covariance, float)
+            sd = np.sqrt(np.maximum(np.diag(cov), 1e-300))
+            rho = cov / np.outer(sd, sd)
+            idx = {k: rt.names.index(k) for k in cal_names}
+            aliased = {
+                k: [j for j in cal_names if j != k and abs(rho[idx[k], idx[j]]) >= ALIAS_COS]
+                for k in named
+            }
             result["verdict"] = "parameter drift"
             result["drift"] = {
                 "parameters": named,
@@ -314,6 +377,12 @@ def discover(
                 "commissioning": {k: theta0[k] for k in named},
                 "uncertainties": {k: rt.uncertainties[k] for k in named},
                 "z": {k: moved[k] for k in named},
+                "aliased_with": aliased,
+                "correlation": {
+                    a: {b: float(rho[idx[a], idx[b]]) for b in cal_names if b != a}
+                    for a in cal_names
+                },
+                "shifts": {k: rt.values[k] - theta0[k] for k in cal_names},
             }
             new_values = dict(rt.values)
             adopted_fit = rt
@@ -631,4 +700,12 @@ def _json(o):
     return str(o)
 
 
-__all__ = ["discover", "save", "split_holdout", "fit_table", "is_sensor", "jsonable"]
+__all__ = [
+    "discover",
+    "save",
+    "secant_signatures",
+    "split_holdout",
+    "fit_table",
+    "is_sensor",
+    "jsonable",
+]

@@ -31,7 +31,8 @@ executed) next to the model's builder, ``<builder module>_discovery.toml``::
 
     [hypotheses]                   # optional: schedules (timing parameters) to test
     schedules = []
-    exclude = []                   # locations (component names) not to test
+    exclude = []                   # locations (component names, * patterns) not to test
+    include = []                   # tested although an exclude pattern matches them
 
     [sensors.m_filter]             # optional: the sensors a plant could add ...
     variable = "filter.m_flow"     # ... a variable of the solved model, not recorded
@@ -111,6 +112,7 @@ class DiscoverySetup:
     environment: dict = field(default_factory=dict)
     schedules: list[str] = field(default_factory=list)
     exclude: list[str] = field(default_factory=list)
+    include: list[str] = field(default_factory=list)
     builder_kwargs: dict = field(default_factory=dict)
     source: str = ""
     kind: str = "steady"
@@ -264,6 +266,7 @@ def read_setup(path: str | Path, builder: str | None = None) -> DiscoverySetup:
         environment=dict(raw.get("environment", {})),
         schedules=list(hyp.get("schedules", [])),
         exclude=list(hyp.get("exclude", [])),
+        include=list(hyp.get("include", [])),
         builder_kwargs=kwargs,
         source=src,
         kind=model.get("kind", "steady"),

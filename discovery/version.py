@@ -10,6 +10,7 @@ and the trust assessment.
 
 from __future__ import annotations
 
+import fnmatch
 import json
 from pathlib import Path
 
@@ -120,7 +121,9 @@ def version_system(version: str | Path) -> tuple:
 
     params = system_parameters(system)
     for name, value in data["parameters"].items():
-        if name in params:
-            params[name].value = float(value)
-            params[name].provenance = "discovered"
+        # a * pattern (a strength shared by repeated units) sets every match
+        for match in [n for n in params if fnmatch.fnmatchcase(n, name)] if "*" in name else [name]:
+            if match in params:
+                params[match].value = float(value)
+                params[match].provenance = "discovered"
     return system, links, data
