@@ -6,6 +6,7 @@ evaluation (docs/diagnosis.md).
     seatwin diagnose w8l50df --recordings FILE [--method svm|model|both] [--json]
                              [--report DIR] [--classifiers DIR] [--params FILE]
     seatwin diagnose train w8l50df --dataset DIR --out DIR [--seed S] [--jobs N] [--grid quick]
+                           [--search-rows N]
     seatwin diagnose evaluate --model DIR --dataset DIR [--json] [--report DIR]
 
 With ``--json`` the diagnosis prints ``{"method", "rows": [{"id", "condition", "fault",
@@ -21,6 +22,9 @@ import sys
 from pathlib import Path
 
 ENGINES = ("w8l50df",)
+#: training rows of the classifiers' grid search by default (seatwin.diagnosis.svm.train_task:
+#: an RBF SVC's fit grows about as the square of the rows; the full tasks have 18,000-26,400)
+SEARCH_ROWS = 6000
 
 
 def _engine_folder(name: str) -> Path:
@@ -157,6 +161,7 @@ def cmd_train(args) -> int:
         n_jobs=min(args.jobs, 2),
         param_grid=QUICK_GRID if args.grid == "quick" else PARAM_GRID,
         progress=lambda s: print(s, file=sys.stderr),
+        search_rows=args.search_rows or None,
     )
     print(f"classifiers written to {Path(args.out).resolve()}")
     return 0
@@ -214,5 +219,13 @@ def register(subparsers) -> None:
         choices=("paper", "quick"),
         default="paper",
         help="train: the 4 x 4 grid of C and gamma (paper) or C = 10, gamma = scale (quick)",
+    )
+    p.add_argument(
+        "--search-rows",
+        type=int,
+        default=SEARCH_ROWS,
+        metavar="N",
+        help=f"train: grid search on a stratified sample of N training rows, then the chosen "
+        f"C and gamma fitted on all of them (default {SEARCH_ROWS}; 0: search on all rows)",
     )
     p.set_defaults(func=cmd_diagnose)

@@ -121,16 +121,20 @@ def train_all(
     n_jobs: int = 1,
     param_grid: dict | None = None,
     progress=print,
+    search_rows: int | None = None,
 ) -> list[dict]:
     """Train every task, save ``<task>.skops``/``.json`` and ``<task>_confusion.png`` in
     ``out``; ``summary.json`` beside them. Tasks whose rows the dataset lacks are reported and
-    skipped."""
+    skipped. ``search_rows``: the grid search's sample of the training rows
+    (:func:`~seatwin.diagnosis.svm.train_task`)."""
     out = Path(out)
     summary = []
     for name, task in tasks.items():
         t0 = time.perf_counter()
         try:
-            pipe, result, _ = train_task(rec, task, seed=seed, param_grid=param_grid, n_jobs=n_jobs)
+            pipe, result, _ = train_task(
+                rec, task, seed=seed, param_grid=param_grid, n_jobs=n_jobs, search_rows=search_rows
+            )
         except (KeyError, ValueError) as err:
             summary.append({"task": name, "skipped": str(err)})
             progress(f"{name}: skipped ({err})")

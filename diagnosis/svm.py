@@ -186,9 +186,17 @@ def train_task(
     seed: int = 0,
     param_grid: dict | None = None,
     n_jobs: int = 1,
+    search_rows: int | None = None,
 ):
     """Grid search (5-fold, stratified) and the refitted pipeline; returns
-    ``(pipeline, TaskResult, (X_test, y_test))``."""
+    ``(pipeline, TaskResult, (X_test, y_test))``.
+
+    ``search_rows``: when the training rows are more, the grid search runs on a stratified
+    sample of that many of them (seeded), and the pipeline with the chosen C and gamma is then
+    fitted on all training rows. An RBF SVC's fit grows about as the square of the rows, so the
+    paper's full grid (16 points x 5 folds) on the 29,400-row identification task would take
+    hours on two cores; ``cv_accuracy`` is then the chosen point's on the sample, and the
+    result's note says so. None: every training row."""
     from sklearn.metrics import accuracy_score, confusion_matrix, precision_recall_fscore_support
     from sklearn.model_selection import GridSearchCV, StratifiedKFold
 
@@ -200,7 +208,14 @@ def train_task(
         )
     X_tr, X_te, y_tr, y_te, note = split(X, y, task.test_size, seed)
     t0 = time.perf_counter()
-    folds = min(5, int(y_tr.value_counts().min()))
+    X_s, y_s = X_tr, y_tr
+    if search_rows is not None and len(y_tr) > search_rows:
+        from sklearn.model_selection import train_test_split
+
+        X_s, _, y_s, _ = train_test_split(
+            X_tr, y_tr, train_size=int(search_rows), random_state=seed, stratify=y_tr
+        )
+    folds = min(5, int(y_s.value_counts().min()))
     if folds < 2:
         raise ValueError(f"task {task.name!r}: a class has fewer than two training rows")
     search = GridSearchCV(
@@ -208,10 +223,15 @@ def train_task(
         param_grid or PARAM_GRID,
         cv=StratifiedKFold(folds, shuffle=True, random_state=seed),
         n_jobs=n_jobs,
+        refit=len(y_s) == len(y_tr),
     )
-    search.fit(X_tr, y_tr)
+    search.fit(X_s, y_s)
+    if len(y_s) == len(y_tr):
+        best = search.best_estimator_
+    else:
+        best = _pipeline().set_params(**search.best_params_).fit(X_tr, y_tr)
     seconds = time.perf_counter() - t0
-    pred = search.predict(X_te)
+    pred = best.predict(X_te)
     classes = sorted(set(y_tr) | set(y_te), key=_class_key)
     p, r, _, _ = precision_recall_fscore_support(y_te, pred, labels=classes, zero_division=0)
     result = TaskResult(
@@ -229,9 +249,15 @@ def train_task(
         seconds,
         list(X.columns),
         missing,
-        note + ("" if folds == 5 else f"; {folds}-fold search (a class has fewer rows)"),
+        note
+        + ("" if folds == 5 else f"; {folds}-fold search (a class has fewer rows)")
+        + (
+            ""
+            if len(y_s) == len(y_tr)
+            else f"; grid search on {len(y_s)} of the {len(y_tr)} training rows"
+        ),
     )
-    return search.best_estimator_, result, (X_te, y_te)
+    return best, result, (X_te, y_te)
 
 
 def _class_key(c: str):

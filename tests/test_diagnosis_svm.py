@@ -107,6 +107,24 @@ def test_train_evaluate_save_load(tmp_path):
     assert ev.n_test == 240 and ev.accuracy >= 0.95
 
 
+def test_grid_search_on_a_sample_then_fitted_on_every_training_row():
+    rec = recordings_from_frame(_dataset(), SCHEMA)
+    task = TASKS["detection"]
+    pipe, result, (X_te, _) = train_task(rec, task, param_grid=SMALL_GRID, search_rows=90)
+    assert result.n_train == 180  # 240 rows less the 60 test rows, all of them in the fit
+    assert "grid search on 90 of the 180 training rows" in result.test_size_note
+    # the final pipeline holds every training row: its support vectors come from all 180, and
+    # it is the chosen C and gamma fitted on them, which an independent fit reproduces
+    assert pipe.named_steps["scale"].n_samples_seen_ == 180
+    from seatwin.diagnosis.svm import _pipeline, split
+
+    X, y, _ = task_frame(rec, task)
+    X_tr, _, y_tr, _, _ = split(X, y, task.test_size, 0)
+    again = _pipeline().set_params(**result.best_params).fit(X_tr, y_tr)
+    np.testing.assert_array_equal(again.predict(X_te), pipe.predict(X_te))
+    assert result.accuracy >= 0.95  # separable classes (test above)
+
+
 def test_load_refuses_foreign_types(tmp_path, monkeypatch):
     rec = recordings_from_frame(_dataset(), SCHEMA)
     pipe, result, _ = train_task(rec, TASKS["detection"], param_grid=SMALL_GRID)
