@@ -16,8 +16,10 @@ and the held-out chi-square and RMS (whitened) before and after.
         --cases "engine: charge-air cooler fouling" \
         --params models/w8l50df/parameters_calibrated.csv --write-recordings rec.csv
         # the recordings only, for `seatwin discover w8l50df --recordings rec.csv --params ...`
+    python benchmarks/bench_discovery.py --model w8l50df --repeats 4 --cases "engine: blow-by" \
+        --log        # with the chain's progress (detection, secant signatures, ranking, refits)
 
-Targets of issue 23: location top-1 >= 90 %, named >= 80 %, no discovery on the clean case,
+Targets: location top-1 >= 90 %, named >= 80 %, no discovery on the clean case,
 the sensor bias called a sensor fault, held-out RMS after <= 1.2 (noise level), coefficient
 within 10 % for the library cases.
 """

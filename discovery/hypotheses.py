@@ -118,9 +118,6 @@ class Hypothesis:
     #: how the score test takes the signature: "derivative" (at zero strength) or "secant"
     #: ((y(beta) - y(0)) / beta at a trial strength: for an orifice, module docstring)
     signature: str = "derivative"
-    #: a strength of moderate effect [unit], where a secant signature is first taken when
-    #: the derivative's estimate is not positive (None: from the derivative's norm)
-    typical: float | None = None
 
     @property
     def key(self) -> str:
@@ -271,10 +268,10 @@ def library(system: System, setup, channels: list[str]) -> list[Hypothesis]:
                 location,
                 f"{prefix}{PREFIX}blowby_{tag}.A",
                 "m2",
-                f"blow-by: gas of {'each of the ' + str(n) + ' ' if n > 1 else ''}{kind} "
-                f"{location} leaking through its leak port to a crankcase at the environment "
-                "pressure and temperature, one orifice of area A (Cd = 1) per chamber"
-                + (", the same A in every unit" if n > 1 else ""),
+                f"blow-by: gas leaking from {location} ({n} {kind}"
+                + (" chambers, the same orifice area A in every unit" if n > 1 else "")
+                + ") through its leak port and an orifice of area A (Cd = 1) to a crankcase "
+                "at the environment pressure and temperature",
                 tuple(members),
                 edit=("blowby", tag, *members),
                 signature="secant",

@@ -162,11 +162,11 @@ def secant_signatures(aug, rec, channels, Y0, r0, J, G, hypotheses, prior_sigma,
     """The whitened signature columns of ``G`` with the derivative at zero strength replaced by
     the secant ``(y(beta) - y(0)) / beta`` for every hypothesis whose ``signature`` is
     ``"secant"`` (an orifice: :mod:`seatwin.discovery.hypotheses`). The trial strength beta is
-    first the score test's estimate from the derivative (else the hypothesis' ``typical``
-    strength, else the strength whose derivative moves the whitened residuals by a norm of
-    1); when the estimate from the secant lies outside ``[beta / 2, 2 beta]``, the secant is
-    taken once more at it. Returns ``(G, {hypothesis key: {"trial", "beta_derivative",
-    "beta"}})`` (one evaluation of the augmented model at ``rec``'s points per secant)."""
+    first the score test's estimate from the derivative (when it is not positive: the strength
+    whose derivative moves the whitened residuals by a norm of 1); when the estimate from the
+    secant lies outside ``[beta / 2, 2 beta]``, the secant is taken once more at it. Returns
+    ``(G, {hypothesis key: {"trial", "beta_derivative", "beta"}})`` (one evaluation of the
+    augmented model at ``rec``'s points per secant)."""
     idx = [k for k, h in enumerate(hypotheses) if getattr(h, "signature", "") == "secant"]
     if not idx:
         return G, {}
@@ -180,15 +180,16 @@ def secant_signatures(aug, rec, channels, Y0, r0, J, G, hypotheses, prior_sigma,
         (first,) = score_tests(r, J, G[:, [k]], [h], prior_sigma=prior_sigma)
         b0 = first.beta
         norm = float(np.linalg.norm(G[:, k]))
-        if np.isfinite(b0) and b0 > 0:
-            trial = b0
-        elif h.typical:
-            trial = float(h.typical)
-        else:
-            trial = 1.0 / max(norm, 1e-300)
+        trial = b0 if np.isfinite(b0) and b0 > 0 else 1.0 / max(norm, 1e-300)
         for _ in range(2):
-            y1 = aug.predict(rec.conditions, channels, {h.strength: trial})[channels].to_numpy()
-            G[:, k] = ((y1 - y0) / trial / sig).ravel()
+            try:
+                y1 = aug.predict(rec.conditions, channels, {h.strength: trial})
+            except Exception as err:  # the model not solved there: the derivative stays
+                info[h.key] = {"trial": trial, "beta_derivative": b0, "error": str(err)}
+                if say:
+                    say(f"secant signature of {h.key} at {trial:.4g} {h.unit} failed ({err})")
+                break
+            G[:, k] = ((y1[channels].to_numpy() - y0) / trial / sig).ravel()
             (sk,) = score_tests(r, J, G[:, [k]], [h], prior_sigma=prior_sigma)
             info[h.key] = {"trial": trial, "beta_derivative": b0, "beta": sk.beta}
             if say:
