@@ -588,3 +588,58 @@ def test_candidate_sensors_and_declared_ones(setup, tmp_path):
     f.write_text(text + table.replace("0.003", "0.0"))
     with pytest.raises(SetupError, match="sigma must be positive"):
         read_setup(f)
+
+
+# ------------------------------------------------------------------ patterns and secants
+def test_a_pattern_parameter_moves_every_match_alike(setup):
+    # a strength shared by repeated units is a * pattern: setting it sets every match, its
+    # sensitivity is the sum of the matches' (here filter.dp_nominal and cooler.dp_nominal)
+    ev = SteadyEvaluator(base_system(setup), setup)
+    cond = pd.DataFrame({"p_supply": [1.6e5, 2.5e5], "T_coolant": [305.0, 290.0]})
+    ch = setup.channel_names
+    wrt = ["*.dp_nominal", "filter.dp_nominal", "cooler.dp_nominal"]
+    _, D = ev.predict(cond, ch, {}, wrt)
+    # the same two columns of one sensitivity evaluation, added: exact to rounding
+    assert np.allclose(D[:, :, 0], D[:, :, 1] + D[:, :, 2], rtol=1e-12, atol=0.0)
+    y = ev.predict(cond, ch, {"*.dp_nominal": 5.0e3}).to_numpy()
+    y2 = ev.predict(cond, ch, {"filter.dp_nominal": 5.0e3, "cooler.dp_nominal": 5.0e3})
+    # the same point solved twice from different starts: equal to Newton's tolerance
+    assert np.allclose(y, y2.to_numpy(), rtol=1e-8, atol=0.0)
+    assert ev.value("*.dp_nominal", {}) == ev.value("filter.dp_nominal", {})
+    with pytest.raises(KeyError, match=r"no parameter matches '\*\.nothing'"):
+        ev.predict(cond, ch, {"*.nothing": 1.0})
+
+
+def test_secant_signature_recovers_an_orifice_the_derivative_underrates(setup):
+    # the plenum leak (50 mm2) noise-free; the library's leakage orifice at the plenum scored
+    # on its secant signature instead of its derivative at zero area
+    from seatwin.discovery.pipeline import secant_signatures, whitened
+
+    rec = make_recordings(setup, grid(setup, LEVELS), _plenum_leak, noise=False)
+    base = SteadyEvaluator(base_system(setup), setup)
+    hyps = library(base.system, setup, setup.channel_names)
+    h = next(x for x in hyps if x.kind == "leakage orifice" and x.location == "plenum")
+    h = dataclasses.replace(h, signature="secant")
+    s, links = edited_system(setup, [h])
+    ev = SteadyEvaluator(s, setup, links, reference=base)
+    ch, cal = setup.channel_names, [p.name for p in setup.calibration]
+    Y0, D = ev.predict(rec.conditions, ch, {}, [*cal, h.strength])
+    r0 = whitened(rec, Y0)
+    Dw = D / rec.sigma[ch].to_numpy()[:, :, None]
+    J = Dw[:, :, : len(cal)].reshape(r0.size, -1)
+    G = Dw[:, :, len(cal) :].reshape(r0.size, -1)
+    lam = np.array([p.prior_sigma for p in setup.calibration])
+    (by_derivative,) = score_tests(r0.ravel(), J, G, [h], prior_sigma=lam)
+    G2, info = secant_signatures(ev, rec, ch, Y0, r0, J, G, [h], lam)
+    (by_secant,) = score_tests(r0.ravel(), J, G2, [h], prior_sigma=lam)
+    # at zero flow the smoothed upwind transport of the leak port mixes the room's enthalpy
+    # into what leaves: the temperatures' derivatives at zero area have the wrong sign
+    # (T_receiver +9e3 K/m2 at 1.3 bar, 290 K; the secant to 1e-6 m2 and beyond about -2e3),
+    # and the derivative's estimate is 1.53e-5 m2 against the concealed 5e-5 (measured)
+    assert by_derivative.beta < 0.5 * 5.0e-5
+    # so the first secant (at 1.53e-5) estimates 5.06e-5, outside [trial / 2, 2 trial], and
+    # the secant is taken again there: noise-free, near linear, 5.0e-5 to 0.02 % (measured)
+    assert info[h.key]["trial"] > 2.0 * by_derivative.beta
+    assert by_secant.beta == pytest.approx(5.0e-5, rel=0.01)
+    # and the score (the chi-square reduction) is the larger one: 188 against 56 (measured)
+    assert by_secant.score > 3.0 * by_derivative.score
