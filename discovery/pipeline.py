@@ -163,8 +163,10 @@ def secant_signatures(aug, rec, channels, Y0, r0, J, G, hypotheses, prior_sigma,
     the secant ``(y(beta) - y(0)) / beta`` for every hypothesis whose ``signature`` is
     ``"secant"`` (an orifice: :mod:`seatwin.discovery.hypotheses`). The trial strength beta is
     first the score test's estimate from the derivative (when it is not positive: the strength
-    whose derivative moves the whitened residuals by a norm of 1); when the estimate from the
-    secant lies outside ``[beta / 2, 2 beta]``, the secant is taken once more at it. Returns
+    whose derivative moves the whitened residuals by a norm of 1), at most the strength whose
+    derivative alone moves them by twice the residual's norm; when the estimate from the
+    secant lies outside ``[beta / 2, 2 beta]``, the secant is taken once more at it (within the
+    same limit). A point the model does not solve at the trial leaves the derivative. Returns
     ``(G, {hypothesis key: {"trial", "beta_derivative", "beta"}})`` (one evaluation of the
     augmented model at ``rec``'s points per secant)."""
     idx = [k for k, h in enumerate(hypotheses) if getattr(h, "signature", "") == "secant"]
@@ -179,8 +181,12 @@ def secant_signatures(aug, rec, channels, Y0, r0, J, G, hypotheses, prior_sigma,
         h = hypotheses[k]
         (first,) = score_tests(r, J, G[:, [k]], [h], prior_sigma=prior_sigma)
         b0 = first.beta
-        norm = float(np.linalg.norm(G[:, k]))
-        trial = b0 if np.isfinite(b0) and b0 > 0 else 1.0 / max(norm, 1e-300)
+        norm = max(float(np.linalg.norm(G[:, k])), 1e-300)
+        # at most the strength whose linearised effect alone is twice the whole residual: a
+        # hypothesis the parameters nearly absorb has an estimate far beyond anything the
+        # recordings show, where the model may have no solution
+        cap = 2.0 * max(float(np.linalg.norm(r)), 1.0) / norm
+        trial = min(b0, cap) if np.isfinite(b0) and b0 > 0 else 1.0 / norm
         for _ in range(2):
             try:
                 y1 = aug.predict(rec.conditions, channels, {h.strength: trial})
@@ -199,7 +205,9 @@ def secant_signatures(aug, rec, channels, Y0, r0, J, G, hypotheses, prior_sigma,
                 )
             if not (np.isfinite(sk.beta) and sk.beta > 0) or 0.5 <= sk.beta / trial <= 2.0:
                 break
-            trial = sk.beta
+            if min(sk.beta, cap) == trial:
+                break
+            trial = min(sk.beta, cap)
     return G, info
 
 
