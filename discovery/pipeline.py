@@ -167,8 +167,8 @@ def secant_signatures(aug, rec, channels, Y0, r0, J, G, hypotheses, prior_sigma,
     derivative alone moves them by twice the residual's norm; when the estimate from the
     secant lies outside ``[beta / 2, 2 beta]``, the secant is taken once more at it (within the
     same limit). A point the model does not solve at the trial leaves the derivative. Returns
-    ``(G, {hypothesis key: {"trial", "beta_derivative", "beta"}})`` (one evaluation of the
-    augmented model at ``rec``'s points per secant)."""
+    ``(G, {hypothesis key: {"trial", "limit", "beta_derivative", "beta"}})`` (one evaluation of
+    the augmented model at ``rec``'s points per secant)."""
     idx = [k for k, h in enumerate(hypotheses) if getattr(h, "signature", "") == "secant"]
     if not idx:
         return G, {}
@@ -197,7 +197,7 @@ def secant_signatures(aug, rec, channels, Y0, r0, J, G, hypotheses, prior_sigma,
                 break
             G[:, k] = ((y1[channels].to_numpy() - y0) / trial / sig).ravel()
             (sk,) = score_tests(r, J, G[:, [k]], [h], prior_sigma=prior_sigma)
-            info[h.key] = {"trial": trial, "beta_derivative": b0, "beta": sk.beta}
+            info[h.key] = {"trial": trial, "limit": cap, "beta_derivative": b0, "beta": sk.beta}
             if say:
                 say(
                     f"secant signature of {h.key} at {trial:.4g} {h.unit}: strength estimate "
