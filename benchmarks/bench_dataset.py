@@ -216,9 +216,7 @@ def main() -> int:
     samples_s = sum(full[c] * per_case[c]["per_sample_mean_ms"] / 1e3 for c in CASES)
     anchors_s = n_mid * mean_anchor["middle"] + n_level * mean_anchor["level"]
     workers = args.workers if speedup > 1 else 1
-    # the runner gives each worker one contiguous block of chunks (the loads in order), so each
-    # solves about its share of the anchors
-    est = (samples_s + anchors_s) / speedup
+    est = samples_s / speedup + anchors_s  # every worker solves the anchors of its chunks
     report["extrapolated_full_dataset"] = {
         "samples": sum(full.values()),
         "sample_cost_s": round(samples_s, 0),
@@ -226,7 +224,7 @@ def main() -> int:
         "workers": workers,
         "estimated_wall_min": round(est / 60.0, 1),
         "note": "estimate from the reduced run (per-case mean sample cost at the measured "
-        "loads, anchors at their measured mean cost, shared among the workers), not a full "
+        "loads, anchors at their measured mean cost, once per worker), not a full "
         "run: --full DIR generates the dataset",
     }
     report["peak_rss_mb"] = {

@@ -148,36 +148,17 @@ class _Dask:
         for k in killed:
             self._run_batch([(k, args_of[k])], retries, on_done, f"{token}-alone", False)
 
-    def homes(self, chunks: list[int]) -> dict[int, str]:
-        """The preferred worker of each chunk: the chunks in order, cut into one contiguous
-        block per worker (the workers known now, by address).
-
-        The design's neighbouring points are in neighbouring chunks, so a worker that keeps to
-        one block warm-starts from what it solved before and builds the start points of one
-        part of the design, not of all of it. The preference is loose (Dask's
-        ``allow_other_workers``): a worker that runs out of its own block takes chunks of
-        another (work stealing), and a chunk whose worker has left runs anywhere. Empty with
-        fewer than two workers or two chunks."""
-        workers = sorted(self.client.scheduler_info(n_workers=-1).get("workers", {}))
-        order = sorted(chunks)
-        if len(workers) < 2 or len(order) < 2:
-            return {}
-        return {k: workers[i * len(workers) // len(order)] for i, k in enumerate(order)}
-
     def _run_batch(self, tasks, retries, on_done, token, defer_killed) -> list[int]:
         from distributed import as_completed
 
         futures = {}
-        home = self.homes([k for k, _ in tasks])
         for k, args in tasks:
-            where = {} if k not in home else {"workers": [home[k]], "allow_other_workers": True}
             fut = self.client.submit(
                 _evaluate_chunk,
                 *args,
                 key=f"seatwin-study-{token}-chunk-{k}",
                 retries=retries,
                 pure=False,
-                **where,
             )
             futures[fut] = k
         killed = []

@@ -166,18 +166,6 @@ def test_dask_equals_in_process_bit_for_bit(client, tmp_path):
     assert ref["seed"].tolist() == point_seeds(0, ref.index.to_numpy()).tolist()
 
 
-def test_chunks_prefer_one_contiguous_block_per_worker(client):
-    from seatwin.studies.executors import _Dask
-
-    ex = _Dask(None, client)
-    workers = sorted(client.scheduler_info(n_workers=-1)["workers"])
-    homes = ex.homes([8, 0, 3, 1, 2, 7, 5, 6, 4])  # any order: the blocks follow the chunk order
-    # 9 chunks on 2 workers: chunks 0-4 on the first, 5-8 on the second (i * 2 // 9)
-    assert [homes[k] for k in range(9)] == [workers[0]] * 5 + [workers[1]] * 4
-    assert ex.homes([3]) == {}  # one chunk: no preference (any worker)
-    ex.close()
-
-
 def test_failed_points_recorded_with_messages(client, tmp_path):
     d = design(60)
     res, meta = run_study(
