@@ -106,7 +106,8 @@ def test_blowby_on_the_engine_zero_area_symmetry_and_secant(setup, engine_system
     for o in outs + ["air_mass_flow"]:
         # at zero area the orifice passes no flow; the regularised upwind transport of the
         # leak port still carries eps/2 (h_crankcase - h_cylinder) (eps = 1e-5 kg/s: a few W
-        # against MW): 1e-5, as tests/test_graph_editing.py's neutral edits
+        # against MW; measured at most 1.9e-6, CA_P): 1e-5, as tests/test_graph_editing.py's
+        # neutral edits
         assert p0.outputs[o] == pytest.approx(base.outputs[o], rel=1e-5), o
     S0 = eng.sensitivity(p0, [h.strength])
     sec = {}
@@ -117,7 +118,7 @@ def test_blowby_on_the_engine_zero_area_symmetry_and_secant(setup, engine_system
         sec[A] = {o: (p1.outputs[o] - p0.outputs[o]) / A for o in outs}
     for o in outs:
         # the response is near linear in the area: the secants to 1e-5 and 3e-5 m2 agree
-        # (measured within 2.7 %, CA_T), so one secant is the signature; 5 %
+        # (measured within 3.1 %, CA_T), so one secant is the signature; 5 %
         assert sec[3.0e-5][o] == pytest.approx(sec[1.0e-5][o], rel=0.05), o
     # the derivative at zero area is not: the smoothed upwind transport at zero flow carries
     # the mean of the cylinder's and the crankcase's enthalpy out instead of the cylinder's,
@@ -125,7 +126,8 @@ def test_blowby_on_the_engine_zero_area_symmetry_and_secant(setup, engine_system
     d0 = S0["FOC"][h.strength]
     assert abs(d0 - sec[1.0e-5]["FOC"]) > 0.2 * abs(sec[1.0e-5]["FOC"])
     # at a finite area the exact sensitivity along the pattern (every unit alike) is the
-    # central finite difference's (+-5 % of the area; second order: measured below 0.5 %)
+    # central finite difference's (+-5 % of the area, second order, each point converged to
+    # Newton's tolerance: measured at most 3.3e-5, air_mass_flow): 1e-3
     A, dA = 1.0e-5, 5.0e-7
     pa = eng.steady(75.0, 298.15, {h.strength: A, **env}, guess=p0, chord=False)
     Sa = eng.sensitivity(pa, [h.strength])
@@ -133,4 +135,4 @@ def test_blowby_on_the_engine_zero_area_symmetry_and_secant(setup, engine_system
     hi = eng.steady(75.0, 298.15, {h.strength: A + dA, **env}, guess=pa, chord=False)
     for o in outs:
         fd = (hi.outputs[o] - lo.outputs[o]) / (2 * dA)
-        assert Sa[o][h.strength] == pytest.approx(fd, rel=0.01), o
+        assert Sa[o][h.strength] == pytest.approx(fd, rel=1e-3), o
