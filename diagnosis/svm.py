@@ -207,6 +207,9 @@ def train_task(
             f"({sorted(y.unique())}); it needs at least two classes"
         )
     X_tr, X_te, y_tr, y_te, note = split(X, y, task.test_size, seed)
+    if task.design is not None and "case" not in rec.labels.columns:
+        # a single case's file (a partition read on its own) has no case column to select by
+        note += f"{'; ' if note else ''}no case column: every row used, not only {task.design}'s"
     t0 = time.perf_counter()
     X_s, y_s = X_tr, y_tr
     if search_rows is not None and len(y_tr) > search_rows:

@@ -125,6 +125,14 @@ def test_grid_search_on_a_sample_then_fitted_on_every_training_row():
     assert result.accuracy >= 0.95  # separable classes (test above)
 
 
+def test_a_table_without_case_column_says_every_row_was_used():
+    schema = RecordingSchema(SCHEMA.conditions, SCHEMA.channels, ("condition", "fault", "cylinder"))
+    rec = recordings_from_frame(_dataset().drop(columns="case"), schema)
+    _, result, _ = train_task(rec, TASKS["detection"], param_grid=SMALL_GRID)
+    assert result.n_train + result.n_test == 240  # no row selected away
+    assert "no case column: every row used, not only DG1's" in result.test_size_note
+
+
 def test_load_refuses_foreign_types(tmp_path, monkeypatch):
     rec = recordings_from_frame(_dataset(), SCHEMA)
     pipe, result, _ = train_task(rec, TASKS["detection"], param_grid=SMALL_GRID)
