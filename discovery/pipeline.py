@@ -166,7 +166,8 @@ def secant_signatures(aug, rec, channels, Y0, r0, J, G, hypotheses, prior_sigma,
     whose derivative moves the whitened residuals by a norm of 1), at most the strength whose
     derivative alone moves them by twice the residual's norm; when the estimate from the
     secant lies outside ``[beta / 2, 2 beta]``, the secant is taken once more at it (within the
-    same limit). A point the model does not solve at the trial leaves the derivative. Returns
+    same limit). When the model does not solve a point at the trial, the secant is taken at a
+    quarter of it, and when not there either, the derivative stays. Returns
     ``(G, {hypothesis key: {"trial", "limit", "beta_derivative", "beta"}})`` (one evaluation of
     the augmented model at ``rec``'s points per secant)."""
     idx = [k for k, h in enumerate(hypotheses) if getattr(h, "signature", "") == "secant"]
@@ -187,14 +188,24 @@ def secant_signatures(aug, rec, channels, Y0, r0, J, G, hypotheses, prior_sigma,
         # recordings show, where the model may have no solution
         cap = 2.0 * max(float(np.linalg.norm(r)), 1.0) / norm
         trial = min(b0, cap) if np.isfinite(b0) and b0 > 0 else 1.0 / norm
-        for _ in range(2):
+        evaluations, retried = 0, False
+        while evaluations < 2:
             try:
                 y1 = aug.predict(rec.conditions, channels, {h.strength: trial})
-            except Exception as err:  # the model not solved there: the derivative stays
-                info[h.key] = {"trial": trial, "beta_derivative": b0, "error": str(err)}
+            except (RuntimeError, ValueError, ArithmeticError) as err:
+                # the model not solved there (a solver error, an implausible root): once more
+                # at a quarter of the strength, else the derivative stays
                 if say:
                     say(f"secant signature of {h.key} at {trial:.4g} {h.unit} failed ({err})")
+                if not retried:
+                    retried, trial = True, trial / 4.0
+                    continue
+                if evaluations == 0:  # no secant taken: the derivative's column stays
+                    info[h.key] = {"trial": trial, "beta_derivative": b0, "error": str(err)}
+                else:  # the column of the secant before
+                    info[h.key]["error"] = f"at {trial:.4g}: {err}"
                 break
+            evaluations += 1
             G[:, k] = ((y1[channels].to_numpy() - y0) / trial / sig).ravel()
             (sk,) = score_tests(r, J, G[:, [k]], [h], prior_sigma=prior_sigma)
             info[h.key] = {"trial": trial, "limit": cap, "beta_derivative": b0, "beta": sk.beta}

@@ -643,3 +643,48 @@ def test_secant_signature_recovers_an_orifice_the_derivative_underrates(setup):
     assert by_secant.beta == pytest.approx(5.0e-5, rel=0.01)
     # and the score (the chi-square reduction) is the larger one: 188 against 56 (measured)
     assert by_secant.score > 3.0 * by_derivative.score
+
+
+def test_secant_taken_at_a_quarter_when_the_model_fails_at_the_trial(setup):
+    # the same orifice; the model "fails" above 1e-5 m2 (a stand-in for a point the solver does
+    # not reach): the secant is taken at a quarter of the trial instead of keeping the derivative
+    from seatwin.assembly.errors import ConvergenceError
+    from seatwin.discovery.pipeline import secant_signatures, whitened
+
+    rec = make_recordings(setup, grid(setup, LEVELS), _plenum_leak, noise=False)
+    base = SteadyEvaluator(base_system(setup), setup)
+    hyps = library(base.system, setup, setup.channel_names)
+    h = next(x for x in hyps if x.kind == "leakage orifice" and x.location == "plenum")
+    h = dataclasses.replace(h, signature="secant")
+    s, links = edited_system(setup, [h])
+    ev = SteadyEvaluator(s, setup, links, reference=base)
+    ch, cal = setup.channel_names, [p.name for p in setup.calibration]
+    Y0, D = ev.predict(rec.conditions, ch, {}, [*cal, h.strength])
+    r0 = whitened(rec, Y0)
+    Dw = D / rec.sigma[ch].to_numpy()[:, :, None]
+    J = Dw[:, :, : len(cal)].reshape(r0.size, -1)
+    G = Dw[:, :, len(cal) :].reshape(r0.size, -1)
+    lam = np.array([p.prior_sigma for p in setup.calibration])
+
+    class FailsAbove:
+        def __init__(self, limit):
+            self.limit, self.asked = limit, []
+
+        def predict(self, conditions, channels, params):
+            self.asked.append(params[h.strength])
+            if params[h.strength] > self.limit:
+                raise ConvergenceError("not solved (test stand-in)")
+            return ev.predict(conditions, channels, params)
+
+    # the first trial is the derivative's estimate, 1.53e-5 m2 (test above): above 1e-5
+    failing = FailsAbove(1.0e-5)
+    G2, info = secant_signatures(failing, rec, ch, Y0, r0, J, G, [h], lam)
+    assert failing.asked[1] == pytest.approx(failing.asked[0] / 4.0)  # retried at a quarter
+    # the secant at the quarter (3.8e-6 m2) is the column kept: its re-estimate (about 5e-5 m2)
+    # fails again, and a second failure leaves the secant taken before
+    assert info[h.key]["trial"] == pytest.approx(failing.asked[1]) and "error" in info[h.key]
+    assert not np.array_equal(G2, G)  # a secant replaced the derivative's column
+    # a model that fails everywhere: two tries, the derivative stays, the error is reported
+    never = FailsAbove(0.0)
+    G3, info3 = secant_signatures(never, rec, ch, Y0, r0, J, G, [h], lam)
+    assert len(never.asked) == 2 and np.array_equal(G3, G) and "error" in info3[h.key]
