@@ -610,10 +610,11 @@ def test_a_pattern_parameter_moves_every_match_alike(setup):
         ev.predict(cond, ch, {"*.nothing": 1.0})
 
 
-def test_secant_signature_recovers_an_orifice_the_derivative_underrates(setup):
-    # the plenum leak (50 mm2) noise-free; the library's leakage orifice at the plenum scored
-    # on its secant signature instead of its derivative at zero area
-    from seatwin.discovery.pipeline import secant_signatures, whitened
+def _plenum_orifice(setup):
+    """The plenum leak (50 mm2) noise-free and the library's leakage orifice at the plenum
+    marked for a secant signature: its evaluator, recordings, channels, healthy prediction,
+    whitened residuals, calibration and hypothesis columns, hypothesis and prior sigmas."""
+    from seatwin.discovery.pipeline import whitened
 
     rec = make_recordings(setup, grid(setup, LEVELS), _plenum_leak, noise=False)
     base = SteadyEvaluator(base_system(setup), setup)
@@ -629,6 +630,15 @@ def test_secant_signature_recovers_an_orifice_the_derivative_underrates(setup):
     J = Dw[:, :, : len(cal)].reshape(r0.size, -1)
     G = Dw[:, :, len(cal) :].reshape(r0.size, -1)
     lam = np.array([p.prior_sigma for p in setup.calibration])
+    return ev, rec, ch, Y0, r0, J, G, h, lam
+
+
+def test_secant_signature_recovers_an_orifice_the_derivative_underrates(setup):
+    # the plenum leak (50 mm2) noise-free; the library's leakage orifice at the plenum scored
+    # on its secant signature instead of its derivative at zero area
+    from seatwin.discovery.pipeline import secant_signatures
+
+    ev, rec, ch, Y0, r0, J, G, h, lam = _plenum_orifice(setup)
     (by_derivative,) = score_tests(r0.ravel(), J, G, [h], prior_sigma=lam)
     G2, info = secant_signatures(ev, rec, ch, Y0, r0, J, G, [h], lam)
     (by_secant,) = score_tests(r0.ravel(), J, G2, [h], prior_sigma=lam)
@@ -649,22 +659,9 @@ def test_secant_taken_at_a_quarter_when_the_model_fails_at_the_trial(setup):
     # the same orifice; the model "fails" above 1e-5 m2 (a stand-in for a point the solver does
     # not reach): the secant is taken at a quarter of the trial instead of keeping the derivative
     from seatwin.assembly.errors import ConvergenceError
-    from seatwin.discovery.pipeline import secant_signatures, whitened
+    from seatwin.discovery.pipeline import secant_signatures
 
-    rec = make_recordings(setup, grid(setup, LEVELS), _plenum_leak, noise=False)
-    base = SteadyEvaluator(base_system(setup), setup)
-    hyps = library(base.system, setup, setup.channel_names)
-    h = next(x for x in hyps if x.kind == "leakage orifice" and x.location == "plenum")
-    h = dataclasses.replace(h, signature="secant")
-    s, links = edited_system(setup, [h])
-    ev = SteadyEvaluator(s, setup, links, reference=base)
-    ch, cal = setup.channel_names, [p.name for p in setup.calibration]
-    Y0, D = ev.predict(rec.conditions, ch, {}, [*cal, h.strength])
-    r0 = whitened(rec, Y0)
-    Dw = D / rec.sigma[ch].to_numpy()[:, :, None]
-    J = Dw[:, :, : len(cal)].reshape(r0.size, -1)
-    G = Dw[:, :, len(cal) :].reshape(r0.size, -1)
-    lam = np.array([p.prior_sigma for p in setup.calibration])
+    ev, rec, ch, Y0, r0, J, G, h, lam = _plenum_orifice(setup)
 
     class FailsAbove:
         def __init__(self, limit):
