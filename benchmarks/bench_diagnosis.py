@@ -1,5 +1,5 @@
 """Diagnosis benchmark: the model-based method's time per recording, and both methods'
-accuracies in distribution and on shifted data (issue 22 section 3).
+accuracies in distribution and on shifted data.
 
     python benchmarks/bench_diagnosis.py [--work DIR] [--draws K] [--model-rows N]
                                          [--dataset DIR] [--json]

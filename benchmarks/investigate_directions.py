@@ -1,4 +1,4 @@
-"""Why the trust study contradicts three expected directions (issue 21, item 6): the engine's
+"""Why the trust study contradicts three expected directions: the engine's
 answers, printed.
 
     python benchmarks/investigate_directions.py [--out FILE.json]

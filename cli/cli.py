@@ -30,11 +30,11 @@ COMMAND_MODULES = (
     "seatwin.engine_commands",  # calibrate, validate
     "seatwin.study_commands",  # study
     "seatwin.trust_commands",  # trust, trust-compare
-    # scenarios (issue 21): dataset, fmeca
+    # scenarios: dataset, fmeca
     "seatwin.dataset_commands",  # fmeca, dataset
-    # diagnosis (issue 22): diagnose
+    # diagnosis: diagnose
     "seatwin.diagnose_commands",
-    # discovery (issue 23): discover
+    # discovery: discover
     "seatwin.discover_commands",  # discover
 )
 

@@ -1,4 +1,4 @@
-"""Bad inputs end at the command line's error boundary (issue 24): each case is a command a user
+"""Bad inputs end at the command line's error boundary: each case is a command a user
 could type, and each must exit with its documented status (docs/cli.md: 2 bad input, 3 did
 not converge, 4 partly failed study), print no traceback, and name the culprit (the
 parameter, column, value, file or model) in its message.
@@ -182,7 +182,7 @@ CASES = [
         2,
         "x=1",
     ),
-    # a factory typed as MODEL is refused before anything is imported (issue 24: code runs
+    # a factory typed as MODEL is refused before anything is imported (code runs
     # only behind the explicit --model option)
     Case(
         "study: factory as MODEL",
@@ -297,7 +297,7 @@ CASES = [
         2,
         "base parameter file",
     ),
-    # issue 24's two study designs on the engine: refused when the design is read, before any
+    # two study designs on the engine: refused when the design is read, before any
     # solve (the evaluator is built once for both: about 9 s of CPU)
     Case(
         "engine design: text in the load column",

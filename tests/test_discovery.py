@@ -358,7 +358,7 @@ def test_engine_trust_models_of_a_version(tmp_path):
 
 @pytest.mark.parametrize("target", ["os:system", "subprocess:run", "seatwin.models.air_line:other"])
 def test_setup_file_naming_code_is_refused_before_any_import(tmp_path, monkeypatch, target):
-    # a set-up file is data: it may name a registered model's builder only (issue 24 §5);
+    # a set-up file is data: it may name a registered model's builder only;
     # the check runs before anything is imported, so an import attempt fails the test
     import importlib
 

@@ -1,4 +1,4 @@
-"""Steady states, start values, names and sensitivities of index-reduced systems (issue 20 §1).
+"""Steady states, start values, names and sensitivities of index-reduced systems.
 
 The shaft line: a governor (PI on the propeller speed) sets the torque on the engine inertia,
 which drives the propeller inertia through a 5:1 ideal gear against a quadratic load

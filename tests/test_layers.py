@@ -349,7 +349,7 @@ def _tree(tmp_path: Path, files: dict[str, str]) -> Path:
 @pytest.mark.parametrize(
     ("files", "expected"),
     [
-        # a component importing the graph builder (the arrow issue 19 found in components/fluid)
+        # a component importing the graph builder (the arrow once found in components/fluid)
         (
             {
                 "assembly/system.py": "class System:\n    pass\n",

@@ -1,6 +1,6 @@
 """Admissible parameter ranges, checked before any solve, and complete parameter files.
 
-Each impossible value of issue 24 (G = inf on a thermal conductor, C = 0 on a heat capacitor,
+Each impossible value (G = inf on a thermal conductor, C = 0 on a heat capacitor,
 V = 0 on a volume, an ambient of 0 K on the engine) is refused with a message naming the
 component, the parameter, the value, its unit and the range. Parameter files must set every
 parameter unless the defaults are asked for.

@@ -1,4 +1,4 @@
-"""Trust checks on any assembled model (issue 25) and no code from study files (issue 24 §5).
+"""Trust checks on any assembled model and no code from study files.
 
 A small model from library parts (a heated block, a wall, a coolant mass, a cooler to a fixed
 sea temperature) is assessed from a study made by ``seatwin trust init`` with only the
@@ -33,7 +33,7 @@ NEWTON = 1e-9  # relative error of a linear balance at a converged steady state
 
 
 def build_block(loss: float = 0.0) -> System:
-    """The 18-line model of issue 25 (``loss``: a heat loss of the block to the sea [W/K])."""
+    """An 18-line user model (``loss``: a heat loss of the block to the sea [W/K])."""
     s = System("block")
     heater = s.add(FixedHeatFlow("heater", Q_flow=Q))
     block = s.add(HeatCapacitor("block", C=5e4, T_start=350.0))
@@ -128,7 +128,7 @@ def test_model_objects_run_in_this_process_only(tmp_path):
 
 
 # --------------------------------------------------------------------------------------------
-# No code from study files (issue 24 §5)
+# No code from study files
 HEAD = """
 [inputs.x]
 kind = "environment"
@@ -188,7 +188,7 @@ def test_study_file_names_a_registered_model():
 
 
 # --------------------------------------------------------------------------------------------
-# Honest summaries (issue 25 §4)
+# Honest summaries
 def test_vv20_row_beyond_uncertainty_without_u_num_is_counted_and_named():
     ref = pd.DataFrame(
         {

@@ -1,6 +1,6 @@
 """Which model a trust assessment evaluates: from a study file, the command line or Python.
 
-A study file never makes anything importable (issue 24: loading a file must not run code from
+A study file never makes anything importable (loading a file must not run code from
 it).  Its ``[model]`` table names a model by ``name``:
 
 1. a model of the registry :data:`seatwin.models.registry.MODELS`, evaluated as its trust
