@@ -133,13 +133,13 @@ def train_all(
         t0 = time.perf_counter()
         try:
             pipe, result, _ = train_task(
-                rec, task, seed=seed, param_grid=param_grid, n_jobs=n_jobs, search_rows=search_rows
-            )
+                rec, task, seed=seed, param_grid=param_grid, n_jobs=n_jobs,
+                search_rows=search_rows, probabilities=True,
+            )  # fmt: skip
         except (KeyError, ValueError) as err:
             summary.append({"task": name, "skipped": str(err)})
             progress(f"{name}: skipped ({err})")
             continue
-        pipe = _with_probabilities(pipe, rec, task, seed)
         save_model(pipe, result, out, version)
         confusion_png(result, out / f"{name}_confusion.png")
         row = result.as_dict()
@@ -154,28 +154,6 @@ def train_all(
         json.dumps({"dataset_version": version, "tasks": summary}, indent=2, default=float)
     )
     return summary
-
-
-def _with_probabilities(pipe, rec, task, seed):
-    """The selected pipeline refitted on the training rows with Platt-scaled probabilities
-    (SVC(probability=True): the per-row confidence; the class is still predict's)."""
-    from sklearn.base import clone
-
-    from .svm import split, task_frame
-
-    X, y, _ = task_frame(rec, task)
-    X_tr, _, y_tr, _, _ = split(X, y, task.test_size, seed)
-    if y_tr.value_counts().min() < 5:  # Platt scaling's internal 5-fold split
-        return pipe
-    import warnings
-
-    p = clone(pipe)
-    p.set_params(svc__probability=True, svc__random_state=seed)
-    with warnings.catch_warnings():
-        # scikit-learn 1.9 deprecates probability=True for CalibratedClassifierCV, whose
-        # predict is the calibrated argmax; this keeps the evaluated SVC's own predict
-        warnings.simplefilter("ignore", FutureWarning)
-        return p.fit(X_tr, y_tr)
 
 
 def evaluate_all(

@@ -18,6 +18,7 @@ from __future__ import annotations
 import hashlib
 import json
 import time
+import warnings
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -187,9 +188,15 @@ def train_task(
     param_grid: dict | None = None,
     n_jobs: int = 1,
     search_rows: int | None = None,
+    probabilities: bool = False,
 ):
-    """Grid search (5-fold, stratified) and the refitted pipeline; returns
-    ``(pipeline, TaskResult, (X_test, y_test))``.
+    """Grid search (5-fold, stratified) and the pipeline with the chosen C and gamma fitted on
+    every training row; returns ``(pipeline, TaskResult, (X_test, y_test))``.
+
+    ``probabilities``: that fit with Platt-scaled probabilities (``SVC(probability=True)``,
+    seeded; the per-row confidence of :func:`seatwin.diagnosis.service.diagnose_svm`) when
+    every class has the five training rows Platt scaling's internal split needs. It changes
+    the fit's cost, not its classes: ``predict`` is the decision function's either way.
 
     ``search_rows``: when the training rows are more, the grid search runs on a stratified
     sample of that many of them (seeded), and the pipeline with the chosen C and gamma is then
@@ -226,13 +233,17 @@ def train_task(
         param_grid or PARAM_GRID,
         cv=StratifiedKFold(folds, shuffle=True, random_state=seed),
         n_jobs=n_jobs,
-        refit=len(y_s) == len(y_tr),
+        refit=False,  # the one fit on every training row is below
     )
     search.fit(X_s, y_s)
-    if len(y_s) == len(y_tr):
-        best = search.best_estimator_
-    else:
-        best = _pipeline().set_params(**search.best_params_).fit(X_tr, y_tr)
+    best = _pipeline().set_params(**search.best_params_)
+    if probabilities and y_tr.value_counts().min() >= 5:
+        best.set_params(svc__probability=True, svc__random_state=seed)
+    with warnings.catch_warnings():
+        # scikit-learn 1.9 deprecates probability=True for CalibratedClassifierCV, whose
+        # predict is the calibrated argmax; this keeps the SVC's own predict
+        warnings.simplefilter("ignore", FutureWarning)
+        best.fit(X_tr, y_tr)
     seconds = time.perf_counter() - t0
     pred = best.predict(X_te)
     classes = sorted(set(y_tr) | set(y_te), key=_class_key)

@@ -244,7 +244,7 @@ def library(system: System, setup, channels: list[str]) -> list[Hypothesis]:
     components) and to the recorded ``channels``, at zero strength (nothing is edited)."""
     out: list[Hypothesis] = []
     exclude = set(setup.exclude)
-    include = set(getattr(setup, "include", ()) or ())
+    include = set(setup.include)
 
     def excluded(name: str) -> bool:
         if any(fnmatch.fnmatchcase(name, i) for i in include):

@@ -23,7 +23,7 @@ its process solved before:
   "fill"``: the same bits). Each level has a factorisation of its own, not one shared by
   the five levels of a load and leak: with a shared one, chord steps from the outer levels
   contracted too slowly for about a quarter of the leak samples, which then factorised again
-  (0.5-1 s each; the per-sample costs of ``benchmarks/bench_dataset.py``, docs/scenarios.md);
+  (0.5-1 s each; ``benchmarks/bench_dataset_samples.py`` counts them, docs/scenarios.md);
 - **a sample** is solved from the anchor of its load and leaks at the ambient level nearest to
   its ambient temperature (:data:`AMBIENT_LEVELS`), with the anchor's factorisation (tangent
   predictor and chord steps; :meth:`Engine.steady` with ``guess=anchor``). A leak on another
@@ -161,9 +161,10 @@ class Anchors:
 
     def get(self, key: tuple) -> EnginePoint:
         """The anchor ``key`` with the factorised Jacobian at its own solution."""
+        kind, load, ev, iv, T = key
+        cost = self.by_kind["middle" if T == AMBIENT_MID else "level"]
         pt = self.points.get(key)
         if pt is None:
-            kind, load, ev, iv, T = key
             parent_key = self.parent(key)
             parent = None if parent_key is None else self.get(parent_key)
             t0 = time.perf_counter()
@@ -183,9 +184,8 @@ class Anchors:
             dt = time.perf_counter() - t0
             self.solve_seconds += dt
             self.solved += 1
-            kind_ = self.by_kind["middle" if T == AMBIENT_MID else "level"]
-            kind_[0] += 1
-            kind_[1] += dt
+            cost[0] += 1
+            cost[1] += dt
         self.points.move_to_end(key)
         sol = pt.solution
         if not sol.lu_exact or not sol.factorised:
@@ -194,7 +194,7 @@ class Anchors:
             sol.factorise()
             dt = time.perf_counter() - t0
             self.solve_seconds += dt
-            self.by_kind["middle" if key[4] == AMBIENT_MID else "level"][1] += dt
+            cost[1] += dt
         self.factorised[key] = None
         self.factorised.move_to_end(key)
         while len(self.factorised) > self.keep_factorisations:

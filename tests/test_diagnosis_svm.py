@@ -123,6 +123,13 @@ def test_grid_search_on_a_sample_then_fitted_on_every_training_row():
     again = _pipeline().set_params(**result.best_params).fit(X_tr, y_tr)
     np.testing.assert_array_equal(again.predict(X_te), pipe.predict(X_te))
     assert result.accuracy >= 0.95  # separable classes (test above)
+    # with Platt probabilities the same fit gives the same classes (predict is the decision
+    # function's) and a probability per class
+    platt, _, _ = train_task(
+        rec, task, param_grid=SMALL_GRID, search_rows=90, probabilities=True
+    )  # fmt: skip
+    np.testing.assert_array_equal(platt.predict(X_te), pipe.predict(X_te))
+    assert platt.predict_proba(X_te).shape == (len(X_te), 2)
 
 
 def test_a_table_without_case_column_says_every_row_was_used():
