@@ -337,8 +337,15 @@ def run_case(setup, name, seed, cases=None, levels=None, repeats=1, params=None,
         "closure": (res.get("closure") or {}).get("form"),
         "closure_explained": (res.get("closure") or {}).get("explained"),
         "seconds": secs,
+        "timings": res.get("timings"),
         "n_points": len(rec),
     }
+
+
+def _progress():
+    """A log that prints each message of the chain with the seconds since the case started."""
+    t0 = time.perf_counter()
+    return lambda msg: print(f"  [{time.perf_counter() - t0:6.1f} s] {msg}", flush=True)
 
 
 def _fmt(v, f="{:.3g}"):
@@ -377,7 +384,7 @@ def main(argv=None):
     rows = []
     for name in args.cases or list(cases):
         seed = 100 + list(cases).index(name)
-        log = (lambda msg: print(f"  {msg}", flush=True)) if args.log else None
+        log = _progress() if args.log else None
         rows.append(run_case(setup, name, seed, cases, levels, args.repeats, args.params, log))
         r = rows[-1]
         print(
@@ -389,6 +396,8 @@ def main(argv=None):
             f"{_fmt(r['rms_after'])}  [{r['seconds']:.1f} s, {r['n_points']} recordings]",
             flush=True,
         )
+        if args.log and r["timings"]:
+            print("  stages: " + ", ".join(f"{k} {v:.1f} s" for k, v in r["timings"].items()))
     lib = [r for r in rows if r["expected_verdict"] != "consistent"]
     print(
         f"\nlocated top-1: {sum(bool(r['located']) for r in lib)}/{len(lib)}, named: "

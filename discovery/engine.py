@@ -7,7 +7,13 @@ ambient_temperature, overrides)`` (collocation over one cycle), its channels the
 outputs (array outputs numbered, :func:`seatwin.models.recordings.flatten_outputs`), its
 sensitivities ``Engine.sensitivity`` (implicit function theorem on the collocation equations).
 An edited engine (hypotheses inserted) is started from the unedited one's solved points
-(``Engine(system=..., parent=...)``).
+(``Engine(system=..., parent=...)``): its first point from the unedited engine's solution at
+the same conditions, every later one from its own nearest solved point.
+
+Solved points are remembered by their conditions and their whole parameter vector: a point
+asked for again with the same values (a fit's Jacobian at the residual's point, a refit
+starting where another did) is the stored one, and its sensitivities are computed once per
+parameter (:meth:`EngineEvaluator.point`, :meth:`EngineEvaluator.sensitivities`).
 
 The set-up (``[model] kind = "engine"``, ``folder``) names the conditions ``load_pct`` [%] and
 ``ambient_T`` [K] (``parameter = "@load_pct"`` and ``"amb.T"``); channels are engine outputs
@@ -18,6 +24,8 @@ pattern (``unit*.disc_blowby_cyl.A``): ``Engine.steady`` sets every match to its
 
 from __future__ import annotations
 
+from collections import OrderedDict
+
 import numpy as np
 import pandas as pd
 
@@ -25,7 +33,14 @@ from .hypotheses import is_sensor
 
 
 class EngineEvaluator:
-    """Engine operating points of the recorded conditions (see the module docstring)."""
+    """Engine operating points of the recorded conditions (see the module docstring).
+
+    Counters: ``n_solves`` (engine steady solves), ``n_cached`` (points served from the
+    store), ``n_sensitivities`` (sensitivity evaluations, each one factorisation at most)."""
+
+    #: solved points kept (each holds its cycle, a few MB; the 9-12 conditions of a design
+    #: times the few parameter sets a fit's step compares)
+    keep_points = 48
 
     def __init__(self, system, setup, links=None, params=None, reference=None):
         from seatwin.models.engine_model import Engine
@@ -39,7 +54,11 @@ class EngineEvaluator:
         self.engine = Engine(setup.engine_folder, system=system, parent=parent)
         self.model = self.engine.model
         self.n_solves = 0
+        self.n_cached = 0
+        self.n_sensitivities = 0
         self._ops: dict = {}
+        # (conditions key, parameter vector bytes) -> (point, {parameter: {output: value}})
+        self._points: OrderedDict = OrderedDict()
 
     def _load_ambient(self, row):
         load = amb = None
@@ -60,14 +79,48 @@ class EngineEvaluator:
         return p
 
     def solve(self, key, row: dict, params: dict):
+        """The engine's steady state at the conditions ``row`` with ``params``: the stored
+        point when these conditions were solved with the same parameter vector, else a solve
+        (the first point of an edited engine after the unedited engine's at the same
+        conditions, which starts it)."""
+        return self.point(key, row, params)[0]
+
+    def point(self, key, row: dict, params: dict):
+        """``(point, store key)``: see :meth:`solve`."""
         load, amb = self._load_ambient(row)
-        if self.reference is not None and key not in self._ops:
+        over = self.point_parameters(row, params)
+        # the whole parameter vector: an override at its default value is the same point
+        vec = self.model.parameter_vector(self.engine.operating_parameters(load, amb, over))
+        store = (key, vec.tobytes())
+        if store in self._points:
+            self._points.move_to_end(store)
+            self.n_cached += 1
+            pt = self._points[store][0]
+            self._ops[key] = pt
+            return pt, store
+        if self.reference is not None and not self.engine.service.points:
             # the unedited engine solved at this point first: the edited one starts from it
+            # (later points start from this engine's own nearest solved point)
             self.reference.solve(key, row, {})
-        pt = self.engine.steady(load, amb, self.point_parameters(row, params))
+        pt = self.engine.steady(load, amb, over)
         self._ops[key] = pt
         self.n_solves += 1
-        return pt
+        self._points[store] = (pt, {})
+        while len(self._points) > self.keep_points:
+            self._points.popitem(last=False)
+        return pt, store
+
+    def sensitivities(self, store, names) -> dict:
+        """``{parameter: {output: d output / d parameter}}`` of the stored point ``store`` for
+        ``names`` (physical parameters or patterns), each computed once per point."""
+        pt, known = self._points[store]
+        missing = [n for n in dict.fromkeys(names) if n not in known]
+        if missing:
+            S = self.engine.sensitivity(pt, missing)
+            self.n_sensitivities += 1
+            for n in missing:
+                known[n] = {o: v[n] for o, v in S.items()}
+        return known
 
     def _plausible(self, op) -> bool:  # the engine's solver checks its own convergence
         return True
@@ -85,16 +138,16 @@ class EngineEvaluator:
         for i, (_, row) in enumerate(conditions.iterrows()):
             key = tuple(round(float(row[c]), 9) for c in self.setup.condition_names)
             if key not in done:
-                pt = self.solve(key, row.to_dict(), params)
+                pt, store = self.point(key, row.to_dict(), params)
                 flat = flatten_outputs(pt.outputs)
                 y = np.array([flat[o] for o in outs])
-                S = self.engine.sensitivity(pt, phys) if phys else {}
+                S = self.sensitivities(store, phys) if phys else {}
                 done[key] = (y, S)
             y, S = done[key]
             Y[i] = y
             for j, w in enumerate(wrt):
                 if not is_sensor(w):
-                    D[i, :, j] = [S[o][w] for o in outs]
+                    D[i, :, j] = [S[w][o] for o in outs]
         Yp = Y.copy()
         for k, ch in enumerate(channels):
             g = float(params.get(f"sensor:gain:{ch}", 0.0))

@@ -2,7 +2,8 @@
 
 :class:`SteadyEvaluator` builds a :class:`~seatwin.assembly.system.System` once and solves its
 steady state at each recorded operating point (conditions set as parameters, see
-:mod:`seatwin.discovery.setup`), warm-started from the last solution of the same point.
+:mod:`seatwin.discovery.setup`), warm-started from the last solution of the same point (that
+solution itself when the parameters are the same).
 Sensitivities ``d channel / d parameter`` come from the implicit function theorem
 (:meth:`OperatingPoint.sensitivity`), exact to rounding. :meth:`SteadyEvaluator.measure`
 gives values and sensitivities of any variable of the model (the candidate sensors of
@@ -46,6 +47,7 @@ class SteadyEvaluator:
         self._ops: dict = {}
         self._rows: dict = {}
         self.n_solves = 0
+        self.n_cached = 0
         # an evaluator of the unedited model: its solutions start this one's (by name)
         self.reference = reference
         names = set(self.model.param_names)
@@ -85,6 +87,11 @@ class SteadyEvaluator:
         point, or from the low end of every condition's range (solved from the start values)."""
         p = self.point_parameters(row, params)
         guess = self._ops.get(key)
+        if guess is not None and np.array_equal(guess.p, self.model.parameter_vector(p)):
+            # solved at these very parameters last time (a fit's Jacobian at the point of its
+            # residuals): that solution
+            self.n_cached += 1
+            return guess
         if guess is None and self.reference is not None:
             guess = self._transfer(self.reference.solve(key, row, {}))
         if guess is None and self._ops:

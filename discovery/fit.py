@@ -71,27 +71,41 @@ def fit(evaluator, rec, params: list[dict], base_params=None, max_nfev: int = 30
     sig = rec.sigma[channels].to_numpy()
     cache: dict = {}
     count = [0]
+    Jp = np.zeros((len(priors), len(names)))
+    for row, (k, (_, u0)) in enumerate(priors):
+        Jp[row, k] = scale[k] / u0
 
-    def evaluate(x):
-        key = tuple(np.round(x, 15))
+    def theta_of(x):
+        return {**base, **dict(zip(names, x * scale, strict=True))}
+
+    def residual(x):
+        # the residuals alone: the trust region's trial points that it rejects need no
+        # sensitivities; the Jacobian of an accepted one is asked for next, at the same x, and
+        # the evaluator solves no point twice (its points are stored by parameter values)
+        key = ("r", tuple(np.round(x, 15)))
         if key not in cache:
-            theta = {**base, **dict(zip(names, x * scale, strict=True))}
-            Y, D = evaluator.predict(rec.conditions, channels, theta, names)
+            Y = evaluator.predict(rec.conditions, channels, theta_of(x))
             count[0] += len(rec)
             r = ((meas - Y.to_numpy()) / sig).ravel()
-            J = -(D / sig[:, :, None]).reshape(-1, len(names)) * scale
             pr = np.array([(x[k] * scale[k] - t0) / u0 for k, (t0, u0) in priors])
-            Jp = np.zeros((len(priors), len(names)))
-            for row, (k, (_, u0)) in enumerate(priors):
-                Jp[row, k] = scale[k] / u0
-            cache.clear()
-            cache[key] = (np.concatenate([r, pr]), np.vstack([J, Jp]))
+            cache[key] = np.concatenate([r, pr])
         return cache[key]
 
+    def jacobian(x):
+        key = ("J", tuple(np.round(x, 15)))
+        if key not in cache:
+            _, D = evaluator.predict(rec.conditions, channels, theta_of(x), names)
+            J = -(D / sig[:, :, None]).reshape(-1, len(names)) * scale
+            cache[key] = np.vstack([J, Jp])
+        return cache[key]
+
+    def evaluate(x):
+        return residual(x), jacobian(x)
+
     res = least_squares(
-        lambda x: evaluate(x)[0],
+        residual,
         x0,
-        jac=lambda x: evaluate(x)[1],
+        jac=lambda x, *_: jacobian(x),
         bounds=(lo, hi),
         method="trf",
         x_scale="jac",

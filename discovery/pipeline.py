@@ -242,6 +242,14 @@ def discover(
     (the keys of ``seatwin discover --json`` and the details the report uses)."""
     t0 = time.perf_counter()
     say = log or (lambda msg: None)
+    # wall time per stage of the chain [s] (result["timings"])
+    timings: dict = {}
+    mark = [t0]
+
+    def lap(stage):
+        now = time.perf_counter()
+        timings[stage] = timings.get(stage, 0.0) + now - mark[0]
+        mark[0] = now
     train_ids, hold_ids = split_holdout(rec, holdout, seed)
     train, hold = rec.subset(train_ids), rec.subset(hold_ids) if hold_ids else None
     channels = rec.channels
@@ -263,7 +271,9 @@ def discover(
         f"augmented model: {len(physical)} physical and {len(testable) - len(physical)} sensor "
         f"hypotheses at zero strength; {len(train)} training, {len(hold_ids)} held-out points"
     )
+    lap("models")
     Y0, D = aug.predict(train.conditions, channels, {}, cal_names + strengths)
+    lap("detection")
     r0 = whitened(train, Y0)
     det = detect(r0, alpha)
     chi2_0, threshold, detected = det["chi2"], det["threshold"], det["detected"]
@@ -293,6 +303,7 @@ def discover(
     }
     new_values: dict = {}
     closure_version = None
+    adopted_ev = None
     adopted_h = []
     adopted_fit = None
 
@@ -302,6 +313,8 @@ def discover(
         rt = fit(aug, train, _prior_params(setup, aug)) if cal_names else None
         if rt is not None:
             result["retune"] = rt.as_dict()
+            say(f"re-tune: chi2 = {rt.chi2:.1f} ({rt.n_evaluations} point evaluations)")
+        lap("re-tune")
         # "within their priors": every shift inside the prior's two-sided 1 - alpha range
         # (Bonferroni over the p parameters), and the whole residual down to noise
         z_prior = (
@@ -326,6 +339,7 @@ def discover(
         G, result["signatures"] = secant_signatures(
             aug, train, channels, Y0, r0, J, G, testable, Lam, say
         )
+        lap("secant signatures")
         scores = score_tests(r0.ravel(), J, G, testable, prior_sigma=Lam)
         result["ranking"] = [
             {
@@ -354,18 +368,25 @@ def discover(
         ][:confirm]
         for s in sorted(picks, key=lambda s: -s.score):
             h = s.hypothesis
-            vs_sys, vs_links = edited_system(
-                setup, [] if h.is_sensor else [h], parameter_file, _typical_flow(setup)
-            )
-            ev = evaluator(vs_sys, setup, vs_links, reference=base)
+            if h.is_sensor:
+                # a sensor fault edits no physics: the unedited model's evaluator (its points
+                # are shared by every sensor hypothesis' refit)
+                ev = base
+            else:
+                vs_sys, vs_links = edited_system(setup, [h], parameter_file, _typical_flow(setup))
+                ev = evaluator(vs_sys, setup, vs_links, reference=base)
             pars = _prior_params(setup, ev) + [_strength_param(h, s.beta, s.uncertainty)]
             try:
                 fr = fit(ev, train, pars)
             except Exception as err:  # a version that cannot be solved is not adopted
                 say(f"  {h.key}: refit failed ({err})")
                 continue
-            say(f"  {h.key}: refit chi2 = {fr.chi2:.1f}, strength {fr.values[h.strength]:.4g}")
+            say(
+                f"  {h.key}: refit chi2 = {fr.chi2:.1f}, strength {fr.values[h.strength]:.4g} "
+                f"({fr.n_evaluations} point evaluations)"
+            )
             confirmed.append((h, fr, ev))
+        lap("refits")
         confirmed.sort(key=lambda c: c[1].chi2)
         best = confirmed[0] if confirmed else None
         thr1 = float(stats.chi2.ppf(1.0 - alpha, n - 1))
@@ -409,6 +430,7 @@ def discover(
             say(f"parameter drift: {named}")
         elif best is not None:
             h, fr, ev = best
+            adopted_ev = ev
             explained = fr.chi2 <= thr1
             closure_at = None
             if not explained and closure:
@@ -444,6 +466,7 @@ def discover(
                         say(f"  closure location {h2.key}: refit failed ({err})")
             if closure_at is not None:
                 h, fr, ev = closure_at
+                adopted_ev = ev
             adopted_h = [h]
             adopted_fit = fr
             new_values = dict(fr.values)
@@ -466,9 +489,11 @@ def discover(
             rivals = [s for s in scores[1:] if s.hypothesis.key in top.aliased_with] or [
                 s for s in scores[1:2] if s.score > 0.5 * top.score
             ]
+            lap("refits")
             if experiments and rivals:
                 result["experiment"] = _experiment(aug, setup, channels, train, top, rivals[0])
                 result["experiment"].update(_sensors(aug, probe, setup, train, top, rivals[0]))
+                lap("experiment")
             if closure and not explained and not h.is_sensor:
                 from .closure import sparse_closure
 
@@ -526,6 +551,7 @@ def discover(
                     )
                     closure_version = (evc, vals, names, used)
                     say(f"closure inserted: train chi2 {cl['chi2_train']:.1f} (limit {thr_c:.1f})")
+                lap("closure")
     result["adopted_parameters"] = new_values
     # 6. held-out comparison
     if hold is not None and len(hold):
@@ -535,10 +561,13 @@ def discover(
             after = evc.predict(hold.conditions, channels, vals)
         elif adopted_h or new_values:
             if adopted_h and not adopted_h[0].is_sensor:
-                vs_sys, vs_links = edited_system(
-                    setup, adopted_h, parameter_file, _typical_flow(setup)
-                )
-                ev = evaluator(vs_sys, setup, vs_links, reference=base)
+                # the adopted version's evaluator of its refit (its points start these)
+                ev = adopted_ev
+                if ev is None:
+                    vs_sys, vs_links = edited_system(
+                        setup, adopted_h, parameter_file, _typical_flow(setup)
+                    )
+                    ev = evaluator(vs_sys, setup, vs_links, reference=base)
             else:
                 ev = aug
             after = ev.predict(hold.conditions, channels, new_values)
@@ -601,8 +630,10 @@ def discover(
             # a sensor strength is not a model parameter: its unit is its hypothesis'
             units[k] = aug.model.unit(k) or next((h.unit for h in adopted_h if h.strength == k), "")
         result["version"]["units"] = units
+    lap("held-out")
     result["seconds"] = time.perf_counter() - t0
     result["n_solves"] = aug.n_solves
+    result["timings"] = timings
     return result
 
 
