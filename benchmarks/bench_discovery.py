@@ -263,6 +263,8 @@ def run_case(setup, name, seed, cases=None, levels=None, repeats=1, params=None,
     cases, levels = cases or CASES, levels or LEVELS
     _, (kind, loc, coef, verdict), _ = cases[name]
     rec = case_recordings(setup, name, seed, cases, levels, repeats, params)
+    if hasattr(log, "start"):
+        log.start()
     t0 = time.perf_counter()
     res = discover(setup, rec, parameter_file=params, holdout=0.25, seed=0, log=log)
     secs = time.perf_counter() - t0
@@ -334,6 +336,7 @@ def run_case(setup, name, seed, cases=None, levels=None, repeats=1, params=None,
         "rms_before": ho.get("rms_before"),
         "rms_after": ho.get("rms_after"),
         "n_holdout": ho.get("n"),
+        "adopted_parameters": res.get("adopted_parameters"),
         "closure": (res.get("closure") or {}).get("form"),
         "closure_explained": (res.get("closure") or {}).get("explained"),
         "seconds": secs,
@@ -342,10 +345,18 @@ def run_case(setup, name, seed, cases=None, levels=None, repeats=1, params=None,
     }
 
 
-def _progress():
-    """A log that prints each message of the chain with the seconds since the case started."""
-    t0 = time.perf_counter()
-    return lambda msg: print(f"  [{time.perf_counter() - t0:6.1f} s] {msg}", flush=True)
+class _Progress:
+    """A log that prints each message of the chain with the seconds since discovery started
+    (:meth:`start`, called once the recordings are made)."""
+
+    def __init__(self):
+        self.t0 = time.perf_counter()
+
+    def start(self):
+        self.t0 = time.perf_counter()
+
+    def __call__(self, msg):
+        print(f"  [{time.perf_counter() - self.t0:6.1f} s] {msg}", flush=True)
 
 
 def _fmt(v, f="{:.3g}"):
@@ -384,7 +395,7 @@ def main(argv=None):
     rows = []
     for name in args.cases or list(cases):
         seed = 100 + list(cases).index(name)
-        log = _progress() if args.log else None
+        log = _Progress() if args.log else None
         rows.append(run_case(setup, name, seed, cases, levels, args.repeats, args.params, log))
         r = rows[-1]
         print(

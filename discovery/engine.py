@@ -24,12 +24,16 @@ pattern (``unit*.disc_blowby_cyl.A``): ``Engine.steady`` sets every match to its
 
 from __future__ import annotations
 
+import logging
+import time
 from collections import OrderedDict
 
 import numpy as np
 import pandas as pd
 
 from .hypotheses import is_sensor
+
+_log = logging.getLogger("seatwin.discovery.engine")
 
 
 class EngineEvaluator:
@@ -42,7 +46,10 @@ class EngineEvaluator:
     #: times the few parameter sets a fit's step compares)
     keep_points = 48
 
-    def __init__(self, system, setup, links=None, params=None, reference=None):
+    def __init__(
+        self, system, setup, links=None, params=None, reference=None, parameter_file=None,
+        shipped_points=False,
+    ):  # fmt: skip
         from seatwin.models.engine_model import Engine
 
         self.system = system
@@ -51,14 +58,40 @@ class EngineEvaluator:
         self.params = dict(params or {})
         self.reference = reference
         parent = reference.engine if reference is not None else None
-        self.engine = Engine(setup.engine_folder, system=system, parent=parent)
+        self.engine = Engine(
+            setup.engine_folder, parameter_file=parameter_file, system=system, parent=parent
+        )
         self.model = self.engine.model
+        #: an evaluator of a model holding this one's elements (the augmented model): a
+        #: condition this one has not solved starts from its stored point there, mapped by
+        #: variable names (:meth:`OperatingPointService.mapped_guess`), instead of from another
+        #: condition of this one
+        self.starts = None
+        #: shipped solved points imported as warm starts (``shipped_points``)
+        self.n_shipped = 0
+        if shipped_points:
+            self.n_shipped = self._import_shipped()
         self.n_solves = 0
         self.n_cached = 0
         self.n_sensitivities = 0
         self._ops: dict = {}
         # (conditions key, parameter vector bytes) -> (point, {parameter: {output: value}})
         self._points: OrderedDict = OrderedDict()
+
+    def _import_shipped(self) -> int:
+        """The engine folder's solved points of the parameter file (``reference_points/``), as
+        the first warm starts of the unedited engine instead of a cold start. They are valid
+        for the file's values and the model's structure only (their key: the file's SHA-256 and
+        the structure's); other ones are ignored (``OperatingPointService.import_points``)."""
+        import json
+
+        path = self.engine.reference_points_file
+        if not path.exists():
+            return 0
+        data = json.loads(path.read_text())
+        if data.get("key") != self.engine.reference_key():
+            return 0  # another file or model: a cold start, as without them
+        return self.engine.service.import_points(data, self.engine.reference_key(), str(path))
 
     def _load_ambient(self, row):
         load = amb = None
@@ -98,17 +131,45 @@ class EngineEvaluator:
             pt = self._points[store][0]
             self._ops[key] = pt
             return pt, store
-        if self.reference is not None and not self.engine.service.points:
+        guess = self._mapped_start(key, load, amb, over) if key not in self._ops else None
+        if guess is None and self.reference is not None and not self.engine.service.points:
             # the unedited engine solved at this point first: the edited one starts from it
             # (later points start from this engine's own nearest solved point)
             self.reference.solve(key, row, {})
-        pt = self.engine.steady(load, amb, over)
+        t0 = time.perf_counter()
+        pt = None
+        if guess is not None:
+            from seatwin.assembly.errors import ConvergenceError
+
+            try:
+                pt = self.engine.steady(load, amb, over, guess=guess)
+            except ConvergenceError as err:
+                _log.debug("mapped start at %s failed (%s): nearest solved point", key, err)
+        if pt is None:
+            pt = self.engine.steady(load, amb, over)
+        _log.debug(
+            "%s at %g %%, %g K: %.2f s, %d iterations, %s",
+            f"{self.system.name}#{id(self) % 997}", load, amb, time.perf_counter() - t0,
+            pt.iterations, pt.meta,
+        )
         self._ops[key] = pt
         self.n_solves += 1
         self._points[store] = (pt, {})
         while len(self._points) > self.keep_points:
             self._points.popitem(last=False)
         return pt, store
+
+    def _mapped_start(self, key, load, amb, over):
+        """The start at conditions ``key`` from :attr:`starts`' stored points there (the
+        nearest in its settings), mapped onto this model; None when it has none."""
+        if self.starts is None:
+            return None
+        found = [pt for (k, _), (pt, _) in self.starts._points.items() if k == key]
+        if not found:
+            return None
+        settings = self.engine.settings(load, amb, over)
+        dist = self.starts.engine.service.distance_to(settings, ())
+        return self.engine.service.mapped_guess(min(found, key=dist), settings)
 
     def sensitivities(self, store, names) -> dict:
         """``{parameter: {output: d output / d parameter}}`` of the stored point ``store`` for

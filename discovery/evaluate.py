@@ -226,11 +226,16 @@ class SteadyEvaluator:
         return float(self.model.default_p[self.model.parameter_index[name]])
 
 
-def evaluator(system, setup, links=None, params=None, reference=None):
+def evaluator(system, setup, links=None, params=None, reference=None, parameter_file=None,
+              unedited=False):  # fmt: skip
     """The evaluator of the set-up's kind: :class:`SteadyEvaluator`, or for ``kind =
-    "engine"`` :class:`seatwin.discovery.engine.EngineEvaluator`."""
+    "engine"`` :class:`seatwin.discovery.engine.EngineEvaluator`. ``unedited``: ``system`` is
+    the set-up's model with ``parameter_file`` applied and nothing inserted (an engine then
+    starts from the solved points shipped with that file, if any)."""
     if setup.kind == "engine":
         from .engine import EngineEvaluator
 
-        return EngineEvaluator(system, setup, links, params, reference)
+        return EngineEvaluator(
+            system, setup, links, params, reference, parameter_file, shipped_points=unedited
+        )
     return SteadyEvaluator(system, setup, links, params, reference)

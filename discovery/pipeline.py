@@ -261,7 +261,7 @@ def discover(
     testable = [h for h in hyps if h.testable]
     physical = [h for h in testable if not h.is_sensor]
     aug_sys, links = edited_system(setup, physical, parameter_file, _typical_flow(setup))
-    base = evaluator(probe, setup)
+    base = evaluator(probe, setup, parameter_file=parameter_file, unedited=True)
     aug = evaluator(aug_sys, setup, links, reference=base)
     _prior_params(setup, aug)  # the priors' bounds checked before any solve
     theta0 = {p.name: aug.value(p.name) for p in setup.calibration}
@@ -375,6 +375,8 @@ def discover(
             else:
                 vs_sys, vs_links = edited_system(setup, [h], parameter_file, _typical_flow(setup))
                 ev = evaluator(vs_sys, setup, vs_links, reference=base)
+                if hasattr(ev, "starts"):  # its points start from the augmented model's
+                    ev.starts = aug
             pars = _prior_params(setup, ev) + [_strength_param(h, s.beta, s.uncertainty)]
             try:
                 fr = fit(ev, train, pars)

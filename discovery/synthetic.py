@@ -42,7 +42,9 @@ def make_recordings(
     ``{channel: (bias, gain)}`` applied to the readings."""
     from seatwin.models.recordings import recordings_from_frame
 
-    ref = evaluator(base_system(setup, parameter_file), setup)
+    ref = evaluator(
+        base_system(setup, parameter_file), setup, parameter_file=parameter_file, unedited=True
+    )
     system = base_system(setup, parameter_file)
     links = conceal(system) if conceal is not None else {}
     ev = evaluator(system, setup, links or {}, reference=ref)
