@@ -296,6 +296,21 @@ class PeriodicSolution:
         if self._solver is not None:
             self._solver.factorise(self)
 
+    def factorise_near(self, near: PeriodicSolution) -> None:
+        """Give this solution its own Jacobian solved through the factors of ``near`` (a
+        factorised solution of the same equations nearby): GMRES preconditioned with them
+        (:class:`~seatwin.assembly.nearby_lu.NearbyFactorisation`), factorised only when that
+        does not converge. Its sensitivities and the chord steps from it are then its own
+        Jacobian's, at the cost of one Jacobian evaluation instead of a factorisation."""
+        if self._solver is None:
+            raise ValueError("factorise_near: the solution has no solver")
+        if near._lu is None or near.key != self.key:
+            raise ValueError(
+                "factorise_near: the nearby solution must be factorised and of the same "
+                "equations (grid and symmetry)"
+            )
+        self._solver.factorise_near(self, near._lu)
+
     def without_factorisation(self) -> PeriodicSolution:
         """The same solution without its factorised Jacobian (memory: 24-48 MB for an engine
         cycle)."""
@@ -798,6 +813,18 @@ class PeriodicSolver:
             sol.lu_exact = True
             if sol.scale is None:
                 sol.scale = self.row_scale(J, sol.W)
+
+    def factorise_near(self, sol: PeriodicSolution, near_lu) -> None:
+        """Give ``sol`` its own Jacobian solved by GMRES preconditioned with ``near_lu``
+        (:meth:`PeriodicSolution.factorise_near`)."""
+        from .nearby_lu import NearbyFactorisation
+
+        self.pin_values = sol.pin_values
+        _, J = self.RJ(sol.W, sol.p, sol.u)
+        sol._lu = NearbyFactorisation(J, near_lu)
+        sol.lu_exact = True
+        if sol.scale is None:
+            sol.scale = self.row_scale(J, sol.W)
 
     def predict(self, sol: PeriodicSolution, p_new) -> np.ndarray:
         """Tangent predictor W + dW/dp (p_new - p): one directional derivative of the residual

@@ -4,6 +4,7 @@ accuracies in distribution and on shifted data.
     python benchmarks/bench_diagnosis.py [--work DIR] [--draws K] [--model-rows N]
                                          [--dataset DIR] [--json]
     python benchmarks/bench_diagnosis.py --quick [--work DIR] [--json]
+    python benchmarks/bench_diagnosis.py --model-dataset DIR [--model-rows N] [--seed S]
 
 ``--quick`` times the model-based method alone: the 10 rows of :data:`QUICK` (every set:
 loads 50-100 %, ambient 298-313 K, healthy and exhaust / intake leaks of 0.1-0.7 mm; their
@@ -294,6 +295,108 @@ def quick_report(params, work: Path, seed: int, as_json: bool) -> int:
     return 0
 
 
+def dataset_report(params, dataset: Path, work: Path, n_rows: int, seed: int, as_json) -> int:
+    """The model-based method on rows of a full dataset: ``n_rows`` DG3 rows (exhaust and
+    intake leaks of 0.3 and 0.5 mm on every cylinder, the four loads, ambient 25-35 degC) and
+    ``n_rows // 4`` healthy DG1 rows, drawn with ``seed``, diagnosed in one new engine in the
+    drawn order (a recording of mixed loads: the anchors of every load are solved as the rows
+    need them) from the measured (noisy) :data:`CHANNELS`. Isolation accuracy (fault and
+    cylinder), healthy rows right, severity errors, seconds per row; each row is appended to
+    ``WORK/model_dataset.csv`` as it is diagnosed, and a rerun skips the rows there."""
+    from seatwin.diagnosis.engine_faults import EngineFaultModel
+    from seatwin.diagnosis.model_based import ModelDiagnoser
+    from seatwin.models.engine_model import W8L50DF, Engine
+
+    root = dataset / "dataset" if (dataset / "dataset").is_dir() else dataset
+    labels = ["id", "load_pct", "ambient_T", "condition", "fault", "cylinder"]
+    labels += ["ev_leak_mm", "iv_leak_mm"]
+
+    def read(case):
+        files = sorted((root / f"case={case}").rglob("*.parquet"))
+        if not files:
+            raise SystemExit(f"no Parquet files under {root / f'case={case}'}")
+        return pd.concat([pd.read_parquet(f, columns=labels + CHANNELS) for f in files])
+
+    rng = np.random.default_rng(seed)
+    dg3, dg1 = read("DG3"), read("DG1")
+    leaks = dg3[dg3["condition"] != "healthy"]
+    healthy = dg1[dg1["condition"] == "healthy"]
+    pick = pd.concat(
+        [
+            leaks.iloc[rng.choice(len(leaks), size=min(n_rows, len(leaks)), replace=False)],
+            healthy.iloc[
+                rng.choice(len(healthy), size=min(n_rows // 4, len(healthy)), replace=False)
+            ],
+        ]
+    )
+    pick = pick.iloc[rng.permutation(len(pick))].reset_index(drop=True)
+    out_path = work / "model_dataset.csv"
+    done = pd.read_csv(out_path) if out_path.exists() else pd.DataFrame()
+    done_ids = set(done["id"]) if len(done) else set()
+    t = time.perf_counter()
+    fm = EngineFaultModel(Engine(W8L50DF, parameter_file=params), W8L50DF)
+    print(f"engine built in {time.perf_counter() - t:.1f} s", file=sys.stderr)
+    diag = ModelDiagnoser(fm)
+    for i, row in enumerate(pick.itertuples(index=False)):
+        if row.id in done_ids:
+            continue
+        cond = {"load_pct": float(row.load_pct), "ambient_T": float(row.ambient_T)}
+        frame = pd.DataFrame({"load_pct": [row.load_pct]})
+        sigma = pd.Series({c: fm.schema.channel(c).sigma_for(frame)[0] for c in CHANNELS})
+        values = pd.Series({c: float(getattr(row, c)) for c in CHANNELS})
+        d = diag.diagnose_row(cond, values, sigma, row.id)
+        js = d.as_dict("cylinder", "mm")
+        leak = row.condition != "healthy"
+        out = {
+            "order": i,
+            "id": row.id,
+            "load_pct": row.load_pct,
+            "ambient_T": row.ambient_T,
+            "true": f"{row.fault}@{int(row.cylinder)}" if leak else "healthy",
+            "true_mm": row.ev_leak_mm + row.iv_leak_mm,
+            "diagnosis": f"{js['fault']}@{js['cylinder']}" if js["fault"] else js["condition"],
+            "severity_mm": js["severity_mm"] if not isinstance(js["severity_mm"], list) else None,
+            "severity_sigma_mm": (
+                js["severity_sigma_mm"] if not isinstance(js["severity_sigma_mm"], list) else None
+            ),
+            "confidence": js["confidence"],
+            "seconds": d.seconds,
+        }
+        pd.DataFrame([out]).to_csv(out_path, mode="a", header=not out_path.exists(), index=False)
+        print(f"row {i + 1}/{len(pick)}: {out}", file=sys.stderr)
+    res = pd.read_csv(out_path).sort_values("order")
+    anom = res[res["true"] != "healthy"]
+    big = anom[anom["diagnosis"] == anom["true"]]
+    err = (big["severity_mm"].astype(float) - big["true_mm"]).abs()
+    sec = res["seconds"].to_numpy(float)
+    later = sec[len(sec) // 4 :]
+    report = {
+        "rows": len(res),
+        "isolation_accuracy": float((anom["diagnosis"] == anom["true"]).mean()),
+        "isolation_by_load": {
+            float(k): float((g["diagnosis"] == g["true"]).mean())
+            for k, g in anom.groupby("load_pct")
+        },
+        "healthy_right": f"{int((res[res['true'] == 'healthy']['diagnosis'] == 'healthy').sum())}"
+        f"/{int((res['true'] == 'healthy').sum())}",
+        "severity_abs_error_max_mm": float(err.max()) if len(err) else None,
+        "severity_within_0.05mm": float((err <= 0.05).mean()) if len(err) else None,
+        "seconds_per_row": {
+            "median": float(np.median(sec)),
+            "mean": float(np.mean(sec)),
+            "max": float(np.max(sec)),
+            "median_after_first_quarter": float(np.median(later)),
+            "mean_after_first_quarter": float(np.mean(later)),
+        },
+        "misses": anom[anom["diagnosis"] != anom["true"]][
+            ["id", "true", "diagnosis", "confidence"]
+        ].to_dict("records"),
+    }
+    (work / "report_model_dataset.json").write_text(json.dumps(report, indent=2, default=float))
+    print(json.dumps(report, indent=None if as_json else 2, default=float))
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--work", default="benchmarks/out/diagnosis")
@@ -312,6 +415,13 @@ def main(argv=None) -> int:
         action="store_true",
         help="only the isolability table at 75 %% and 308.15 K (the paper's channels; the "
         "per-cylinder exhaust temperatures and the rest as candidate channels)",
+    )
+    ap.add_argument(
+        "--model-dataset",
+        metavar="DIR",
+        help="only the model-based method on rows of a full dataset (seatwin dataset): "
+        "--model-rows DG3 leak rows and a quarter as many healthy DG1 rows, drawn with --seed, "
+        "diagnosed in one new engine in the drawn order (resumable: WORK/model_dataset.csv)",
     )
     ap.add_argument(
         "--quick",
@@ -334,6 +444,15 @@ def main(argv=None) -> int:
     params = W8L50DF / "parameters_calibrated.csv"
     if args.quick:
         return quick_report(params if params.exists() else None, work, args.seed, args.json)
+    if args.model_dataset:
+        return dataset_report(
+            params if params.exists() else None,
+            Path(args.model_dataset),
+            work,
+            args.model_rows,
+            args.seed,
+            args.json,
+        )
     t = time.perf_counter()
     engine = Engine(W8L50DF, parameter_file=params if params.exists() else None)
     print(f"engine built in {time.perf_counter() - t:.1f} s", file=sys.stderr)

@@ -5,8 +5,8 @@ evaluation (docs/diagnosis.md).
 
     seatwin diagnose w8l50df --recordings FILE [--method svm|model|both] [--json]
                              [--report DIR] [--classifiers DIR] [--params FILE]
-    seatwin diagnose train w8l50df --dataset DIR --out DIR [--seed S] [--jobs N] [--grid quick]
-                           [--search-rows N]
+    seatwin diagnose train w8l50df --dataset DIR --out DIR [--seed S] [--jobs N]
+                           [--grid paper|wide|quick] [--search-rows N] [--sensors paper|engine]
     seatwin diagnose evaluate --model DIR --dataset DIR [--json] [--report DIR]
 
 With ``--json`` the diagnosis prints ``{"method", "rows": [{"id", "condition", "fault",
@@ -50,13 +50,13 @@ def _params_file(folder: Path, given: str | None) -> Path | None:
     return _default_params(folder)
 
 
-def _tasks(folder: Path):
+def _tasks(folder: Path, sensors: str = "paper"):
     import tomllib
 
     from seatwin.diagnosis.engine_tasks import engine_tasks
 
     with open(folder / "engine.toml", "rb") as f:  # the cylinder count only
-        return engine_tasks(int(tomllib.load(f)["engine"]["cylinders"]))
+        return engine_tasks(int(tomllib.load(f)["engine"]["cylinders"]), sensors)
 
 
 def _read(path: str, schema, dataset: bool = False):
@@ -150,16 +150,17 @@ def cmd_train(args) -> int:
     from seatwin.models.engine_recordings import engine_recording_schema
 
     rec, version = _read(args.dataset, engine_recording_schema(folder), dataset=True)
-    from seatwin.diagnosis.svm import PARAM_GRID, QUICK_GRID
+    from seatwin.diagnosis.svm import PARAM_GRID, QUICK_GRID, WIDE_GRID
 
+    grids = {"paper": PARAM_GRID, "wide": WIDE_GRID, "quick": QUICK_GRID}
     service.train_all(
         rec,
         version,
-        _tasks(folder),
+        _tasks(folder, args.sensors),
         args.out,
         seed=args.seed,
         n_jobs=min(args.jobs, 2),
-        param_grid=QUICK_GRID if args.grid == "quick" else PARAM_GRID,
+        param_grid=grids[args.grid],
         progress=lambda s: print(s, file=sys.stderr),
         search_rows=args.search_rows or None,
     )
@@ -216,9 +217,17 @@ def register(subparsers) -> None:
     p.add_argument("--jobs", type=int, default=1, help="train: grid-search processes (max 2)")
     p.add_argument(
         "--grid",
-        choices=("paper", "quick"),
+        choices=("paper", "wide", "quick"),
         default="paper",
-        help="train: the 4 x 4 grid of C and gamma (paper) or C = 10, gamma = scale (quick)",
+        help="train: the 4 x 4 grid of C and gamma (paper), 5 x 5 from C = 100 to 1e6 and gamma "
+        "3e-4 to 0.01 (wide), or C = 10, gamma = scale (quick)",
+    )
+    p.add_argument(
+        "--sensors",
+        choices=("paper", "engine"),
+        default="paper",
+        help="train: the paper's inputs, or those and the engine's other temperature sensors "
+        "(exhaust after every cylinder and after the turbine)",
     )
     p.add_argument(
         "--search-rows",

@@ -201,6 +201,69 @@ class EngineFaultModel:
                     best, best_d = pt, d
         return best if best is not None else self.anchors.get(key)
 
+    # ------------------------------------------------------------------ fit starts
+    def nonlinear_start(self, h: FaultHypothesis, conditions, channels, r, sigma):
+        """Start of the nonlinear fit of a leak of one valve: ``(severity [mm], scaled
+        Jacobian)`` where the leak ladder of the row's anchor fits the residual best; None for
+        the other hypotheses (or without the rotation).
+
+        ``r = (y - y_healthy) / sigma`` is the row's scaled residual over ``channels``. Along
+        the ladder ``s_j = j LADDER_MM`` of the anchor (the anchor load nearest to the row's,
+        the middle ambient level, the leak on the first cylinder relabelled to h's), the
+        response ``D_j = f_a(s_j) - f_a(0)`` gives ``chi2_j = |r - D_j / sigma|^2``; the walk
+        stops one step past the first minimum (three steps at least). The parabola through the
+        minimum and its neighbours gives the severity, the slope of D there the Jacobian. The
+        signature (the tangent at zero) underrates the response of an intake leak by about
+        half, so its linear estimate is twice the severity and its first evaluation would
+        solve the ladder to there (2-4 s a step at 50 % load); the ladder start solves the
+        steps to one past the severity, which the rows after it share.
+        """
+        if not self.rotate or h.n_components != 1 or h.fault not in ("ev_leak", "iv_leak"):
+            return None
+        load = float(conditions["load_pct"])
+        grid = float(min(ANCHOR_LOADS, key=lambda a: (abs(a - load), a)))
+        m = self.order.index(h.location)
+        top = int(round(self._ladder(self.max_leak_mm) / LADDER_MM))
+
+        def response(key) -> np.ndarray | None:
+            pt = self.anchors.points.get(key)  # solved anchors: their outputs, no factorising
+            pt = pt if pt is not None else self.anchors.get(key)
+            out = flatten_outputs(relabelled_outputs(pt.outputs, self.order, m))
+            if any(c not in out for c in channels):
+                return None
+            return np.array([out[c] for c in channels], float)
+
+        base = response(("healthy", grid, 0.0, 0.0, AMBIENT_MID))
+        if base is None:
+            return None
+        r = np.asarray(r, float)
+        s_mm, D, chi2 = [0.0], [np.zeros(len(channels))], [float(r @ r)]
+        for j in range(1, top + 1):
+            mm = round(j * LADDER_MM, 6)
+            ev, iv = (mm, 0.0) if h.fault == "ev_leak" else (0.0, mm)
+            y = response(("leak", grid, ev, iv, AMBIENT_MID))
+            if y is None:
+                return None
+            s_mm.append(mm)
+            D.append(y - base)
+            e = r - D[-1] / sigma
+            chi2.append(float(e @ e))
+            if j >= 2 and chi2[-1] > chi2[-2]:
+                break
+        if len(s_mm) < 3:
+            return None
+        k = int(np.argmin(chi2))
+        k = min(max(k, 1), len(s_mm) - 2)  # the minimum and its two neighbours
+        s3 = np.array(s_mm[k - 1 : k + 2])
+        c = np.polyfit(s3, chi2[k - 1 : k + 2], 2)
+        s0 = -c[1] / (2 * c[0]) if c[0] > 0 else s3[int(np.argmin(chi2[k - 1 : k + 2]))]
+        lo, hi = h.bounds
+        s0 = float(np.clip(s0, max(s3[0], lo), min(s3[-1], hi)))
+        # slope of each channel's quadratic through the three ladder points, at s0
+        q = np.polyfit(s3, np.vstack(D[k - 1 : k + 2]), 2)  # (3, channels)
+        slope = 2 * q[0] * s0 + q[1]
+        return np.array([s0]), (slope / sigma)[:, None]
+
     # ------------------------------------------------------------------ points
     def _on_first_cylinder(self, overrides: Mapping[str, float]):
         """``(m, moved)`` when the overrides are valve leaks of one cylinder k: k's firing
@@ -269,15 +332,24 @@ class EngineFaultModel:
     # ------------------------------------------------------------------ sensitivities
     def _healthy_full(self, load: float, ambient_T: float):
         """The healthy point at these conditions as a cycle with the cylinders apart, with
-        its own factorisation (the sensitivities to one cylinder's parameters need it; kept
-        for the next two rows as a start for small leaks)."""
+        its own Jacobian (the sensitivities to one cylinder's parameters need it; kept for the
+        next two rows as a start for small leaks), solved through the factors of the anchor's
+        leak-ladder seed (:meth:`~seatwin.assembly.periodic.PeriodicSolution.factorise_near`)."""
         key = (load, ambient_T)
         if key in self._full:
             self._full.move_to_end(key)
             return self._full[key]
         pt = self._solve(load, ambient_T, {})
         sol = pt.solution.without_symmetry()
-        sol.factorise()
+        # the Jacobian solved through the factors of the leak ladder's seed at the anchor
+        # (the same equations, the cylinders apart, a leak of 1e-7 m): GMRES instead of a
+        # factorisation of its own, 0.15-0.3 s less per row (docs/diagnosis.md, Speed)
+        grid = float(min(ANCHOR_LOADS, key=lambda a: (abs(a - load), a)))
+        seed = self.anchors.get(("leak", grid, 0.0, 0.0, AMBIENT_MID)).solution
+        if seed.key == sol.key:
+            sol.factorise_near(seed)
+        else:
+            sol.factorise()
         full = replace(pt, solution=sol, meta={"cylinders_apart": True})
         self._full[key] = full
         while len(self._full) > 2:  # memory: 24-48 MB of factors each

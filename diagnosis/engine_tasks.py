@@ -11,9 +11,18 @@ from __future__ import annotations
 
 from .svm import Task
 
+#: the sets of inputs a task can learn from: the paper's (Section 5.5), or those and the
+#: other temperature sensors of the engine (the exhaust thermocouple after every cylinder,
+#: ``Exh_T_cyl<k>``, and after the turbine; models/w8l50df/sensors.csv)
+SENSOR_SETS = ("paper", "engine")
 
-def engine_features(cylinders: int = 8) -> tuple[str, ...]:
-    return (
+
+def engine_features(cylinders: int = 8, sensors: str = "paper") -> tuple[str, ...]:
+    """The inputs of every task: the operating conditions and the channels of ``sensors``
+    (:data:`SENSOR_SETS`)."""
+    if sensors not in SENSOR_SETS:
+        raise ValueError(f"unknown sensor set {sensors!r}; known: {', '.join(SENSOR_SETS)}")
+    paper = (
         "load_pct",
         "ambient_T",
         "TC_RPM",
@@ -22,6 +31,13 @@ def engine_features(cylinders: int = 8) -> tuple[str, ...]:
         "CA_T",
         "FOC",
         *(f"Pmax_cyl{k}" for k in range(1, cylinders + 1)),
+    )
+    if sensors == "paper":
+        return paper
+    return (
+        *paper,
+        *(f"Exh_T_cyl{k}" for k in range(1, cylinders + 1)),
+        "Exh_T_after_turbine",
     )
 
 
@@ -32,16 +48,17 @@ LABEL_ALIASES = {
 }
 
 
-def engine_tasks(cylinders: int = 8) -> dict[str, Task]:
+def engine_tasks(cylinders: int = 8, sensors: str = "paper") -> dict[str, Task]:
     """Detection (DG1), identification (DG2), isolation of the exhaust and of the intake valve
-    leak (DG3), with the dataset generator's label values read as the diagnosis ids."""
+    leak (DG3) from the inputs of ``sensors`` (:func:`engine_features`), with the dataset
+    generator's label values read as the diagnosis ids."""
     from dataclasses import replace
 
-    return {k: replace(t, aliases=LABEL_ALIASES) for k, t in _tasks(cylinders).items()}
+    return {k: replace(t, aliases=LABEL_ALIASES) for k, t in _tasks(cylinders, sensors).items()}
 
 
-def _tasks(cylinders: int) -> dict[str, Task]:
-    f = engine_features(cylinders)
+def _tasks(cylinders: int, sensors: str) -> dict[str, Task]:
+    f = engine_features(cylinders, sensors)
     return {
         "detection": Task(
             "detection",

@@ -25,7 +25,9 @@ values ``y`` and uncertainties ``sigma`` over the recorded channels:
    nonlinear fit starts from the linear one's severity, or, when a hypothesis fitted
    nonlinearly before moves a superset or a subset of its parameters (a combined fault and
    its part), from that fit's parameter changes: the same minimum from a closer start (the
-   linear estimate of a strongly nonlinear response can be twice the true severity).
+   linear estimate of a strongly nonlinear response can be twice the true severity). A model
+   may offer a nearer start from what it has solved already (``FaultModel.nonlinear_start``:
+   the engine's leak ladders), with the Jacobian there in place of the signature.
 4. **Detection and isolation.** The generalised likelihood ratio of the best hypothesis
    against the healthy engine, ``chi2_0 - chi2_h``, is chi-square with k_h degrees of freedom
    under the healthy hypothesis; the row is anomalous when it exceeds ``c_detect`` =
@@ -107,6 +109,11 @@ class FaultModel(Protocol):
     {parameter: d channel / d parameter}} there (channels the model cannot differentiate
     left out); ``hypotheses``: the fault hypotheses; ``schema``: the recording schema;
     ``location_name``: what a location is called (``cylinder``).
+
+    Optional: ``nonlinear_start(hypothesis, conditions, channels, r, sigma)`` -> ``(severity,
+    S)`` or None: a start of the hypothesis' nonlinear fit nearer than its linear estimate
+    (the severity and the scaled Jacobian there, m x k_h) from what the model has solved
+    already, for a residual ``r`` scaled by ``sigma`` over ``channels``.
     """
 
     schema: RecordingSchema
@@ -136,6 +143,8 @@ class HypothesisFit:
     nonlinear: bool = False
     evaluations: int = 0
     probability: float = 0.0
+    #: the scaled Jacobian at the fit (m x k_h; the last Broyden update of a nonlinear fit)
+    jacobian: np.ndarray | None = None
 
 
 @dataclass
@@ -205,11 +214,16 @@ def _bounded_lsq(S: np.ndarray, r: np.ndarray, bounds) -> np.ndarray:
     return res.x
 
 
-def _nested_start(h: FaultHypothesis, refined: Sequence[HypothesisFit]) -> np.ndarray | None:
-    """The severity of ``h`` that makes the parameter changes of the best nonlinear fit so far
-    whose parameters contain or are contained in h's (a combined fault and its part; the
-    parameters h does not move are left out, those the fit does not move are 0), within h's
-    bounds; None when there is none."""
+def _nested_start(
+    h: FaultHypothesis, refined: Sequence[HypothesisFit], S: np.ndarray
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """Start of ``h`` from the best nonlinear fit so far whose parameters contain or are
+    contained in h's (a combined fault and its part): the severity that makes that fit's
+    parameter changes (the parameters h does not move are left out, those the fit does not
+    move are 0), within h's bounds, and the scaled Jacobian there: the fit's own columns for
+    the components that move the same parameters in proportion (its secant is at this very
+    point, the signature ``S`` is the tangent at zero), the signature's for the others. None
+    when there is none."""
     mine = set(h.parameters)
     for f in sorted(refined, key=lambda f: f.chi2):
         g = f.hypothesis
@@ -217,7 +231,24 @@ def _nested_start(h: FaultHypothesis, refined: Sequence[HypothesisFit]) -> np.nd
             dp = g.parameter_values(f.severity)
             target = np.array([dp.get(p, 0.0) for p in h.parameters])
             s = np.linalg.lstsq(h.matrix(), target, rcond=None)[0]
-            return np.clip(s, *h.bounds)
+            J = np.array(S, float, copy=True)
+            if f.jacobian is not None:
+                Ah = h.matrix()  # (parameters of h, components of h)
+                Ag = g.matrix()
+                row = {p: i for i, p in enumerate(g.parameters)}
+                for c in range(h.n_components):
+                    moved = [i for i in range(len(h.parameters)) if Ah[i, c] != 0]
+                    if not moved or any(h.parameters[i] not in row for i in moved):
+                        continue
+                    a_h = Ah[moved, c]
+                    a_g = Ag[[row[h.parameters[i]] for i in moved]]  # (moved, components of g)
+                    cols = [k for k in range(g.n_components) if np.any(a_g[:, k])]
+                    if len(cols) != 1:
+                        continue
+                    ratio = a_h / a_g[:, cols[0]]
+                    if np.allclose(ratio, ratio[0]):
+                        J[:, c] = f.jacobian[:, cols[0]] * ratio[0]
+            return np.clip(s, *h.bounds), J
     return None
 
 
@@ -242,11 +273,19 @@ class ModelDiagnoser:
 
     ``alpha``: false-alarm probability of the detection test per row; ``refine``: how many
     hypotheses (the best by their linear fit) are fitted nonlinearly, and only those within
-    ``refine_margin`` of the best score; ``max_iterations`` and ``tol`` [severity unit]: the
-    Gauss-Newton/Broyden fit. ``reuse_signatures``: {condition: largest difference} within
-    which the signatures of an earlier row are reused (the healthy prediction is always solved
+    ``refine_margin`` of the best score; ``max_iterations``, ``tol`` [severity unit] and
+    ``chi2_tol`` [-]: the Gauss-Newton/Broyden fit stops when a step would move every severity
+    component by less than ``tol`` or lower chi2 by less than ``chi2_tol`` on its linear
+    model (0.05: the probabilities exp(-chi2/2) then within 2.5 % of the minimum's; the
+    engine's solves differ by up to 0.16 standard uncertainties on the peak pressures with the
+    start, docs/diagnosis.md, so a weakly seen component, the intake leak of a combined fault,
+    would otherwise wander by a few thousandths of a mm until ``max_iterations``).
+    ``reuse_signatures``: {condition: largest difference} within which the signatures of an
+    earlier row are reused (the healthy prediction is always solved
     at the row's own conditions; a signature only starts the fits and ranks the hypotheses, the
     nonlinear fits evaluate the model itself); None computes them for every row.
+    ``model_starts``: start the nonlinear fits where the model's ``nonlinear_start`` says
+    (when it has one; the module docstring), else from the linear fits.
     """
 
     def __init__(
@@ -257,7 +296,9 @@ class ModelDiagnoser:
         refine_margin: float = 25.0,
         max_iterations: int = 8,
         tol: float = 1e-3,
+        chi2_tol: float = 0.05,
         reuse_signatures: Mapping[str, float] | None = None,
+        model_starts: bool = True,
     ):
         self.model = model
         self.hypotheses = list(model.hypotheses)
@@ -275,9 +316,11 @@ class ModelDiagnoser:
         self.refine_margin = float(refine_margin)
         self.max_iterations = int(max_iterations)
         self.tol = float(tol)
+        self.chi2_tol = float(chi2_tol)
         self.parameters = list(dict.fromkeys(p for h in self.hypotheses for p in h.parameters))
         self.reuse_signatures = dict(reuse_signatures) if reuse_signatures else None
         self._signature_cache: list[tuple[dict, tuple, dict]] = []
+        self._model_start = getattr(model, "nonlinear_start", None) if model_starts else None
 
     # ------------------------------------------------------------------ signatures
     def signatures(
@@ -345,7 +388,8 @@ class ModelDiagnoser:
                     J[unknown_rows] = -np.outer(dr[unknown_rows], ds) / (ds @ ds)
             step = _bounded_lsq(J, r, (lo - s, hi - s))
             s_new = np.clip(s + step, lo, hi)
-            if np.max(np.abs(s_new - s)) < self.tol:
+            e = r - J @ (s_new - s)
+            if np.max(np.abs(s_new - s)) < self.tol or float(r @ r - e @ e) < self.chi2_tol:
                 break
             r_new = resid(s_new)
             evals += 1
@@ -366,6 +410,7 @@ class ModelDiagnoser:
             chi2 + self.c_detect + (k - 1) * self.c_extra,
             nonlinear=True,
             evaluations=evals,
+            jacobian=J.copy(),
         )
 
     def diagnose_row(
@@ -408,9 +453,13 @@ class ModelDiagnoser:
             if fits[i].score > min(best_lin, chi2_0) + self.refine_margin:
                 break
             h = fits[i].hypothesis
-            s0 = _nested_start(h, refined)
-            s0 = fits[i].severity if s0 is None else s0
-            fits[i] = self._nonlinear(h, conditions, channels, y, sg, s0, sig[h.id])
+            s0, S0 = fits[i].severity, sig[h.id]
+            start = _nested_start(h, refined, S0)
+            if start is None and self._model_start is not None:
+                start = self._model_start(h, conditions, channels, r, sg)
+            if start is not None:
+                s0, S0 = start
+            fits[i] = self._nonlinear(h, conditions, channels, y, sg, s0, S0)
             refined.append(fits[i])
         healthy = HypothesisFit(None, np.zeros(0), np.zeros(0), chi2_0, chi2_0)
         every = [healthy, *fits]

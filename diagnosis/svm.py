@@ -30,6 +30,13 @@ from seatwin.models.recordings import Recordings, RecordingSchema, read_recordin
 #: hyperparameter grid of the 5-fold search (C and the RBF width gamma = 1 / (2 sigma^2),
 #: Eq. 7 of the paper; "scale" is 1 / (n_features var(X)) = 1 / n_features after scaling)
 PARAM_GRID = {"svc__C": [1.0, 10.0, 100.0, 1000.0], "svc__gamma": ["scale", 0.01, 0.1, 1.0]}
+#: a wider grid (``--grid wide``): on the full engine designs the paper's grid picks its largest
+#: C for detection and identification, and the cross-validated accuracy still rises to C = 1e6
+#: with gamma 3e-4 (docs/diagnosis.md)
+WIDE_GRID = {
+    "svc__C": [100.0, 1e3, 1e4, 1e5, 1e6],
+    "svc__gamma": ["scale", 3e-4, 1e-3, 3e-3, 0.01],
+}
 #: one point of it, for smoke runs (``seatwin diagnose train --grid quick``)
 QUICK_GRID = {"svc__C": [10.0], "svc__gamma": ["scale"]}
 

@@ -41,7 +41,7 @@ def _recording(model, load, amb, overrides, rng=None):
 
 
 def test_engine_leak_isolated_with_its_severity(model):
-    diag = ModelDiagnoser(model, tol=1e-4)
+    diag = ModelDiagnoser(model, tol=1e-4, chi2_tol=0.0)
     cond = {"load_pct": 75.0, "ambient_T": 303.15}
     y, s = _recording(model, 75.0, 303.15, {"unit5.ev.leak_lift": 3e-4})
     d = diag.diagnose_row(cond, y, s)
@@ -98,3 +98,33 @@ def test_engine_rotated_predictions_and_signatures(model):
         assert rotated[c]["unit1.ev.leak_lift"] == pytest.approx(
             exact[c]["unit1.ev.leak_lift"], rel=1e-3, abs=1e-6 * sigma / 3e-4
         )
+
+
+def test_engine_ladder_start_reaches_the_same_fit(model):
+    """The nonlinear fit of an intake leak started from the engine's intake ladder
+    (``EngineFaultModel.nonlinear_start``) ends where the start from the linear estimate ends:
+    the same hypothesis, the severity within 2e-3 mm (the fit tolerance and the solves'
+    agreement, as above), in no more model evaluations. The ladder start itself is within
+    0.03 mm of the applied 0.3 mm (the ladder at the row's own conditions: only the parabola
+    through three 0.1 mm steps between), where the linear estimate is about twice it (the
+    response of an intake leak grows faster than its tangent at zero: docs/diagnosis.md)."""
+    cond = {"load_pct": 75.0, "ambient_T": 303.15}
+    y, s = _recording(model, 75.0, 303.15, {"unit3.iv.leak_lift": 3e-4})
+    (h,) = [h for h in model.hypotheses if (h.fault, h.location) == ("iv_leak", 3)]
+    y0 = model.predict(cond, {})
+    sg = s.to_numpy(float)
+    r = (y.to_numpy(float) - np.array([y0[c] for c in CHANNELS])) / sg
+    s0, J0 = model.nonlinear_start(h, cond, CHANNELS, r, sg)
+    assert s0[0] == pytest.approx(0.3, abs=0.03)
+    assert J0.shape == (len(CHANNELS), 1) and np.all(np.isfinite(J0))
+    _, sig = ModelDiagnoser(model).signatures(cond, CHANNELS, sg)
+    S = sig[h.id][:, 0]
+    ok = np.isfinite(S)  # the per-cylinder exhaust temperatures have no exact sensitivity
+    assert float(S[ok] @ r[ok] / (S[ok] @ S[ok])) > 0.5  # the linear estimate [mm]
+    tight = {"tol": 1e-4, "chi2_tol": 0.0}
+    ladder = ModelDiagnoser(model, **tight).diagnose_row(cond, y, s)
+    linear = ModelDiagnoser(model, model_starts=False, **tight).diagnose_row(cond, y, s)
+    for d in (ladder, linear):
+        assert (d.best.hypothesis.fault, d.best.hypothesis.location) == ("iv_leak", 3)
+    assert ladder.best.severity[0] == pytest.approx(linear.best.severity[0], abs=2e-3)
+    assert ladder.best.evaluations <= linear.best.evaluations

@@ -190,7 +190,7 @@ def test_nonlinear_fit_and_channels_without_sensitivity():
     # a quadratic response (10 % more than linear at 0.1 mm... 60 % at 0.6 mm) and two
     # channels the model cannot differentiate: the linear start is off, the fit is not
     model = LinearModel(SEPARATE, quadratic=1.0, hidden=("y2", "y5"))
-    diag = ModelDiagnoser(model, tol=1e-6, max_iterations=20)
+    diag = ModelDiagnoser(model, tol=1e-6, chi2_tol=0.0, max_iterations=20)
     cond = {"load_pct": 75.0}
     for fault, loc in (("p1", 1), ("p2", 2), ("p3", 3)):
         y, s = _row(model, cond, fault, 0.6)
@@ -221,7 +221,9 @@ def test_combined_fault_needs_both_components():
 
 def test_reused_signatures_start_the_fit_only():
     model = LinearModel(SEPARATE, quadratic=1.0)
-    diag = ModelDiagnoser(model, tol=1e-6, max_iterations=20, reuse_signatures={"load_pct": 10})
+    diag = ModelDiagnoser(
+        model, tol=1e-6, chi2_tol=0.0, max_iterations=20, reuse_signatures={"load_pct": 10}
+    )
     for load in (50.0, 55.0, 70.0):  # 55 reuses 50's signatures, 70 is too far
         cond = {"load_pct": load}
         y, s = _row(model, cond, "p2", 0.5)
@@ -271,7 +273,7 @@ def test_combined_fault_fit_starts_from_its_part():
     cond = {"load_pct": 75.0}
     y, s = _row(model, cond, "p1", 0.5)
     model.predict = recording
-    diag = ModelDiagnoser(model, tol=1e-6, max_iterations=20)
+    diag = ModelDiagnoser(model, tol=1e-6, chi2_tol=0.0, max_iterations=20)
     d = diag.diagnose_row(cond, y, s)
     part = next(f for f in d.fits if f.hypothesis and f.hypothesis.id == "leak@1")
     both = next(f for f in d.fits if f.hypothesis and f.hypothesis.id == "both@12")

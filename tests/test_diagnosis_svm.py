@@ -213,3 +213,20 @@ def test_dataset_generator_folder_and_labels(tmp_path):
     assert set(task_frame(rec, ident)[1]) == {"healthy", "ev_leak", "iv_leak"}
     det = Task("detection", "condition", FEATURES, design="DG1", aliases=LABEL_ALIASES)
     assert set(task_frame(rec, det)[1]) == {"healthy", "anomalous"}
+
+
+def test_engine_sensor_sets():
+    from seatwin.diagnosis.engine_tasks import engine_tasks
+
+    paper = engine_tasks(8)["identification"].features
+    engine = engine_tasks(8, "engine")["identification"].features
+    # the paper's 13 channels and the two conditions; the engine's set adds the exhaust
+    # thermocouple after each of the 8 cylinders and after the turbine
+    assert len(paper) == 15 and "Exh_T_cyl1" not in paper
+    assert engine[: len(paper)] == paper
+    assert set(engine) - set(paper) == {
+        *(f"Exh_T_cyl{k}" for k in range(1, 9)),
+        "Exh_T_after_turbine",
+    }
+    with pytest.raises(ValueError, match="unknown sensor set 'all'"):
+        engine_tasks(8, "all")
