@@ -1,0 +1,182 @@
+"""What makes discovery on the engine fast keeps its answers: stored points, starts, lazy Jacobians.
+
+:class:`seatwin.discovery.engine.EngineEvaluator` stores solved points by their conditions and
+whole parameter vector and computes each parameter's sensitivity once per point; the unedited
+engine starts from the folder's shipped points; an edited engine starts a condition from the
+augmented model's point there (mapped by variable names). :func:`seatwin.discovery.fit.fit`
+asks for sensitivities only at the points the trust region accepts. Each is checked against
+the solve or the evaluation it replaces.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+from seatwin.discovery import library, read_setup, setup_for
+from seatwin.discovery.evaluate import evaluator
+from seatwin.discovery.fit import fit
+from seatwin.discovery.version import base_system, edited_system
+
+ROW = {"load_pct": 75.0, "ambient_T": 298.0}  # a shipped point's conditions
+KEY = (75.0, 298.0)
+
+#: a warm start stops at the chord tolerance (scaled residual 1e-6), which leaves the engine's
+#: outputs within about 3e-5 of the fully converged ones (PeriodicSolver.chord); a start of
+#: another phase (the periodic solve pins the crank angles at its start's) is another discrete
+#: solution of the same orbit, equal to the collocation error: 4.8e-5 on CA_P between the
+#: shipped and a cold start at 75 % load. 1e-4 holds both
+START_RTOL = 1e-4
+#: the friction law's peak pressure crank.p_max is settled to 0.2 bar (Engine.steady's
+#: pmax_tol): each solve holds a value within that of its own cycle's peak, so two solves of one
+#: point from different starts may hold values up to twice that apart [Pa]
+PMAX_BAND = 2 * 0.2e5
+#: the peak cylinder pressure read off the stage points depends on the cycle's phase (see
+#: assert_same_point): 1e-3 of the peak, three times the 3.1e-4 measured between a shipped and
+#: a cold start at 75 % load
+PEAK_SAMPLING_RTOL = 1e-3
+
+
+def assert_same_point(a, b, engine, channels):
+    """Two solves of one operating point agree within what their tolerances leave: the chord
+    tolerance and the phase (START_RTOL), plus the outputs' response to the difference of their held crank.p_max (the
+    exact sensitivity, times the difference, which must lie in the feedback's band)."""
+    i = engine.model.parameter_index["crank.p_max"]
+    dp = float(a.solution.p[i] - b.solution.p[i])
+    assert abs(dp) <= PMAX_BAND
+    S = engine.sensitivity(b, ["crank.p_max"])
+    for ch in channels:
+        ya, yb = a.outputs[ch], b.outputs[ch]
+        # 1.5: the linearised response of a difference the feedback leaves, with margin
+        bound = START_RTOL * abs(yb) + 1.5 * abs(S[ch]["crank.p_max"] * dp)
+        if ch.startswith("Pmax") and a.solution.pin_values is not None:
+            # a peak is read off the stage points (a parabola through three of them): where
+            # the cycle's phase puts them moves it, the cycle means not (the periodic solve
+            # pins the crank angles at its start's phase); between the shipped and a cold
+            # start's phase 3.1e-4 of the peak, under one stage step's sampling error
+            bound += PEAK_SAMPLING_RTOL * abs(yb)
+        assert abs(ya - yb) <= bound, (ch, ya, yb, dp, bound)
+
+
+@pytest.fixture(scope="module")
+def setup():
+    return read_setup(setup_for("w8l50df"))
+
+
+@pytest.fixture(scope="module")
+def base(setup):
+    return evaluator(base_system(setup), setup, unedited=True)
+
+
+def _frame(row=ROW):
+    return pd.DataFrame([row], index=["p0"])
+
+
+def test_a_point_asked_again_with_the_same_parameter_vector_is_the_stored_one(setup, base):
+    pt = base.solve(KEY, ROW, {})
+    solves = base.n_solves
+    # a calibration parameter given at its own value is the same parameter vector
+    same = base.solve(KEY, ROW, {"turb.flow_scale": base.value("turb.flow_scale")})
+    assert same is pt and base.n_solves == solves and base.n_cached >= 1
+    # another value is another point
+    other = base.solve(KEY, ROW, {"turb.flow_scale": base.value("turb.flow_scale") + 1e-3})
+    assert other is not pt and base.n_solves == solves + 1
+
+
+def test_sensitivities_are_computed_once_per_parameter_and_equal_the_engines(setup, base):
+    channels = setup.channel_names
+    _, D1 = base.predict(_frame(), channels, {}, ["turb.flow_scale"])
+    n = base.n_sensitivities
+    _, D2 = base.predict(_frame(), channels, {}, ["turb.flow_scale", "turb.eff_scale"])
+    assert base.n_sensitivities == n + 1  # only turb.eff_scale was computed
+    _, D3 = base.predict(_frame(), channels, {}, ["turb.eff_scale", "turb.flow_scale"])
+    assert base.n_sensitivities == n + 1  # both stored
+    # the stored column is the one computed first, exactly
+    np.testing.assert_array_equal(D2[..., 0], D1[..., 0])
+    np.testing.assert_array_equal(D3[..., ::-1], D2)
+    # one evaluation of both at the stored point: the same implicit-function solve with the
+    # same factorisation, column by column, so equal to rounding
+    pt = base.solve(KEY, ROW, {})
+    S = base.engine.sensitivity(pt, ["turb.flow_scale", "turb.eff_scale"])
+    outs = [setup.channel(c).variable for c in channels]
+    direct = np.array([[S[o][w] for w in ("turb.flow_scale", "turb.eff_scale")] for o in outs])
+    np.testing.assert_allclose(D2[0], direct, rtol=1e-9, atol=1e-12 * np.abs(direct).max())
+
+
+def test_the_shipped_start_equals_a_cold_solve(setup, base):
+    from seatwin.models.engine_model import Engine
+
+    assert base.n_shipped == 4  # the folder's four loads at 298 K
+    warm = base.solve(KEY, ROW, {})
+    cold_engine = Engine(setup.engine_folder, system=base_system(setup))
+    assert not cold_engine.service.points
+    cold = cold_engine.steady(75.0, 298.0)  # from the start values: marched cycles, Newton
+    assert_same_point(warm, cold, cold_engine, setup.channel_names)
+
+
+def test_an_edited_engine_started_from_the_augmented_models_point_equals_its_own_start(setup):
+    probe = base_system(setup)
+    hyps = [h for h in library(probe, setup, setup.channel_names) if h.testable]
+    blowby = next(h for h in hyps if h.kind == "blow-by")
+    heat = next(h for h in hyps if h.kind == "wall heat loss")
+    ref = evaluator(probe, setup, unedited=True)
+    two, links2 = edited_system(setup, [blowby, heat])
+    aug = evaluator(two, setup, links2, reference=ref)
+    params = {blowby.strength: 1.0e-5}
+    aug.solve(KEY, ROW, params)
+    one, links1 = edited_system(setup, [blowby])
+    started = evaluator(one, setup, links1, reference=ref)
+    started.starts = aug
+    a = started.solve(KEY, ROW, params)
+    assert a.meta.get("mapped_from") and a.meta["shared_variables"].split("/")[0] == (
+        a.meta["shared_variables"].split("/")[1]
+    )  # every variable of the one-edit model is the augmented model's
+    plain = evaluator(*_edited(setup, blowby), reference=ref)
+    b = plain.solve(KEY, ROW, params)  # mapped from the unedited engine's point, completed
+    assert_same_point(a, b, plain.engine, setup.channel_names)
+
+
+def test_a_fit_asks_for_sensitivities_only_where_the_trust_region_accepts():
+    # the air line (steady, fast): the fit with lazy Jacobians reaches the fit of an evaluator
+    # that computes them at every residual, to the fit's own tolerance
+    from seatwin.discovery.synthetic import grid, make_recordings
+
+    setup = read_setup(setup_for("seatwin.models.air_line:build_air_line"))
+    levels = {"p_supply": [1.3e5, 2.0e5, 2.5e5], "T_coolant": [290.0, 320.0]}
+    rec = make_recordings(setup, grid(setup, levels), params={"outlet.Cd": 0.78}, seed=3)
+    ev = evaluator(base_system(setup), setup)
+    calls = {"values": 0, "sensitivities": 0}
+    predict = ev.predict
+
+    def counted(cond, channels, params=None, wrt=()):
+        calls["sensitivities" if wrt else "values"] += 1
+        return predict(cond, channels, params, wrt)
+
+    ev.predict = counted
+    pars = [
+        {"name": "outlet.Cd", "start": 0.80, "lower": 0.5, "upper": 1.0,
+         "prior": (0.80, 0.03), "scale": 0.03},
+    ]  # fmt: skip
+    res = fit(ev, rec, pars)
+    assert calls["sensitivities"] <= calls["values"]
+    # every point solved once per parameter value: the Jacobian reuses the residual's points
+    assert ev.n_cached == calls["sensitivities"] * len(rec.conditions.drop_duplicates())
+
+    class Eager:  # the evaluator as the fit saw it before: sensitivities with every residual
+        def __init__(self, inner):
+            self.inner = inner
+
+        def predict(self, cond, channels, params=None, wrt=()):
+            Y, _ = self.inner.predict(cond, channels, params, ["outlet.Cd"])
+            return (self.inner.predict(cond, channels, params, wrt)) if wrt else Y
+
+    eager = fit(Eager(evaluator(base_system(setup), setup)), rec, pars)
+    # the same trust-region path on the same residuals: equal to the steady solver's accuracy
+    assert res.values["outlet.Cd"] == pytest.approx(eager.values["outlet.Cd"], rel=1e-8)
+    assert res.chi2 == pytest.approx(eager.chi2, rel=1e-8)
+
+
+def _edited(setup, h):
+    """(system, setup, links) of a fresh copy of the model with ``h`` inserted."""
+    system, links = edited_system(setup, [h])
+    return system, setup, links
