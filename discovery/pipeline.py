@@ -274,6 +274,10 @@ def discover(
     lap("models")
     Y0, D = aug.predict(train.conditions, channels, {}, cal_names + strengths)
     lap("detection")
+    if hasattr(base, "starts"):
+        # the unedited engine's further conditions (the sensor refits') start from the
+        # augmented model's points there, which hold every one of its variables
+        base.starts = aug
     r0 = whitened(train, Y0)
     det = detect(r0, alpha)
     chi2_0, threshold, detected = det["chi2"], det["threshold"], det["detected"]
