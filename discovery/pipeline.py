@@ -461,6 +461,8 @@ def discover(
                         setup, [h2], parameter_file, _typical_flow(setup)
                     )
                     ev2 = evaluator(vs_sys, setup, vs_links, reference=base)
+                    if hasattr(ev2, "starts"):
+                        ev2.starts = aug
                     pars = _prior_params(setup, ev2) + [
                         _strength_param(h2, cand.beta, cand.uncertainty)
                     ]
@@ -517,6 +519,8 @@ def discover(
                     sysc = base_system(setup, parameter_file)
                     names = apply_closure(sysc, h, used, cl["m_ref"])
                     evc = evaluator(sysc, setup, {}, reference=base)
+                    if hasattr(evc, "starts"):
+                        evc.starts = aug
                     # refit the closure's coefficients (free) with the existing parameters
                     # (priors) by least squares; start: the sparse regression's values
                     pars = _prior_params(setup, evc, fr.values) + [
