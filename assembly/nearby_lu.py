@@ -9,9 +9,9 @@ solves ``J x = b`` by iterative refinement with the neighbour's factors ``M = LU
 from that neighbour contracted fast, ``I - M J`` is small and each step gains one to two
 digits (one product with J and one back substitution of 9-15 ms). Every solve is checked on
 its true residual ``|J x - b| <= rtol |b|`` column by column; when the steps contract too
-slowly to reach it within :data:`MAX_ITERATIONS`, J is factorised once
-(:func:`~seatwin.assembly.periodic.sparse_lu`) and used from then on: the result is a solve
-with J itself either way.
+slowly to reach it within :data:`MAX_ITERATIONS`, J is factorised once (``factorise``: the
+periodic solver passes its :func:`~seatwin.assembly.periodic.sparse_lu`) and used from then
+on: the result is a solve with J itself either way.
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ import math
 
 import numpy as np
 import scipy.sparse as sp
+import scipy.sparse.linalg as spla
 
 #: relative residual every solve reaches, |J x - b| / |b| per right-hand side [-]: the level
 #: that sparse_lu checks its factors on (a direct solve of the engine cycle reaches 1e-16, but
@@ -36,13 +37,21 @@ class NearbyFactorisation:
     """``solve(b)`` with the Jacobian ``J`` (scipy sparse, square) by iterative refinement
     with ``near`` (an object with ``solve``: a nearby Jacobian's factors), as a SuperLU
     object's ``solve``: ``b`` a vector or a matrix of right-hand sides. ``factorised``: whether
-    J had to be factorised; ``iterations``: the refinement steps taken so far."""
+    J had to be factorised; ``iterations``: the refinement steps taken so far. ``factorise``:
+    J (CSC) -> an object with ``solve``, when refinement does not reach :data:`RTOL`
+    (default: SuperLU, ``scipy.sparse.linalg.splu``)."""
 
     def __init__(
-        self, J: sp.spmatrix, near, rtol: float = RTOL, max_iterations: int = MAX_ITERATIONS
+        self,
+        J: sp.spmatrix,
+        near,
+        rtol: float = RTOL,
+        max_iterations: int = MAX_ITERATIONS,
+        factorise=None,
     ):
         self.J = sp.csr_matrix(J)
         self.near = near
+        self._factorise_with = factorise if factorise is not None else spla.splu
         self.rtol = float(rtol)
         self.max_iterations = int(max_iterations)
         self._own = None
@@ -53,9 +62,7 @@ class NearbyFactorisation:
         return self._own is not None
 
     def _factorise(self):
-        from .periodic import sparse_lu
-
-        self._own = sparse_lu(self.J.tocsc())
+        self._own = self._factorise_with(self.J.tocsc())
         self.near = None  # the nearby factors are no longer needed (memory)
         return self._own
 

@@ -43,6 +43,7 @@ import scipy.sparse.linalg as spla
 from .blas import with_solver_blas
 from .compiled import Tiered
 from .errors import ConvergenceError, SolverError
+from .nearby_lu import NearbyFactorisation
 
 _log = logging.getLogger("seatwin.periodic")
 
@@ -817,11 +818,9 @@ class PeriodicSolver:
     def factorise_near(self, sol: PeriodicSolution, near_lu) -> None:
         """Give ``sol`` its own Jacobian solved by GMRES preconditioned with ``near_lu``
         (:meth:`PeriodicSolution.factorise_near`)."""
-        from .nearby_lu import NearbyFactorisation
-
         self.pin_values = sol.pin_values
         _, J = self.RJ(sol.W, sol.p, sol.u)
-        sol._lu = NearbyFactorisation(J, near_lu)
+        sol._lu = NearbyFactorisation(J, near_lu, factorise=sparse_lu)
         sol.lu_exact = True
         if sol.scale is None:
             sol.scale = self.row_scale(J, sol.W)

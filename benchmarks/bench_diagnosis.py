@@ -4,7 +4,8 @@ accuracies in distribution and on shifted data.
     python benchmarks/bench_diagnosis.py [--work DIR] [--draws K] [--model-rows N]
                                          [--dataset DIR] [--json]
     python benchmarks/bench_diagnosis.py --quick [--work DIR] [--json]
-    python benchmarks/bench_diagnosis.py --model-dataset DIR [--model-rows N] [--seed S]
+    python benchmarks/bench_diagnosis.py --model-dataset DIR [--model-case DG3|DG2]
+                                         [--model-rows N] [--seed S]
 
 ``--quick`` times the model-based method alone: the 10 rows of :data:`QUICK` (every set:
 loads 50-100 %, ambient 298-313 K, healthy and exhaust / intake leaks of 0.1-0.7 mm; their
@@ -20,7 +21,8 @@ noise-free points are appended to ``WORK/points.csv`` as they come):
   and exhaust / intake valve leaks of 0.1 / 0.3 / 0.5 mm on each of the 8 cylinders (the leak
   of cylinder k is the rotated leak of the first cylinder in the firing order:
   ``Engine.steady``);
-- shifted: ambient 313.15 K (40 degC) at 75 % with 0.3 mm leaks; severities 0.2 / 0.4 / 0.7 mm
+- shifted: ambient 313.15 and 318.15 K (40 and 45 degC) at 75 % with 0.3 mm leaks; severities
+  0.2 / 0.4 / 0.7 mm
   at 75 % and 303.15 K; loads 60 and 90 % at 303.15 K with 0.3 mm leaks;
 
 then ``K`` noise draws per point at each sensor's declared uncertainty (healthy points get
@@ -61,6 +63,7 @@ CHANNELS = [
 IN_LOADS, IN_AMB, IN_SEV = (50.0, 75.0, 100.0), (298.15, 308.15), (0.1, 0.3, 0.5)
 SHIFTS = {
     "ambient_40C": [(75.0, 313.15, (0.3,))],
+    "ambient_45C": [(75.0, 318.15, (0.3,))],
     "severity_0.2_0.4_0.7": [(75.0, 303.15, (0.2, 0.4, 0.7))],
     "load_60_90": [(60.0, 303.15, (0.3,)), (90.0, 303.15, (0.3,))],
 }
@@ -295,14 +298,21 @@ def quick_report(params, work: Path, seed: int, as_json: bool) -> int:
     return 0
 
 
-def dataset_report(params, dataset: Path, work: Path, n_rows: int, seed: int, as_json) -> int:
-    """The model-based method on rows of a full dataset: ``n_rows`` DG3 rows (exhaust and
-    intake leaks of 0.3 and 0.5 mm on every cylinder, the four loads, ambient 25-35 degC) and
-    ``n_rows // 4`` healthy DG1 rows, drawn with ``seed``, diagnosed in one new engine in the
-    drawn order (a recording of mixed loads: the anchors of every load are solved as the rows
-    need them) from the measured (noisy) :data:`CHANNELS`. Isolation accuracy (fault and
-    cylinder), healthy rows right, severity errors, seconds per row; each row is appended to
-    ``WORK/model_dataset.csv`` as it is diagnosed, and a rerun skips the rows there."""
+def dataset_report(
+    params, dataset: Path, work: Path, n_rows: int, seed: int, as_json, case: str = "DG3"
+) -> int:
+    """The model-based method on rows of a full dataset, drawn with ``seed`` and diagnosed in
+    one new engine in the drawn order (a recording of mixed loads: the anchors of every load
+    are solved as the rows need them) from the measured (noisy) :data:`CHANNELS`:
+
+    - ``case`` DG3: ``n_rows`` DG3 rows (exhaust and intake leaks of 0.3 and 0.5 mm on every
+      cylinder, the four loads, ambient 25-35 degC) and ``n_rows // 4`` healthy DG1 rows;
+    - ``case`` DG2: ``n_rows`` DG2 rows (healthy, exhaust, intake and combined leaks of
+      0.1-0.6 mm on cylinder 1: the identification task's rows).
+
+    Isolation accuracy (fault and cylinder), the fault alone (identification), healthy rows
+    right, severity errors, seconds per row; each row is appended to
+    ``WORK/model_dataset_<case>.csv`` as it is diagnosed, and a rerun skips the rows there."""
     from seatwin.diagnosis.engine_faults import EngineFaultModel
     from seatwin.diagnosis.model_based import ModelDiagnoser
     from seatwin.models.engine_model import W8L50DF, Engine
@@ -318,19 +328,25 @@ def dataset_report(params, dataset: Path, work: Path, n_rows: int, seed: int, as
         return pd.concat([pd.read_parquet(f, columns=labels + CHANNELS) for f in files])
 
     rng = np.random.default_rng(seed)
-    dg3, dg1 = read("DG3"), read("DG1")
-    leaks = dg3[dg3["condition"] != "healthy"]
-    healthy = dg1[dg1["condition"] == "healthy"]
-    pick = pd.concat(
-        [
-            leaks.iloc[rng.choice(len(leaks), size=min(n_rows, len(leaks)), replace=False)],
-            healthy.iloc[
-                rng.choice(len(healthy), size=min(n_rows // 4, len(healthy)), replace=False)
-            ],
-        ]
-    )
+    if case == "DG2":
+        rows = read("DG2")
+        pick = rows.iloc[rng.choice(len(rows), size=min(n_rows, len(rows)), replace=False)]
+    elif case == "DG3":
+        dg3, dg1 = read("DG3"), read("DG1")
+        leaks = dg3[dg3["condition"] != "healthy"]
+        healthy = dg1[dg1["condition"] == "healthy"]
+        pick = pd.concat(
+            [
+                leaks.iloc[rng.choice(len(leaks), size=min(n_rows, len(leaks)), replace=False)],
+                healthy.iloc[
+                    rng.choice(len(healthy), size=min(n_rows // 4, len(healthy)), replace=False)
+                ],
+            ]
+        )
+    else:
+        raise SystemExit(f"--model-case must be DG2 or DG3, got {case!r}")
     pick = pick.iloc[rng.permutation(len(pick))].reset_index(drop=True)
-    out_path = work / "model_dataset.csv"
+    out_path = work / ("model_dataset.csv" if case == "DG3" else f"model_dataset_{case}.csv")
     done = pd.read_csv(out_path) if out_path.exists() else pd.DataFrame()
     done_ids = set(done["id"]) if len(done) else set()
     t = time.perf_counter()
@@ -372,7 +388,11 @@ def dataset_report(params, dataset: Path, work: Path, n_rows: int, seed: int, as
     later = sec[len(sec) // 4 :]
     report = {
         "rows": len(res),
+        "case": case,
         "isolation_accuracy": float((anom["diagnosis"] == anom["true"]).mean()),
+        "fault_accuracy": float(
+            (res["diagnosis"].str.split("@").str[0] == res["true"].str.split("@").str[0]).mean()
+        ),
         "isolation_by_load": {
             float(k): float((g["diagnosis"] == g["true"]).mean())
             for k, g in anom.groupby("load_pct")
@@ -392,7 +412,8 @@ def dataset_report(params, dataset: Path, work: Path, n_rows: int, seed: int, as
             ["id", "true", "diagnosis", "confidence"]
         ].to_dict("records"),
     }
-    (work / "report_model_dataset.json").write_text(json.dumps(report, indent=2, default=float))
+    out_json = work / f"report_model_dataset_{case}.json"
+    out_json.write_text(json.dumps(report, indent=2, default=float))
     print(json.dumps(report, indent=None if as_json else 2, default=float))
     return 0
 
@@ -424,6 +445,13 @@ def main(argv=None) -> int:
         "diagnosed in one new engine in the drawn order (resumable: WORK/model_dataset.csv)",
     )
     ap.add_argument(
+        "--model-case",
+        default="DG3",
+        choices=("DG2", "DG3"),
+        help="--model-dataset: the isolation rows (DG3 and healthy DG1) or the identification "
+        "rows (DG2)",
+    )
+    ap.add_argument(
         "--quick",
         action="store_true",
         help="only the model-based method on the 10 rows of QUICK, two noise draws each "
@@ -452,6 +480,7 @@ def main(argv=None) -> int:
             args.model_rows,
             args.seed,
             args.json,
+            args.model_case,
         )
     t = time.perf_counter()
     engine = Engine(W8L50DF, parameter_file=params if params.exists() else None)
@@ -517,7 +546,7 @@ def main(argv=None) -> int:
         (work / "report_svm.json").write_text(json.dumps(report, indent=2, default=float))
         print(json.dumps(report, indent=None if args.json else 2, default=float))
         return 0
-    diag = ModelDiagnoser(fm, reuse_signatures={"ambient_T": 10.0})
+    diag = ModelDiagnoser(fm)  # the default options, as `seatwin diagnose`
     rng = np.random.default_rng(args.seed)
     mb = {}
     times = []
