@@ -596,7 +596,9 @@ def main(argv=None) -> int:
         ok = (anom["fault"].fillna("") == anom["true_fault"]) & (
             anom["cylinder"] == anom["true_cylinder"]
         )
-        big = anom[anom["true_mm"] >= 0.3]
+        # severities of the isolated leaks of 0.3 mm and more (a combined-fault verdict has
+        # two severities and no error against one)
+        big = anom[ok & (anom["true_mm"] >= 0.3)]
         err = (big["severity_mm"].astype(float) - big["true_mm"]).abs()
         healthy = g[g["true_fault"].fillna("") == ""]
         mb[name] = {
@@ -605,6 +607,11 @@ def main(argv=None) -> int:
             "healthy_correct": f"{int((healthy['condition'] == 'healthy').sum())}/{len(healthy)}",
             "severity_abs_error_max_mm": float(err.max()) if len(err) else None,
             "severity_within_0.05mm": float((err <= 0.05).mean()) if len(err) else None,
+            "misses": [
+                f"{r.true_fault}@{int(r.true_cylinder)} {r.true_mm:g} mm -> "
+                f"{r.fault or r.condition}@{r.cylinder}"
+                for r in anom[~ok].fillna({"fault": ""}).itertuples(index=False)
+            ],
         }
         times.extend(g["seconds"].tolist())
     report["model_based"] = mb

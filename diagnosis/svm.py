@@ -20,7 +20,7 @@ import json
 import time
 import warnings
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -293,7 +293,8 @@ def evaluate_task(pipeline, rec: Recordings, task: Task, features: Sequence[str]
     classifier has not seen, such as a shifted dataset)."""
     from sklearn.metrics import accuracy_score, confusion_matrix, precision_recall_fscore_support
 
-    X, y, _ = task_frame(rec, task)
+    # the classifier's own inputs (a classifier trained on another sensor set than the task's)
+    X, y, _ = task_frame(rec, replace(task, features=tuple(features)))
     lacking = [f for f in features if f not in X.columns]
     if lacking:
         raise KeyError(f"task {task.name!r}: the dataset lacks the trained features {lacking}")

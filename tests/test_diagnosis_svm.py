@@ -230,3 +230,17 @@ def test_engine_sensor_sets():
     }
     with pytest.raises(ValueError, match="unknown sensor set 'all'"):
         engine_tasks(8, "all")
+
+
+def test_evaluated_on_the_classifiers_own_inputs():
+    """A classifier trained on more inputs than the task lists (the engine's sensor set against
+    the paper's) is scored on the inputs it was trained on, from its metadata."""
+    from dataclasses import replace
+
+    rec = recordings_from_frame(_dataset(), SCHEMA)
+    pipe, _, _ = train_task(rec, TASKS["detection"], param_grid=SMALL_GRID)
+    fewer = replace(TASKS["detection"], features=("load_pct", "c1", "c2"))
+    other = recordings_from_frame(_dataset(seed=5), SCHEMA)
+    ev = evaluate_task(pipe, other, fewer, list(FEATURES))
+    # as test_train_evaluate_save_load: the faults move the channels by 3 units against 0.3
+    assert ev.n_test == 240 and ev.accuracy >= 0.95 and ev.features == list(FEATURES)
