@@ -316,6 +316,25 @@ class OperatingPointService(UnitRotation):
         return PeriodicPoint({}, dict(point.settings if settings is None else settings), guess,
                              meta=meta)  # fmt: skip
 
+    def _in_structure(self, start: PeriodicSolution, structure) -> PeriodicSolution:
+        """``start`` as a solution of the solver of ``structure`` when that solver has no
+        symmetric copies and ``start``'s has: the same cycle with every copy solved for
+        (:meth:`PeriodicSolution.without_symmetry`, an exact solution of the full equations at
+        ``start``'s parameters), which :meth:`with_factorisation` then factorises, so that the
+        first point of a broken symmetry (a valve leak on one cylinder of a symmetric engine)
+        starts with a tangent predictor and chord steps instead of Newton from a trajectory
+        guess (W8L50DF at 75 %: 1 factorisation and chord steps against 5-11 Newton
+        factorisations). Otherwise ``start`` itself."""
+        if (
+            structure
+            or start._solver is None
+            or not start._solver.copy_prefixes
+            or self.same_solver(start, structure)
+        ):
+            return start
+        full = start.without_symmetry()
+        return full if self.same_solver(full, structure) else start
+
     def with_factorisation(
         self, start: PeriodicSolution, dist, structure, distance: float = 0.0
     ) -> PeriodicSolution:
@@ -598,6 +617,7 @@ class OperatingPointService(UnitRotation):
         meta = dict(guess.meta) if has_solution and "mapped_from" in guess.meta else {}
         structure = self.structure(params)
         if start is not None:
+            start = self._in_structure(start, structure)
             dist = self.distance_to(settings, structure)
             start = self.with_factorisation(start, dist, structure, dist(guess))
         m = self.model
