@@ -191,3 +191,49 @@ def test_unknowns_an_insertion_adds_are_completed_from_the_parents_cycle():
     assert free  # the inserted element's own unknowns were among the completed ones
     # temperatures in K: equal to the solver's tolerance
     np.testing.assert_allclose(guess.solution.Z[:, free], pt.solution.Z[:, free], atol=1e-6)
+
+
+def test_first_point_of_a_broken_symmetry_starts_from_the_full_cycle(monkeypatch):
+    """One copy's parameter changed breaks the symmetry of three branches on a shared node: the
+    service starts that point from the symmetric solution with every branch solved for (an
+    exact solution of the full equations at the old parameters), factorised once, by a tangent
+    predictor and chord steps with that factorisation (the point keeps it: not its own), and,
+    converged fully (``chord=False``), reaches the direct solve's answer to the Newton tolerance
+    (1e-8 K of 300 K; measured 6e-14)."""
+    import importlib.util
+    from pathlib import Path
+
+    import seatwin.assembly.periodic as periodic
+    from seatwin.assembly.periodic import Symmetry, periodic_steady_state
+
+    # the three-branch model of test_periodic.py (tests are not a package)
+    spec = importlib.util.spec_from_file_location(
+        "_periodic_models", Path(__file__).with_name("test_periodic.py")
+    )
+    models = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(models)
+    period, n = 1 / models.F, 48
+    model = models.symmetric_system([0.0, -2 * math.pi / 3, -4 * math.pi / 3]).build()
+    sym = [Symmetry("b1", {"b2": period / 3, "b3": 2 * period / 3}, ("src.phase",))]
+    names = ["b1.mass.T", "b2.mass.T", "b3.mass.T", "node.T"]
+    direct = periodic_steady_state(model, period, n, stages=2, params={"b3.mass.C": 1.2})
+    factorisations = []
+    real_lu = periodic.sparse_lu
+    for chord in (True, False):
+        service = OperatingPointService(model, period, n, symmetry=sym)
+        assert service.solve({}).solution.solver.copy_prefixes  # copies not solved for
+        factorisations.clear()
+        monkeypatch.setattr(
+            periodic, "sparse_lu", lambda *a, **k: factorisations.append(1) or real_lu(*a, **k)
+        )
+        broken = service.solve({"b3.mass.C": 1.2}, chord=chord)
+        monkeypatch.setattr(periodic, "sparse_lu", real_lu)
+        assert not broken.solution.solver.copy_prefixes and not broken.solution.lu_exact
+        if chord:
+            assert len(factorisations) == 1  # the full cycle's, then chord steps only
+        else:
+            np.testing.assert_allclose(
+                broken.solution.values(names)[names].to_numpy(),
+                direct.values(names)[names].to_numpy(),
+                atol=1e-8,
+            )
