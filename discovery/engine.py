@@ -8,7 +8,9 @@ outputs (array outputs numbered, :func:`seatwin.models.recordings.flatten_output
 sensitivities ``Engine.sensitivity`` (implicit function theorem on the collocation equations).
 An edited engine (hypotheses inserted) is started from the unedited one's solved points
 (``Engine(system=..., parent=...)``): its first point from the unedited engine's solution at
-the same conditions, every later one from its own nearest solved point.
+the same conditions, every later one from its own nearest solved point, or, with
+:attr:`EngineEvaluator.starts` (an evaluator of a model holding every variable of this one: the
+augmented model), a condition it has not solved from that evaluator's stored point there.
 
 Solved points are remembered by their conditions and their whole parameter vector: a point
 asked for again with the same values (a fit's Jacobian at the residual's point, a refit
@@ -24,6 +26,7 @@ pattern (``unit*.disc_blowby_cyl.A``): ``Engine.steady`` sets every match to its
 
 from __future__ import annotations
 
+import copy
 import logging
 import time
 from collections import OrderedDict
@@ -77,6 +80,18 @@ class EngineEvaluator:
         self._ops: dict = {}
         # (conditions key, parameter vector bytes) -> (point, {parameter: {output: value}})
         self._points: OrderedDict = OrderedDict()
+        # a fork's own solved points, its only warm starts (None: the engine's nearest)
+        self._history: list | None = None
+
+    def fork(self) -> EngineEvaluator:
+        """An evaluator of the same engine and stored points whose solves start only from the
+        points it solved itself (one fit's path, as an engine of its own would: another fit's
+        points, at parameters far along another direction, are no start for it), a condition
+        it has not solved from :attr:`starts`. Saves building the engine again."""
+        other = copy.copy(self)
+        other._ops = {}
+        other._history = []
+        return other
 
     def _import_shipped(self) -> int:
         """The engine folder's solved points of the parameter file (``reference_points/``), as
@@ -114,8 +129,7 @@ class EngineEvaluator:
     def solve(self, key, row: dict, params: dict):
         """The engine's steady state at the conditions ``row`` with ``params``: the stored
         point when these conditions were solved with the same parameter vector, else a solve
-        (the first point of an edited engine after the unedited engine's at the same
-        conditions, which starts it)."""
+        (see the module docstring for where it starts)."""
         return self.point(key, row, params)[0]
 
     def point(self, key, row: dict, params: dict):
@@ -129,9 +143,17 @@ class EngineEvaluator:
             self._points.move_to_end(store)
             self.n_cached += 1
             pt = self._points[store][0]
-            self._ops[key] = pt
+            self._remember(key, pt)
             return pt, store
         guess = self._mapped_start(key, load, amb, over) if key not in self._ops else None
+        if guess is None and self._history:
+            # a fork: the nearest of its own points (the service's distance)
+            service = self.engine.service
+            params = self.engine.operating_parameters(load, amb, over)
+            dist = service.distance_to(
+                self.engine.settings(load, amb, over), service.structure(params)
+            )
+            guess = min(self._history, key=dist)
         if guess is None and self.reference is not None and not self.engine.service.points:
             # the unedited engine solved at this point first: the edited one starts from it
             # (later points start from this engine's own nearest solved point)
@@ -144,20 +166,30 @@ class EngineEvaluator:
             try:
                 pt = self.engine.steady(load, amb, over, guess=guess)
             except ConvergenceError as err:
-                _log.debug("mapped start at %s failed (%s): nearest solved point", key, err)
+                _log.debug("start at %s failed (%s): the nearest solved point", key, err)
         if pt is None:
             pt = self.engine.steady(load, amb, over)
         _log.debug(
             "%s at %g %%, %g K: %.2f s, %d iterations, %s",
-            f"{self.system.name}#{id(self) % 997}", load, amb, time.perf_counter() - t0,
-            pt.iterations, pt.meta,
+            f"{self.system.name}#{id(self) % 997}",
+            load,
+            amb,
+            time.perf_counter() - t0,
+            pt.iterations,
+            pt.meta,
         )
-        self._ops[key] = pt
+        self._remember(key, pt)
         self.n_solves += 1
         self._points[store] = (pt, {})
         while len(self._points) > self.keep_points:
             self._points.popitem(last=False)
         return pt, store
+
+    def _remember(self, key, pt) -> None:
+        self._ops[key] = pt
+        if self._history is not None:
+            self._history.append(pt)
+            del self._history[: -self.engine.service.keep_points]
 
     def _mapped_start(self, key, load, amb, over):
         """The start at conditions ``key`` from :attr:`starts`' stored points there (the

@@ -250,6 +250,7 @@ def discover(
         now = time.perf_counter()
         timings[stage] = timings.get(stage, 0.0) + now - mark[0]
         mark[0] = now
+
     train_ids, hold_ids = split_holdout(rec, holdout, seed)
     train, hold = rec.subset(train_ids), rec.subset(hold_ids) if hold_ids else None
     channels = rec.channels
@@ -373,9 +374,10 @@ def discover(
         for s in sorted(picks, key=lambda s: -s.score):
             h = s.hypothesis
             if h.is_sensor:
-                # a sensor fault edits no physics: the unedited model's evaluator (its points
-                # are shared by every sensor hypothesis' refit)
-                ev = base
+                # a sensor fault edits no physics: the unedited model's evaluator, its engine
+                # and stored points shared by the sensor hypotheses' refits, each started from
+                # its own points only
+                ev = base.fork() if hasattr(base, "fork") else base
             else:
                 vs_sys, vs_links = edited_system(setup, [h], parameter_file, _typical_flow(setup))
                 ev = evaluator(vs_sys, setup, vs_links, reference=base)

@@ -39,8 +39,9 @@ PEAK_SAMPLING_RTOL = 1e-3
 
 def assert_same_point(a, b, engine, channels):
     """Two solves of one operating point agree within what their tolerances leave: the chord
-    tolerance and the phase (START_RTOL), plus the outputs' response to the difference of their held crank.p_max (the
-    exact sensitivity, times the difference, which must lie in the feedback's band)."""
+    tolerance and the phase (START_RTOL), plus the outputs' response to the difference of
+    their held crank.p_max (the exact sensitivity, times the difference, which must lie in the
+    feedback's band)."""
     i = engine.model.parameter_index["crank.p_max"]
     dp = float(a.solution.p[i] - b.solution.p[i])
     assert abs(dp) <= PMAX_BAND
@@ -81,6 +82,15 @@ def test_a_point_asked_again_with_the_same_parameter_vector_is_the_stored_one(se
     # another value is another point
     other = base.solve(KEY, ROW, {"turb.flow_scale": base.value("turb.flow_scale") + 1e-3})
     assert other is not pt and base.n_solves == solves + 1
+
+
+def test_a_fork_shares_the_engine_and_the_stored_points_but_starts_from_its_own(setup, base):
+    pt = base.solve(KEY, ROW, {})
+    f = base.fork()
+    assert f.engine is base.engine and f._points is base._points
+    solves = base.n_solves
+    assert f.solve(KEY, ROW, {}) is pt and f.n_solves == solves  # the stored point, no solve
+    assert f._history == [pt] and base._history is None  # the fork's starts: its own points
 
 
 def test_sensitivities_are_computed_once_per_parameter_and_equal_the_engines(setup, base):
@@ -128,8 +138,9 @@ def test_an_edited_engine_started_from_the_augmented_models_point_equals_its_own
     started = evaluator(one, setup, links1, reference=ref)
     started.starts = aug
     a = started.solve(KEY, ROW, params)
-    assert a.meta.get("mapped_from") and a.meta["shared_variables"].split("/")[0] == (
-        a.meta["shared_variables"].split("/")[1]
+    assert (
+        a.meta.get("mapped_from")
+        and a.meta["shared_variables"].split("/")[0] == (a.meta["shared_variables"].split("/")[1])
     )  # every variable of the one-edit model is the augmented model's
     plain = evaluator(*_edited(setup, blowby), reference=ref)
     b = plain.solve(KEY, ROW, params)  # mapped from the unedited engine's point, completed
