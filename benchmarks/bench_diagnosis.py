@@ -383,7 +383,8 @@ def dataset_report(
     res = pd.read_csv(out_path).sort_values("order")
     anom = res[res["true"] != "healthy"]
     big = anom[anom["diagnosis"] == anom["true"]]
-    err = (big["severity_mm"].astype(float) - big["true_mm"]).abs()
+    # one-valve leaks only: a combined leak's two severities are not in the table
+    err = (big["severity_mm"].astype(float) - big["true_mm"]).abs().dropna()
     sec = res["seconds"].to_numpy(float)
     later = sec[len(sec) // 4 :]
     report = {
