@@ -382,8 +382,9 @@ def dataset_report(
         print(f"row {i + 1}/{len(pick)}: {out}", file=sys.stderr)
     res = pd.read_csv(out_path).sort_values("order")
     anom = res[res["true"] != "healthy"]
-    big = anom[anom["diagnosis"] == anom["true"]]
-    # one-valve leaks only: a combined leak's two severities are not in the table
+    # the isolated one-valve leaks of 0.3 mm and more (a combined leak's two severities are
+    # not in the table)
+    big = anom[(anom["diagnosis"] == anom["true"]) & (anom["true_mm"] >= 0.3)]
     err = (big["severity_mm"].astype(float) - big["true_mm"]).abs().dropna()
     sec = res["seconds"].to_numpy(float)
     later = sec[len(sec) // 4 :]
