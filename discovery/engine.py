@@ -80,6 +80,9 @@ class EngineEvaluator:
         self._ops: dict = {}
         # (conditions key, parameter vector bytes) -> (point, {parameter: {output: value}})
         self._points: OrderedDict = OrderedDict()
+        # the same for the points at the evaluator's own parameters (where every fit of it
+        # starts: the commissioning values), kept whatever the fits solve after them
+        self._anchors: dict = {}
         # a fork's own solved points, its only warm starts (None: the engine's nearest)
         self._history: list | None = None
 
@@ -139,6 +142,8 @@ class EngineEvaluator:
         # the whole parameter vector: an override at its default value is the same point
         vec = self.model.parameter_vector(self.engine.operating_parameters(load, amb, over))
         store = (key, vec.tobytes())
+        if store not in self._points and store in self._anchors:
+            self._points[store] = self._anchors[store]
         if store in self._points:
             self._points.move_to_end(store)
             self.n_cached += 1
@@ -181,6 +186,9 @@ class EngineEvaluator:
         self._remember(key, pt)
         self.n_solves += 1
         self._points[store] = (pt, {})
+        own = self.engine.operating_parameters(load, amb, self.point_parameters(row, {}))
+        if np.array_equal(self.model.parameter_vector(own), vec):
+            self._anchors[store] = self._points[store]  # the same entry: sensitivities too
         while len(self._points) > self.keep_points:
             self._points.popitem(last=False)
         return pt, store

@@ -91,6 +91,15 @@ def test_a_fork_shares_the_engine_and_the_stored_points_but_starts_from_its_own(
     solves = base.n_solves
     assert f.solve(KEY, ROW, {}) is pt and f.n_solves == solves  # the stored point, no solve
     assert f._history == [pt] and base._history is None  # the fork's starts: its own points
+    # a point at the evaluator's own parameters stays stored however many the fits add
+    base.keep_points = 1
+    try:
+        base.solve(KEY, ROW, {"turb.flow_scale": base.value("turb.flow_scale") + 2e-3})
+        solves = base.n_solves
+        assert f.solve(KEY, ROW, {}) is pt and base.solve(KEY, ROW, {}) is pt
+        assert base.n_solves == solves
+    finally:
+        del base.keep_points  # the class's
 
 
 def test_sensitivities_are_computed_once_per_parameter_and_equal_the_engines(setup, base):
