@@ -28,7 +28,13 @@ so that each new point starts from the best one available:
 - **symmetry groups** (:class:`~seatwin.assembly.periodic.Symmetry`): copies of a representative
   unit are solved once while their parameters are equal, and a point whose only own settings
   are one copy's (a leaking valve on one cylinder) is the **rotated** point of the same anomaly
-  on the representative (:meth:`OperatingPointService.rotated`), checked by one residual.
+  on the representative (:meth:`OperatingPointService.rotated`), checked by one residual; the
+  first point of a broken symmetry starts from the symmetric cycle with every copy solved for.
+
+The module is longer than the project's 800 lines because these are one strategy over one
+store of solved points: each rung of the ladder above falls back on the next with the same
+start, factorisation and feedback state, and splitting them would pass that state between
+modules.
 
 Nothing here knows what the model is: a periodic machine gives its model, period, grid, symmetry
 groups, per-period shifts (angles) and feedback parameters; an engine wrapper adds its layout,
