@@ -25,14 +25,17 @@ How the points are solved (docs/diagnosis.md, Speed):
   sixteen);
 - **starts**: every solve starts, with a tangent predictor and chord steps, from a factorised
   point: a leak point solved before at the row's own load and ambient temperature, or the
-  row's healthy cycle with the cylinders apart (factorised once for the sensitivities), when
+  row's healthy cycle with the cylinders apart (its Jacobian, for the sensitivities, solved
+  through the factors of the anchor's ladder seed), when
   its leaks are within :data:`OWN_MARGIN_MM` as near as the nearest ladder step's; otherwise
   the scenarios' anchor (:class:`~seatwin.scenarios.evaluate.Anchors`, solved on demand and
   kept across rows) at the anchor load nearest to the row's (:data:`ANCHOR_LOADS`), the middle
   ambient level and the 0.1 mm ladder steps nearest to the leaks (the healthy point: the
   healthy anchor). A row whose leak lies beyond the ladder solved so far at its anchor load
   solves the ladder steps up to it (0.8 s each at 75 %, 2-4 s for intake leaks at 50 %);
-  the rows after it start a few hundredths of a mm from a factorised point.
+  the rows after it start a few hundredths of a mm from a factorised point;
+- **fit starts**: a one-valve leak's nonlinear fit starts where the anchor's ladder fits the
+  row best (:meth:`EngineFaultModel.nonlinear_start`), not at the linear estimate.
 """
 
 from __future__ import annotations
