@@ -299,9 +299,9 @@ class PeriodicSolution:
 
     def factorise_near(self, near: PeriodicSolution) -> None:
         """Give this solution its own Jacobian solved through the factors of ``near`` (a
-        factorised solution of the same equations nearby): GMRES preconditioned with them
+        factorised solution of the same equations nearby): iterative refinement with them
         (:class:`~seatwin.assembly.nearby_lu.NearbyFactorisation`), factorised only when that
-        does not converge. Its sensitivities and the chord steps from it are then its own
+        contracts too slowly. Its sensitivities and the chord steps from it are then its own
         Jacobian's, at the cost of one Jacobian evaluation instead of a factorisation."""
         if self._solver is None:
             raise ValueError("factorise_near: the solution has no solver")
@@ -816,7 +816,7 @@ class PeriodicSolver:
                 sol.scale = self.row_scale(J, sol.W)
 
     def factorise_near(self, sol: PeriodicSolution, near_lu) -> None:
-        """Give ``sol`` its own Jacobian solved by GMRES preconditioned with ``near_lu``
+        """Give ``sol`` its own Jacobian solved by iterative refinement with ``near_lu``
         (:meth:`PeriodicSolution.factorise_near`)."""
         self.pin_values = sol.pin_values
         _, J = self.RJ(sol.W, sol.p, sol.u)

@@ -82,6 +82,11 @@ OWN_MARGIN_MM = 0.05
 _UNIT = re.compile(r"unit(\d+)\.(.+)")
 
 
+def _anchor_load(load: float) -> float:
+    """The anchor load [%] nearest to ``load`` (ties to the lower one)."""
+    return float(min(ANCHOR_LOADS, key=lambda a: (abs(a - load), a)))
+
+
 class EngineFaultModel:
     """An :class:`~seatwin.models.engine_model.Engine` with its valve-leak hypotheses.
 
@@ -181,7 +186,7 @@ class EngineFaultModel:
         from: the nearest anchor load, the middle ambient level (the tangent predictor takes
         the temperature; the other levels' anchors would save a few chord steps of the first
         solve of each row only) and the nearest ladder steps."""
-        grid = float(min(ANCHOR_LOADS, key=lambda a: (abs(a - load), a)))
+        grid = _anchor_load(load)
         if ev == 0 and iv == 0:
             return ("healthy", grid, 0.0, 0.0, AMBIENT_MID)
         top = self._ladder(self.max_leak_mm)
@@ -223,8 +228,7 @@ class EngineFaultModel:
         """
         if not self.rotate or h.n_components != 1 or h.fault not in ("ev_leak", "iv_leak"):
             return None
-        load = float(conditions["load_pct"])
-        grid = float(min(ANCHOR_LOADS, key=lambda a: (abs(a - load), a)))
+        grid = _anchor_load(float(conditions["load_pct"]))
         m = self.order.index(h.location)
         top = int(round(self._ladder(self.max_leak_mm) / LADDER_MM))
 
@@ -345,10 +349,10 @@ class EngineFaultModel:
         pt = self._solve(load, ambient_T, {})
         sol = pt.solution.without_symmetry()
         # the Jacobian solved through the factors of the leak ladder's seed at the anchor
-        # (the same equations, the cylinders apart, a leak of 1e-7 m): GMRES instead of a
-        # factorisation of its own, 0.15-0.3 s less per row (docs/diagnosis.md, Speed)
-        grid = float(min(ANCHOR_LOADS, key=lambda a: (abs(a - load), a)))
-        seed = self.anchors.get(("leak", grid, 0.0, 0.0, AMBIENT_MID)).solution
+        # (the same equations, the cylinders apart, a leak of 1e-7 m): iterative refinement
+        # instead of a factorisation of its own, 0.1-0.2 s less per row (docs/diagnosis.md,
+        # Speed)
+        seed = self.anchors.get(("leak", _anchor_load(load), 0.0, 0.0, AMBIENT_MID)).solution
         if seed.key == sol.key:
             sol.factorise_near(seed)
         else:

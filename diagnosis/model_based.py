@@ -220,10 +220,8 @@ def _nested_start(
     """Start of ``h`` from the best nonlinear fit so far whose parameters contain or are
     contained in h's (a combined fault and its part): the severity that makes that fit's
     parameter changes (the parameters h does not move are left out, those the fit does not
-    move are 0), within h's bounds, and the scaled Jacobian there: the fit's own columns for
-    the components that move the same parameters in proportion (its secant is at this very
-    point, the signature ``S`` is the tangent at zero), the signature's for the others. None
-    when there is none."""
+    move are 0), within h's bounds, and the scaled Jacobian there (:func:`_shared_columns`).
+    None when there is none."""
     mine = set(h.parameters)
     for f in sorted(refined, key=lambda f: f.chi2):
         g = f.hypothesis
@@ -231,25 +229,32 @@ def _nested_start(
             dp = g.parameter_values(f.severity)
             target = np.array([dp.get(p, 0.0) for p in h.parameters])
             s = np.linalg.lstsq(h.matrix(), target, rcond=None)[0]
-            J = np.array(S, float, copy=True)
-            if f.jacobian is not None:
-                Ah = h.matrix()  # (parameters of h, components of h)
-                Ag = g.matrix()
-                row = {p: i for i, p in enumerate(g.parameters)}
-                for c in range(h.n_components):
-                    moved = [i for i in range(len(h.parameters)) if Ah[i, c] != 0]
-                    if not moved or any(h.parameters[i] not in row for i in moved):
-                        continue
-                    a_h = Ah[moved, c]
-                    a_g = Ag[[row[h.parameters[i]] for i in moved]]  # (moved, components of g)
-                    cols = [k for k in range(g.n_components) if np.any(a_g[:, k])]
-                    if len(cols) != 1:
-                        continue
-                    ratio = a_h / a_g[:, cols[0]]
-                    if np.allclose(ratio, ratio[0]):
-                        J[:, c] = f.jacobian[:, cols[0]] * ratio[0]
+            J = S if f.jacobian is None else _shared_columns(h, g, f.jacobian, S)
             return np.clip(s, *h.bounds), J
     return None
+
+
+def _shared_columns(
+    h: FaultHypothesis, g: FaultHypothesis, Jg: np.ndarray, S: np.ndarray
+) -> np.ndarray:
+    """The scaled Jacobian of ``h`` at a fit of ``g``: the fit's column ``Jg[:, k]`` (times the
+    scale ratio) for each component of h that moves the same parameters as g's component k in
+    proportion (the fit's secant is at this very point, the signature ``S`` is the tangent at
+    zero), the signature's column for the others."""
+    J = np.array(S, float, copy=True)
+    Ah, Ag = h.matrix(), g.matrix()  # (parameters, components)
+    row = {p: i for i, p in enumerate(g.parameters)}
+    for c in range(h.n_components):
+        moved = np.flatnonzero(Ah[:, c])
+        if not len(moved) or any(h.parameters[i] not in row for i in moved):
+            continue
+        a_g = Ag[[row[h.parameters[i]] for i in moved]]
+        cols = np.flatnonzero(np.any(a_g, axis=0))
+        if len(cols) == 1:
+            ratio = Ah[moved, c] / a_g[:, cols[0]]
+            if np.allclose(ratio, ratio[0]):
+                J[:, c] = Jg[:, cols[0]] * ratio[0]
+    return J
 
 
 def _covariance(J: np.ndarray) -> np.ndarray:

@@ -73,7 +73,8 @@ class EngineEvaluator:
         #: shipped solved points imported as warm starts (``shipped_points``)
         self.n_shipped = 0
         if shipped_points:
-            self.n_shipped = self._import_shipped()
+            # another parameter file or model: quietly a cold start, as without them
+            self.n_shipped = self.engine.import_reference_points(warn_stale=False)
         self.n_solves = 0
         self.n_cached = 0
         self.n_sensitivities = 0
@@ -95,21 +96,6 @@ class EngineEvaluator:
         other._ops = {}
         other._history = []
         return other
-
-    def _import_shipped(self) -> int:
-        """The engine folder's solved points of the parameter file (``reference_points/``), as
-        the first warm starts of the unedited engine instead of a cold start. They are valid
-        for the file's values and the model's structure only (their key: the file's SHA-256 and
-        the structure's); other ones are ignored (``OperatingPointService.import_points``)."""
-        import json
-
-        path = self.engine.reference_points_file
-        if not path.exists():
-            return 0
-        data = json.loads(path.read_text())
-        if data.get("key") != self.engine.reference_key():
-            return 0  # another file or model: a cold start, as without them
-        return self.engine.service.import_points(data, self.engine.reference_key(), str(path))
 
     def _load_ambient(self, row):
         load = amb = None

@@ -298,11 +298,8 @@ class Engine:
         for name, definition in (outputs or {}).items():
             self.declare_output(name, definition)
         self.folder = Path(folder)
-        if reference_points and system is None and self.reference_points_file.exists():
-            data = json.loads(self.reference_points_file.read_text())
-            self.service.import_points(
-                data, self.reference_key(), source=str(self.reference_points_file)
-            )
+        if reference_points and system is None:
+            self.import_reference_points()
 
     # ------------------------------------------------------------------ shipped points
     @property
@@ -311,6 +308,20 @@ class Engine:
         ``<folder>/reference_points/<parameter file stem>.json``."""
         pfile = Path(self.parameter_file) if self.parameter_file else self.spec.parameter_file
         return self.folder / "reference_points" / f"{pfile.stem}.json"
+
+    def import_reference_points(self, warn_stale: bool = True) -> int:
+        """Add the solved points shipped for this parameter file (:attr:`reference_points_file`)
+        as warm starts; returns how many. Points of another parameter file or model structure
+        are ignored (a cold start, as without them), with a warning naming the file when
+        ``warn_stale`` (:meth:`OperatingPointService.import_points`)."""
+        path = self.reference_points_file
+        if not path.exists():
+            return 0
+        data = json.loads(path.read_text())
+        key = self.reference_key()
+        if not warn_stale and data.get("key") != key:
+            return 0
+        return self.service.import_points(data, key, source=str(path))
 
     def reference_key(self) -> dict[str, str]:
         """What shipped points are valid for: the SHA-256 of the parameter file and of the
