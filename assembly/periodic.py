@@ -622,6 +622,25 @@ class PeriodicSolver:
         full = Wext[self.idx.reshape(self.N * self.s, -1)] + self.offset
         return full[self.last[0], self.pin] - self.shift_vec[self.pin]
 
+    def grid_phase(self, W) -> np.ndarray:
+        """The phase of the guess W (:meth:`start_phase`) moved to the nearest one at which the
+        first pinned state is a whole multiple of its increment per interval (shift / N); every
+        pinned state moves by the same fraction of its own increment (one time shift, so the
+        angles keep their offsets).
+
+        Where the stage points fall on the cycle moves the discrete periodic solution by its
+        collocation error (the W8L50DF engine's peak cylinder pressure by 0.17 % between two
+        phases at 75 % load); a Newton solve pinned on this phase gives one discrete solution
+        per operating point, whatever the guess (a marched cold start, a transient's end)."""
+        phase = self.start_phase(W)
+        if not len(self.pin):
+            return phase
+        step = self.shift_vec[self.pin] / self.N
+        if step[0] == 0.0:
+            return phase
+        k = phase[0] / step[0]
+        return phase + (np.round(k) - k) * step
+
     def R(self, W, p, u):
         """Collocation residual at W (kept rows: group after group, interval after interval)."""
         ins = self._interval_inputs(W, p, u)
@@ -732,7 +751,7 @@ class PeriodicSolver:
         magnitude (the rounding floor).
         """
         W = np.asarray(W0, float).copy()
-        self.pin_values = self.start_phase(W)
+        self.pin_values = self.grid_phase(W)
         nom = self.nominal
         lu = None
         best = np.inf
@@ -1195,8 +1214,9 @@ def periodic_steady_state(
     on the W8L50DF engine two 12.5 % load steps with chord steps took 1.2 s where one 25 % step
     needed 11 Newton iterations, 7.5 s).
 
-    ``pin_phase``: the ``shift`` states (crank angles) start the period at the values of the
-    guess instead of closing periodically. An autonomous periodic orbit can be moved along
+    ``pin_phase``: the ``shift`` states (crank angles) start the period at fixed values
+    instead of closing periodically: a Newton solve's at the guess's phase moved onto the grid
+    (:meth:`PeriodicSolver.grid_phase`), chord steps' at their guess's. An autonomous periodic orbit can be moved along
     itself (any time shift of a solution is a solution), and each angle that only integrates a
     common speed adds one such freedom per cylinder when the kinematic tie between them has
     been differentiated away; the Jacobian is then singular. Pinning the angles fixes the

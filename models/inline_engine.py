@@ -16,7 +16,8 @@ Layout (names are the dotted prefixes of the parameters)::
     gov: PI on crank speed -> inj.rack;  wgc: PI on receiver pressure -> wg.opening
     vic (with [valve_timing] variable_intake_closing): inj fuel per cycle -> schedule ->
         the intake valves' closing shift (variable inlet valve closing)
-    catc: P (thermostatic band) on receiver temperature -> share of LT water through cac
+    catc: P (thermostatic band) on the receiver temperature seen through the thermostat
+        element's first-order lag cat_lag -> share of LT water through cac
 
 A V engine (``layout = "V"``) has this air and exhaust path once per bank, one turbocharger per
 bank: bank A's components keep the names above (``comp``, ``turb``, ``rec``, ``exh``...), bank
@@ -53,7 +54,7 @@ from seatwin.components.fluid import (
     Volume,
 )
 from seatwin.components.media import AirBurntGas
-from seatwin.components.signals import Constant, SmoothSchedule
+from seatwin.components.signals import Constant, FirstOrder, SmoothSchedule
 from seatwin.components.turbomachinery.machines import Compressor, Turbine, TurbochargerShaft
 from seatwin.components.turbomachinery.maps import (
     CompressorMap,
@@ -408,14 +409,22 @@ def build_engine(
             # charge-air temperature: a proportional thermostatic LT valve; the share of LT
             # water through the cooler rises from catc.y_min to 1 over the proportional band
             # 1/|catc.k| above the set point (no integral action: the temperature keeps a load
-            # and ambient dependence inside the band, as with a wax-element or P-band valve)
+            # and ambient dependence inside the band, as with a wax-element or P-band valve).
+            # The valve responds to the temperature through its element's lag (cat_lag.T, many
+            # seconds): it sees the cycle-mean receiver temperature. A valve without it would
+            # follow the receiver's in-cycle pulses, and where the share sits near the knee of
+            # the cooler's heat rate (coolant capacity C_coolant y about the air's m cp, as at
+            # 25 % load) the periodic solve's Newton steps would overshoot Q_flow by more than
+            # Q itself (docs/engine.md, the charge-air thermostat)
             cat_set = s.add(Constant(f"cat_set{sfx}", k=313.0, unit="K"))
             catc = s.add(
                 PID(f"catc{sfx}", k=-1.0 / 8.0, controller_type="P", y_min=0.02, y_max=1.0,
                     unit_u="K")
             )  # fmt: skip
+            cat_lag = s.add(FirstOrder(f"cat_lag{sfx}", T=10.0, y_start=320.0))
             s.connect(cat_set.y, catc.u_s)
-            s.connect(path["tca"].T, catc.u_m)
+            s.connect(path["tca"].T, cat_lag.u)
+            s.connect(cat_lag.y, catc.u_m)
             s.connect(catc.y, path["cac"].coolant_fraction)
     else:
         rack = s.add(Constant("rack", k=0.5))
