@@ -3,10 +3,12 @@ warm starts and sensitivities."""
 
 import math
 
+import casadi as ca
 import numpy as np
 import pytest
 from seatwin.assembly import System
 from seatwin.assembly.periodic import Symmetry, periodic_steady_state
+from seatwin.components.base import Component
 from seatwin.components.signals import Sine
 from seatwin.components.thermal import (
     FixedTemperature,
@@ -255,3 +257,53 @@ def test_warm_start_from_a_coarser_grid():
     np.testing.assert_allclose(fine.X, direct.X, rtol=0, atol=1e-7)
     # a linear model: one Newton step from any guess
     assert fine.iterations <= 1
+
+
+class _CoggingRotor(Component):
+    """An autonomous rotating orbit: a rotor with a cogging torque, held at its set speed by a
+    PI governor (the engine's crank and governor in miniature)::
+
+        d theta/dt = omega,   J d omega/dt = u - b omega - a sin(theta)
+        dI/dt = omega_set - omega,   u = kp (omega_set - omega) + ki I
+
+    theta [rad] grows by 2 pi per period 2 pi / omega_set; any time shift of the periodic orbit
+    is another one (the phase is free)."""
+
+    def __init__(self, name, omega_set=2 * math.pi * F):
+        super().__init__(name)
+        th = self.state("theta", 0.0, "rad", "rotor angle")
+        w = self.state("omega", omega_set, "rad/s", "rotor speed")
+        integ = self.state("I", 1.0, "rad", "governor integral of the speed error")
+        J, b, a = 0.01, 0.002, 0.05  # kg m2, N m s/rad, N m
+        kp, ki = 0.2, 1.0  # N m s/rad, N m/rad
+        u = kp * (omega_set - w) + ki * integ
+        self.equation(self.der(th), w, "d theta/dt = omega")
+        self.equation(J * self.der(w), u - b * w - a * ca.sin(th), "rotor torque balance")
+        self.equation(self.der(integ), omega_set - w, "governor integral")
+
+
+def test_newton_pins_an_autonomous_orbit_on_the_grid_phase_whatever_the_guess():
+    """Where the stage points fall on an autonomous orbit moves its discrete solution by the
+    collocation error; a Newton solve pins the angle at a whole multiple of its increment per
+    interval, so guesses of different phases give one discrete solution."""
+    from dataclasses import replace
+
+    s = System("rotor")
+    s.add(_CoggingRotor("rotor"))
+    model = s.build()
+    period, n = 1 / F, 24
+    step = 2 * math.pi / n  # the angle's increment per interval [rad]
+    kw = dict(shift={"rotor.theta": 2 * math.pi}, pin_phase=True, chord=False)
+    a = periodic_steady_state(model, period, n, guess="simulate", **kw)
+    j = model.x_names.index("rotor.theta")
+    # on the grid: a whole number of increments (to rounding)
+    k = a.pin_values[0] / step
+    assert abs(k - round(k)) < 1e-9
+    for frac in (0.3, -0.45):  # guesses 0.3 and 0.45 of an interval off the grid's phase
+        X = a.X.copy()
+        X[:, j] += frac * step
+        guess = replace(a, W=a._solver.guess_from_trajectory(X, a.Z))
+        b = periodic_steady_state(model, period, n, guess=guess, **kw)
+        assert b.pin_values[0] == pytest.approx(a.pin_values[0], abs=1e-12)
+        # the same discrete solution: every value to the Newton tolerance (1e-9 scaled)
+        np.testing.assert_allclose(b.X, a.X, rtol=1e-8, atol=1e-8)
