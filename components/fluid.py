@@ -908,10 +908,16 @@ class HeatExchanger(_TwoPort):
             )
         Q = self.output("Q_flow", "W", "heat flow from the primary stream to the coolant")
         eff = self.output("effectiveness", "1", "effectiveness Q / (C_min (T_1,in - T_2,in))")
-        self.equation(Q, counterflow_heat_rate(UA, C1, C2) * (T1_in - T2_in), "Q = eps C_min dT")
+        # the heat per unit mass of each stream, q = eps C_min dT / |m|, is written out rather
+        # than taken as Q / |m| of the unknown Q: eps C_min / |m| stays below cp as the flow
+        # passes through zero, where an iterate's Q / |m| would not (Q of 1e5 W over |m| of
+        # m_flow_small, 1e-5 kg/s, made an enthalpy of 1e10 J/kg in a Newton step of a cycle
+        # whose compressor flow reverses during a leaking intake valve's blow-back)
+        rate = counterflow_heat_rate(UA, C1, C2)  # eps C_min [W/K]
+        q1 = rate / _regabs(m1, eps) * (T1_in - T2_in)
+        self.equation(Q, q1 * _regabs(m1, eps), "Q = eps C_min dT")
         c_min, c_max = ca.fmin(C1, C2), ca.fmax(C1, C2)
         self.equation(eff, counterflow_effectiveness(UA / c_min, c_min / c_max), "eps(NTU, Cr)")
-        q1 = Q / _regabs(m1, eps)
         self.equation(
             self.port_b.h_outflow,
             self.port_a.in_stream("h_outflow") - q1,
@@ -926,7 +932,7 @@ class HeatExchanger(_TwoPort):
             T2_out = self.output("T_coolant_out", "K", "coolant outlet temperature", T_coolant_in)
             self.equation(T2_out, T2_in + Q / C2, "T_coolant_out = T_coolant_in + Q / C")
         else:
-            q2 = Q / _regabs(m2, eps)
+            q2 = rate / _regabs(m2, eps) * (T1_in - T2_in)
             self.equation(
                 self.coolant_b.h_outflow,
                 self.coolant_a.in_stream("h_outflow") + q2,
