@@ -339,6 +339,8 @@ def run_case(setup, name, seed, cases=None, levels=None, repeats=1, params=None,
         "adopted_parameters": res.get("adopted_parameters"),
         "closure": (res.get("closure") or {}).get("form"),
         "closure_explained": (res.get("closure") or {}).get("explained"),
+        # every location the closure was fitted at, with its chi-square and criterion
+        "closure_candidates": (res.get("closure") or {}).get("candidates"),
         "seconds": secs,
         "timings": res.get("timings"),
         "n_points": len(rec),

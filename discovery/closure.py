@@ -83,18 +83,19 @@ def sparse_t(X, y, w, t_min=2.0):
     return xi
 
 
-def _location_state(ev, op, comps, setup, row):
+def _location_state(ev, key, row, params, comps, setup):
     """Mass flow [kg/s] through and temperature difference [K] to the environment of the
-    location's first component that has them."""
+    location's first component that has them (the evaluator's :meth:`state` of the point: a
+    steady value, or an engine's cycle average); None where no component has them."""
     m = dT = None
     T_env = setup.environment_value("temperature", row)
     for c in comps:
         names = [f"{c}.m_flow", f"{c}.T_a", f"{c}.T", f"{c}.port_1.m_flow"]
+        vals = ev.state(key, row, params, names)
         for n in names:
-            try:
-                v = op[n]
-            except Exception:
+            if n not in vals:
                 continue
+            v = vals[n]
             if n.endswith("m_flow") and m is None:
                 m = abs(v)
             elif dT is None and (n.endswith(".T") or n.endswith(".T_a")):
@@ -117,8 +118,8 @@ def sparse_closure(setup, ev, rec, hyp, value, params, n_boot=200, keep=0.6, see
     u = 1.0 / np.sqrt(gg)
     ms, dts = [], []
     for key, row in rec.conditions.iterrows():
-        op = ev.solve(key, row.to_dict(), params)
-        m, dT = _location_state(ev, op, hyp.components or (hyp.location,), setup, row.to_dict())
+        comps = hyp.components or (hyp.location,)
+        m, dT = _location_state(ev, key, row.to_dict(), params, comps, setup)
         ms.append(np.nan if m is None else m)
         dts.append(np.nan if dT is None else dT)
     m, dT = np.asarray(ms, float), np.asarray(dts, float)

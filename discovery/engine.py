@@ -249,6 +249,19 @@ class EngineEvaluator:
         frame = pd.DataFrame(Yp, index=conditions.index, columns=list(channels))
         return (frame, D) if wrt else frame
 
+    def state(self, key, row: dict, params: dict, names) -> dict:
+        """The named model variables at one point (``{name: value}``; names the engine does not
+        have are left out): their averages over the solved cycle (the collocation
+        quadrature), what a steady reading of a pulsating flow or temperature gives."""
+        sol = self.solve(key, row, params).solution
+        out = {}
+        for n in names:
+            try:
+                out[n] = sol.means([n])[n]
+            except KeyError:
+                continue
+        return out
+
     def value(self, name: str, params=None) -> float:
         """A parameter's current value; a ``*`` pattern (a strength shared by repeated units,
         every match set alike) gives its first match's."""

@@ -216,6 +216,18 @@ class SteadyEvaluator:
         frame = pd.DataFrame(Yp, index=conditions.index, columns=list(channels))
         return (frame, D) if wrt else frame
 
+    def state(self, key, row: dict, params: dict, names) -> dict:
+        """The named model variables at one point (``{name: value}``; names the model does not
+        have are left out): the steady state's values."""
+        op = self.solve(key, row, params)
+        out = {}
+        for n in names:
+            try:
+                out[n] = float(op[n])
+            except (KeyError, ValueError, IndexError, TypeError):
+                continue
+        return out
+
     def value(self, name: str, params=None) -> float:
         """A parameter's current value (set-up overrides, else the system's default)."""
         if params and name in params:

@@ -25,8 +25,10 @@ one recordings format (:mod:`seatwin.models.recordings`) and never sees how they
    and refit (strength free, existing parameters held near their commissioning values by their
    priors); the one with the smallest chi-square is adopted. Explained when ``chi2 <=
    chi2_{1-alpha}(n - 1)``; the verdict is "sensor fault" for a sensor hypothesis, "missing
-   physics" otherwise. When nothing explains the residual, a sparse closure is fitted at the
-   best physical location (:mod:`seatwin.discovery.closure`).
+   physics" otherwise. When nothing explains the residual, a sparse closure
+   (:mod:`seatwin.discovery.closure`) is fitted at each of several candidate locations (the
+   best by the two-sided score, and the hypotheses a significantly moved prior absorbs) and the
+   one of the best penalised likelihood adopted (:mod:`seatwin.discovery.closure_location`).
 6. **Show the fit improve**: chi-square and RMS of the whitened residuals on the held-out
    points, before (commissioning model) and after (new version), per channel and per point.
 """
@@ -41,9 +43,10 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
+from . import closure_location as cloc
 from .evaluate import evaluator
 from .fit import fit
-from .hypotheses import apply_closure, closure_insertable, is_sensor, library
+from .hypotheses import is_sensor, library
 from .locate import ALIAS_COS, discriminating_point, score_tests
 from .sensors import rank_sensors
 from .setup import SetupError
@@ -440,46 +443,51 @@ def discover(
             h, fr, ev = best
             adopted_ev = ev
             explained = fr.chi2 <= thr1
-            closure_at = None
+            top = scores[0]
+            rivals = [s for s in scores[1:] if s.hypothesis.key in top.aliased_with] or [
+                s for s in scores[1:2] if s.score > 0.5 * top.score
+            ]
+            lap("refits")
+            if experiments and rivals:
+                result["experiment"] = _experiment(aug, setup, channels, train, top, rivals[0])
+                result["experiment"].update(_sensors(aug, probe, setup, train, top, rivals[0]))
+                lap("experiment")
             if not explained and closure:
-                # no single library term explains the residual: the closure goes to the best
-                # physical location by the two-sided score (a closure may change sign; a
-                # sensor fault is a simple, constant signature)
-                cand = max(
-                    (
-                        s
-                        for s in scores
-                        if not s.hypothesis.is_sensor
-                        and (s.hypothesis.edit[0] == "modify" or s.beta > 0)
-                    ),
-                    key=lambda s: s.two_sided,
-                    default=None,
+                # no single library term explains the residual: a sparse closure at the best
+                # of several candidate locations by penalised likelihood (a closure may change
+                # sign; a sensor fault is a simple, constant signature)
+                cands = cloc.candidates(scores, testable, J, G, cal_names, rt, theta0)
+                say(
+                    "not explained to noise: closure candidates "
+                    + "; ".join(f"{c['hypothesis'].key} ({c['reason']})" for c in cands)
                 )
-                if cand is not None:
-                    import dataclasses
-
-                    h2 = dataclasses.replace(cand.hypothesis, sign=0)
-                    vs_sys, vs_links = edited_system(
-                        setup, [h2], parameter_file, _typical_flow(setup)
-                    )
-                    ev2 = evaluator(vs_sys, setup, vs_links, reference=base)
-                    if hasattr(ev2, "starts"):
-                        ev2.starts = aug
-                    pars = _prior_params(setup, ev2) + [
-                        _strength_param(h2, cand.beta, cand.uncertainty)
-                    ]
-                    try:
-                        fr2 = fit(ev2, train, pars)
-                        closure_at = (h2, fr2, ev2)
-                        say(f"  closure location {h2.key}: two-sided refit chi2 {fr2.chi2:.1f}")
-                    except Exception as err:
-                        say(f"  closure location {h2.key}: refit failed ({err})")
-            if closure_at is not None:
-                h, fr, ev = closure_at
-                adopted_ev = ev
+                ctx = {
+                    "setup": setup,
+                    "parameter_file": parameter_file,
+                    "base": base,
+                    "aug": aug,
+                    "train": train,
+                    "seed": seed,
+                    "alpha": alpha,
+                    "typical_flow": _typical_flow(setup),
+                    "prior_params": _prior_params,
+                    "strength_param": _strength_param,
+                    "whitened": whitened,
+                }
+                chosen, reports = cloc.select(
+                    ctx, cands, {c[0].key: c for c in confirmed}, alpha, say
+                )
+                if chosen is not None:
+                    h, fr, ev = chosen["h"], chosen["fit"], chosen["evaluator"]
+                    adopted_ev = ev
+                    result["closure"] = dict(chosen["closure"], candidates=reports)
+                    if chosen["version"] is not None:
+                        closure_version = chosen["version"][:4]
+                lap("closure")
             adopted_h = [h]
             adopted_fit = fr
-            new_values = dict(fr.values)
+            # the adopted version's parameters: the inserted closure's, else the refit's
+            new_values = dict(closure_version[1] if closure_version else fr.values)
             result["verdict"] = h.verdict if explained else "missing physics"
             result["adopted"] = {
                 "hypothesis": h.kind,
@@ -495,75 +503,21 @@ def discover(
                 "parameters": fr.values,
                 "parameter_uncertainties": fr.uncertainties,
             }
-            top = scores[0]
-            rivals = [s for s in scores[1:] if s.hypothesis.key in top.aliased_with] or [
-                s for s in scores[1:2] if s.score > 0.5 * top.score
-            ]
-            lap("refits")
-            if experiments and rivals:
-                result["experiment"] = _experiment(aug, setup, channels, train, top, rivals[0])
-                result["experiment"].update(_sensors(aug, probe, setup, train, top, rivals[0]))
-                lap("experiment")
-            if closure and not explained and not h.is_sensor:
-                from .closure import sparse_closure
-
-                say(f"not explained to noise: sparse closure of {h.key}")
-                try:
-                    result["closure"] = sparse_closure(
-                        setup, ev, train, h, fr.values[h.strength], fr.values, seed=seed
-                    )
-                except Exception as err:  # reported, the adopted version stands
-                    result["closure"] = {"location": h.location, "error": str(err)}
+            if closure_version is not None:
                 cl = result["closure"]
-                used = {f: v for f, v in (cl.get("coefficients") or {}).items() if v != 0.0}
-                if used and closure_insertable(h, used):
-                    # the closure written into the model: the new version to show on held-out
-                    sysc = base_system(setup, parameter_file)
-                    names = apply_closure(sysc, h, used, cl["m_ref"])
-                    evc = evaluator(sysc, setup, {}, reference=base)
-                    if hasattr(evc, "starts"):
-                        evc.starts = aug
-                    # refit the closure's coefficients (free) with the existing parameters
-                    # (priors) by least squares; start: the sparse regression's values
-                    pars = _prior_params(setup, evc, fr.values) + [
-                        {
-                            "name": nm,
-                            "start": xi,
-                            "lower": None,
-                            "upper": None,
-                            "prior": None,
-                            "scale": max(abs(xi), 1e-3),
-                        }
-                        for nm, xi in zip(names, used.values(), strict=True)
-                    ]
-                    frc = fit(evc, train, pars)
-                    vals = dict(frc.values)
-                    used = {f: vals[nm] for f, nm in zip(used, names, strict=True)}
-                    cl["refit"] = frc.as_dict()
-                    rc = whitened(train, evc.predict(train.conditions, channels, vals))
-                    thr_c = float(stats.chi2.ppf(1.0 - alpha, n - len(used)))
-                    cl.update(
-                        inserted=True,
-                        parameters=names,
-                        chi2_train=float(np.sum(rc**2)),
-                        threshold=thr_c,
-                        explained=bool(np.sum(rc**2) <= thr_c),
-                    )
-                    cl["form_regression"] = cl["form"]
-                    cl["form"] = f"{h.strength} = " + " + ".join(
-                        f"{v:.4g}" + ("" if f == "1" else f" {f}") for f, v in used.items()
-                    )
-                    result["adopted"].update(
-                        closure=cl["form"],
-                        explained=cl["explained"],
-                        chi2=cl["chi2_train"],
-                        threshold=thr_c,
-                        parameters=vals,
-                        parameter_uncertainties=frc.uncertainties,
-                    )
-                    closure_version = (evc, vals, names, used)
-                    say(f"closure inserted: train chi2 {cl['chi2_train']:.1f} (limit {thr_c:.1f})")
-                lap("closure")
+                frc = chosen["version"][4]
+                result["adopted"].update(
+                    closure=cl["form"],
+                    explained=cl["explained"],
+                    chi2=cl["chi2_train"],
+                    threshold=cl["threshold"],
+                    parameters=closure_version[1],
+                    parameter_uncertainties=frc.uncertainties,
+                )
+                say(
+                    f"closure inserted at {h.key}: train chi2 {cl['chi2_train']:.1f} "
+                    f"(limit {cl['threshold']:.1f})"
+                )
     result["adopted_parameters"] = new_values
     # 6. held-out comparison
     if hold is not None and len(hold):

@@ -3,8 +3,9 @@
 Plots: whitened residuals by channel x held-out point before and after (heat maps), the
 hypothesis ranking with its scores, parity of measured against predicted (held out, before and
 after), and the sparse closure's inclusion probabilities when one was fitted. Tables: the
-ranking, and the sensors that would separate the two best hypotheses (when they are aliased or
-nearly tied).
+ranking, the sensors that would separate the two best hypotheses (when they are aliased or
+nearly tied), and the closure's candidate locations with their chi-square (when a closure was
+fitted).
 """
 
 from __future__ import annotations
@@ -148,9 +149,29 @@ def write_report(result: dict, out: str | Path) -> Path:
             "<th>location</th><th>score</th><th>coefficient (linearised)</th><th>aliased with"
             f"</th></tr>{rows}</table>"
         )
+    cands = (cl or {}).get("candidates") or []
+    if cands:
+        crow = "".join(
+            f"<tr><td>{html.escape(c['hypothesis'])} @ {html.escape(c['location'])}</td>"
+            f"<td>{html.escape(c['reason'])}</td><td>{_num(c.get('chi2_constant'))}</td>"
+            f"<td>{html.escape(str(c.get('closure') or '-'))}</td><td>{_num(c.get('chi2'))}</td>"
+            f"<td>{_num(c.get('criterion'))}</td><td>{'yes' if c.get('adopted') else ''}</td></tr>"
+            for c in cands
+        )
+        body.append(
+            "<h2>Closure locations</h2><p>chi-square of each location's refit (data and "
+            "prior), the criterion adds chi2_{1-alpha}(1) per new parameter.</p>"
+            "<table border=1 cellpadding=3><tr><th>location</th><th>candidate because</th>"
+            "<th>constant chi2</th><th>closure inserted</th><th>chi2</th><th>criterion</th>"
+            f"<th>adopted</th></tr>{crow}</table>"
+        )
     for f, cap in figs:
         body.append(f"<figure><img src='{f}'><figcaption>{html.escape(cap)}</figcaption></figure>")
     (out / "index.html").write_text(
         "<!doctype html><meta charset='utf-8'><title>seatwin discover</title>" + "\n".join(body)
     )
     return out / "index.html"
+
+
+def _num(v) -> str:
+    return "-" if v is None else f"{v:.1f}"

@@ -123,6 +123,54 @@ def test_score_test_recovers_a_strength_and_ignores_what_parameters_absorb():
     assert sc["wrong sign"].score == 0.0
 
 
+def test_closure_candidates_include_what_a_moved_prior_absorbs():
+    """A hypothesis whose signature is a prior's scores nothing (the prior absorbs it) but is a
+    closure candidate when the re-tune moved that prior, at the prior's component only."""
+    from seatwin.discovery.closure_location import candidates
+    from seatwin.discovery.hypotheses import Hypothesis
+
+    rng = np.random.default_rng(5)
+    n = 40
+    # two priors with orthogonal whitened signatures (so the start strength below is exact)
+    J, _ = np.linalg.qr(rng.normal(size=(n, 2)))
+    J = J * np.array([30.0, 20.0])
+
+    def hyp(kind, comp, sign=1):
+        edit = ("modify", comp, "x", "loss", "f")
+        return Hypothesis(kind, comp, f"{comp}.f_{kind}", "1", kind, (comp,), sign, edit=edit)
+
+    hs = [
+        hyp("loss", "a"),  # the signature of prior a.x (opposite sign: a loss lowers x)
+        hyp("loss", "b"),  # the signature of prior b.y, which did not move significantly
+        hyp("loss", "c"),  # the signature of a.x, at another component
+        hyp("free1", "d"),
+        hyp("free2", "e"),
+        hyp("free3", "f"),
+    ]
+    g_free = rng.normal(size=(n, 3))
+    G = np.column_stack([-0.9 * J[:, 0], -1.1 * J[:, 1], -0.5 * J[:, 0], g_free])
+    r = g_free @ np.array([3.0, 2.0, 0.5]) + J @ np.array([0.1, 0.01])
+    scores = score_tests(r, J, G, hs, prior_sigma=np.array([0.02, 0.02]))
+
+    class Retune:  # the re-tune's result: a.x moved by 5 and b.y by 0.5 posterior sigma
+        values = {"a.x": 1.0 + 5 * 0.004, "b.y": 2.0 + 0.5 * 0.004}
+        uncertainties = {"a.x": 0.004, "b.y": 0.004}
+
+    theta0 = {"a.x": 1.0, "b.y": 2.0}
+    cands = candidates(scores, hs, J, G, ["a.x", "b.y"], Retune, theta0, n_top=2)
+    keys = [c["hypothesis"].key for c in cands]
+    # the two best by the two-sided score (the free signatures with the largest strengths),
+    # then the hypothesis at a.x's component; b's (prior not moved) and c's (another
+    # component) are no candidates
+    assert keys == ["free1 @ d", "free2 @ e", "loss @ a"]
+    assert "a.x" in cands[2]["reason"]
+    # it starts where the re-tune ended (zero strength); the ranked ones at the commissioning
+    # values with their score test's estimate
+    assert cands[2]["start"] == Retune.values and cands[2]["beta"] == 0.0
+    first = next(s for s in scores if s.hypothesis.key == "free1 @ d")
+    assert cands[0]["start"] is None and cands[0]["beta"] == first.beta
+
+
 def test_stlsq_recovers_a_sparse_form():
     x = np.linspace(0.5, 1.5, 12)
     X = np.column_stack([np.ones_like(x), x, x**2])

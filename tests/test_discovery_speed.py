@@ -84,6 +84,16 @@ def test_a_point_asked_again_with_the_same_parameter_vector_is_the_stored_one(se
     assert other is not pt and base.n_solves == solves + 1
 
 
+def test_the_state_of_a_point_is_its_cycle_average(setup, base):
+    # what a closure regresses on, on an engine: the compressor's mass flow averaged over the
+    # solved cycle is the engine's air_mass_flow output (the cycle mean of the flow into its
+    # one compressor, comp.port_a.m_flow = comp.m_flow): the same quadrature, equal to rounding
+    pt = base.solve(KEY, ROW, {})
+    st = base.state(KEY, ROW, {}, ["comp.m_flow", "comp.no_such_variable"])
+    assert list(st) == ["comp.m_flow"]  # a name the engine does not have is left out
+    assert st["comp.m_flow"] == pytest.approx(pt.outputs["air_mass_flow"], rel=1e-12)
+
+
 def test_a_fork_shares_the_engine_and_the_stored_points_but_starts_from_its_own(setup, base):
     pt = base.solve(KEY, ROW, {})
     f = base.fork()
