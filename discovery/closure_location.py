@@ -68,10 +68,9 @@ def candidates(scores, hypotheses, J, G, cal_names, rt, theta0, n_top=2, z_min=2
     """The closure's candidate locations (module docstring): a list of dicts ``{"hypothesis",
     "reason", "beta", "scale", "start"}``, without repeats: the constant refit starts from the
     strength ``beta`` (of scale ``scale``) with the priors at ``start`` (None: their
-    commissioning values). A hypothesis a moved prior absorbs starts where the re-tune ended
-    (the priors at its values, zero strength: the prior and the constant strength move the
-    outputs alike, so that is already the best constant version up to how the priors share
-    the shift). ``J`` (n x p) and ``G`` (n x h) are the whitened signatures of the priors
+    commissioning values). A hypothesis a moved prior absorbs has no score estimate (the prior
+    takes its constant form): it starts at zero strength, the commissioning model, whose
+    points are solved. ``J`` (n x p) and ``G`` (n x h) are the whitened signatures of the priors
     ``cal_names`` and of ``hypotheses`` at zero strength."""
     out: dict = {}
 
@@ -111,17 +110,20 @@ def candidates(scores, hypotheses, J, G, cal_names, rt, theta0, n_top=2, z_min=2
                 "reason": f"re-tune moved {p} by {z:+.1f} posterior sigma (signature cos {c:+.3f})",
                 "beta": 0.0,
                 "scale": 1.0 / np.sqrt(gg),
-                "start": dict(rt.values),
+                "start": None,
             }
     return list(out.values())
 
 
 def _interior(fr, h) -> bool:
-    """Whether the strength of the one-sided refit ``fr`` of ``h`` is off its bounds (then the
-    free-sign refit has the same optimum)."""
+    """Whether the strength of the refit ``fr`` of ``h`` is off the bounds of a one-sided
+    hypothesis (:func:`seatwin.discovery.pipeline._strength_param`: 0, and 0.99 for a
+    fraction); then the free-sign refit has the same optimum."""
+    if h.sign <= 0:
+        return True
     v, u = fr.values[h.strength], fr.uncertainties.get(h.strength, np.nan)
     tol = 1e-3 * (u if np.isfinite(u) and u > 0 else max(abs(v), 1e-300))
-    return v - 0.0 > tol and not (h.unit == "1" and 0.99 - v <= tol)
+    return v > tol and not (h.unit == "1" and 0.99 - v <= tol)
 
 
 def select(ctx, cands, confirmed, alpha, say) -> tuple[dict | None, list[dict]]:

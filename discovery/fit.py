@@ -11,6 +11,11 @@ scipy's trust-region reflective Gauss-Newton (``least_squares(method="trf")``, B
 Li 1999) within the bounds, with the Jacobian from the model's exact sensitivities. At the
 optimum ``F = J^T J`` of the whitened residuals (data and prior rows) is the Fisher information
 and ``cov = F^-1`` the linearised covariance; ``u(theta_k) = sqrt(cov_kk)``.
+
+A trial point where the model has no solution (the evaluator raises a solver error or finds an
+implausible root) gives non-finite residuals, which the trust region rejects like a step that
+does not reduce the objective (its radius shrinks to a quarter of the step); the result's
+``message`` counts such points. A start the model cannot solve is an error.
 """
 
 from __future__ import annotations
@@ -71,6 +76,7 @@ def fit(evaluator, rec, params: list[dict], base_params=None, max_nfev: int = 30
     sig = rec.sigma[channels].to_numpy()
     cache: dict = {}
     count = [0]
+    n_bad, last_error = [0], [""]  # trial points the model could not solve
     Jp = np.zeros((len(priors), len(names)))
     for row, (k, (_, u0)) in enumerate(priors):
         Jp[row, k] = scale[k] / u0
@@ -84,7 +90,18 @@ def fit(evaluator, rec, params: list[dict], base_params=None, max_nfev: int = 30
         # the evaluator solves no point twice (its points are stored by parameter values)
         key = ("r", tuple(np.round(x, 15)))
         if key not in cache:
-            Y = evaluator.predict(rec.conditions, channels, theta_of(x))
+            try:
+                Y = evaluator.predict(rec.conditions, channels, theta_of(x))
+            except (RuntimeError, ValueError, ArithmeticError) as err:
+                if not cache:  # the start: nothing to fit from
+                    raise
+                # a trial point where the model has no solution (a solver error, an
+                # implausible root): non-finite residuals, which the trust region rejects,
+                # shrinking its radius to a quarter of the step (scipy's trf)
+                n_bad[0] += 1
+                last_error[0] = str(err)
+                cache[key] = np.full(meas.size + len(priors), np.nan)
+                return cache[key]
             count[0] += len(rec)
             r = ((meas - Y.to_numpy()) / sig).ravel()
             pr = np.array([(x[k] * scale[k] - t0) / u0 for k, (t0, u0) in priors])
@@ -130,6 +147,7 @@ def fit(evaluator, rec, params: list[dict], base_params=None, max_nfev: int = 30
         n,
         count[0],
         bool(res.success),
-        str(res.message),
+        str(res.message)
+        + (f"; {n_bad[0]} trial point(s) not solved, last: {last_error[0]}" if n_bad[0] else ""),
         {p["name"]: float(p["start"]) for p in params},
     )

@@ -164,11 +164,51 @@ def test_closure_candidates_include_what_a_moved_prior_absorbs():
     # component) are no candidates
     assert keys == ["free1 @ d", "free2 @ e", "loss @ a"]
     assert "a.x" in cands[2]["reason"]
-    # it starts where the re-tune ended (zero strength); the ranked ones at the commissioning
-    # values with their score test's estimate
-    assert cands[2]["start"] == Retune.values and cands[2]["beta"] == 0.0
+    # it starts from the commissioning model (zero strength); the ranked ones at the
+    # commissioning values with their score test's estimate
+    assert cands[2]["start"] is None and cands[2]["beta"] == 0.0
     first = next(s for s in scores if s.hypothesis.key == "free1 @ d")
     assert cands[0]["start"] is None and cands[0]["beta"] == first.beta
+
+
+def test_a_trial_point_the_model_cannot_solve_is_a_rejected_step():
+    """The fit's trust region treats a trial point where the model raises (no solution there) as
+    a rejected step and still reaches the optimum; a start it cannot solve is an error."""
+    from types import SimpleNamespace
+
+    from seatwin.discovery.fit import fit
+
+    t = np.linspace(0.1, 1.0, 8)
+    cond = pd.DataFrame({"t": t}, index=[f"p{i}" for i in range(len(t))])
+
+    class Rec(SimpleNamespace):
+        def __len__(self):
+            return len(t)
+
+    rec = Rec(
+        channels=["y"],
+        conditions=cond,
+        values=pd.DataFrame({"y": 3.0 * t}, index=cond.index),
+        sigma=pd.DataFrame({"y": np.full(len(t), 0.1)}, index=cond.index),
+    )
+
+    class Model:  # y = a^2 t, with no solution for a in (1.9, 2.1) (a broken region)
+        def predict(self, conditions, channels, params, wrt=()):
+            a = params["a"]
+            if 1.9 < a < 2.1:
+                raise RuntimeError(f"no solution at a = {a:g}")
+            tt = conditions["t"].to_numpy()
+            Y = pd.DataFrame({"y": a * a * tt}, index=conditions.index)
+            return (Y, (2.0 * a * tt)[:, None, None]) if wrt else Y
+
+    par = {"name": "a", "lower": None, "upper": None, "prior": None, "scale": 1.0}
+    # from a = 1 the Gauss-Newton step (3 - a^2) / (2 a) = 1 lands on a = 2, in the broken
+    # region: rejected, the radius shrinks, and the fit goes on to a = sqrt(3)
+    res = fit(Model(), rec, [{**par, "start": 1.0}])
+    assert "1 trial point(s) not solved" in res.message
+    assert res.values["a"] == pytest.approx(np.sqrt(3.0), rel=1e-9) and res.chi2 < 1e-12
+    with pytest.raises(RuntimeError, match="no solution at a = 2"):
+        fit(Model(), rec, [{**par, "start": 2.0}])
 
 
 def test_stlsq_recovers_a_sparse_form():
