@@ -622,38 +622,24 @@ class PeriodicSolver:
         full = Wext[self.idx.reshape(self.N * self.s, -1)] + self.offset
         return full[self.last[0], self.pin] - self.shift_vec[self.pin]
 
-    def canonical_phase(self, W) -> tuple[np.ndarray, np.ndarray]:
-        """The guess W moved along its orbit to the canonical phase, and the pinned values
-        there: ``(W, pins)``. Canonical: the first pinned state starts the period at a whole
-        multiple of its per-period shift (a crank angle at 0 mod 720 deg CA), on every grid.
-
-        W is rotated by whole intervals (its stage values moved cyclically, the states of the
-        rows that wrap around continued by their shift, whole periods taken off); what is left,
-        under half an interval, the pinned values take up (the first rounded to the multiple,
-        every pinned state moved by the same fraction of its increment per interval, so the
-        angles keep their offsets) and Newton removes from the guess.
+    def grid_phase(self, W) -> np.ndarray:
+        """The phase of the guess W (:meth:`start_phase`) moved to the nearest one at which the
+        first pinned state is a whole multiple of its increment per interval (shift / N); every
+        pinned state moves by the same fraction of its own increment (one time shift, so the
+        angles keep their offsets).
 
         Where the stage points fall on the cycle moves the discrete periodic solution by its
         collocation error (the W8L50DF engine's peak cylinder pressure by 0.17 % between two
-        phases 1.3 deg CA apart at 75 % load); a Newton solve pinned at this phase gives one
-        discrete solution per operating point and grid, whatever the guess (a marched cold
-        start, a transient's end, another grid's solution)."""
+        phases at 75 % load); a Newton solve pinned on this phase gives one discrete solution
+        per operating point, whatever the guess (a marched cold start, a transient's end)."""
         phase = self.start_phase(W)
-        if not len(self.pin) or self.shift_vec[self.pin[0]] == 0.0:
-            return W, phase
-        j0, N = self.pin[0], self.N
-        shift0 = self.shift_vec[j0]
-        m = int(round(-phase[0] / shift0 * N)) % N  # the interval where the angle passes 0
-        X, Z = self.expand(W)
-        if m:
-            rows = m * self.s
-            X = np.concatenate([X[rows:], X[:rows] + self.shift_vec], axis=0)
-            Z = np.concatenate([Z[rows:], Z[:rows]], axis=0)
-        X = X - np.round((X[-1, j0] - shift0) / shift0) * self.shift_vec  # whole periods off
-        W = self.guess_from_trajectory(X, Z)
-        phase = self.start_phase(W)
-        k = phase[0] / shift0
-        return W, phase - k * self.shift_vec[self.pin]
+        if not len(self.pin):
+            return phase
+        step = self.shift_vec[self.pin] / self.N
+        if step[0] == 0.0:
+            return phase
+        k = phase[0] / step[0]
+        return phase + (np.round(k) - k) * step
 
     def R(self, W, p, u):
         """Collocation residual at W (kept rows: group after group, interval after interval)."""
@@ -764,7 +750,8 @@ class PeriodicSolver:
         ``tol``, or below ``1000 tol`` with a Newton correction under 1e-9 of every variable's
         magnitude (the rounding floor).
         """
-        W, self.pin_values = self.canonical_phase(np.asarray(W0, float).copy())
+        W = np.asarray(W0, float).copy()
+        self.pin_values = self.grid_phase(W)
         nom = self.nominal
         lu = None
         best = np.inf
@@ -1228,14 +1215,13 @@ def periodic_steady_state(
     needed 11 Newton iterations, 7.5 s).
 
     ``pin_phase``: the ``shift`` states (crank angles) start the period at fixed values
-    instead of closing periodically: a Newton solve's at the canonical phase, its guess moved
-    there (:meth:`PeriodicSolver.canonical_phase`), chord steps' at their guess's. An
-    autonomous periodic orbit can be moved along itself (any time shift of a solution is a
-    solution), and each angle that only integrates a common speed adds one such freedom per
-    cylinder when the kinematic tie between them has been differentiated away; the Jacobian is
-    then singular. Pinning the angles fixes the
-    phase; the speed's own periodicity (a governor's integral action) still makes every angle
-    advance by its shift over the period.
+    instead of closing periodically: a Newton solve's at the guess's phase moved onto the grid
+    (:meth:`PeriodicSolver.grid_phase`), chord steps' at their guess's. An autonomous periodic
+    orbit can be moved along itself (any time shift of a solution is a solution), and each
+    angle that only integrates a common speed adds one such freedom per cylinder when the
+    kinematic tie between them has been differentiated away; the Jacobian is then singular.
+    Pinning the angles fixes the phase; the speed's own periodicity (a governor's integral
+    action) still makes every angle advance by its shift over the period.
     """
     p = model.parameter_vector(params)
     u = model.input_vector(inputs)

@@ -22,24 +22,21 @@ ROW = {"load_pct": 75.0, "ambient_T": 298.0}  # a shipped point's conditions
 KEY = (75.0, 298.0)
 
 #: a warm start stops at the chord tolerance (scaled residual 1e-6), which leaves the engine's
-#: outputs within about 3e-5 of the fully converged ones (PeriodicSolver.chord); a start of
-#: another phase (the periodic solve pins the crank angles at its start's) is another discrete
-#: solution of the same orbit, equal to the collocation error: 4.8e-5 on CA_P between the
-#: shipped and a cold start at 75 % load. 1e-4 holds both
+#: outputs within about 3e-5 of the fully converged ones (PeriodicSolver.chord); every Newton
+#: solve pins the crank angles on the grid's phase (PeriodicSolver.grid_phase), so two starts
+#: give one discrete solution: 1.4e-6 apart between the shipped and a cold start at 75 % load
+#: (Pmax), where two phases 1.3 deg CA apart left Pmax 1.7e-3 apart. 1e-4 holds the chord
+#: tolerance with margin
 START_RTOL = 1e-4
 #: the friction law's peak pressure crank.p_max is settled to 0.2 bar (Engine.steady's
 #: pmax_tol): each solve holds a value within that of its own cycle's peak, so two solves of one
 #: point from different starts may hold values up to twice that apart [Pa]
 PMAX_BAND = 2 * 0.2e5
-#: the peak cylinder pressure read off the stage points depends on the cycle's phase (see
-#: assert_same_point): 1e-3 of the peak, three times the 3.1e-4 measured between a shipped and
-#: a cold start at 75 % load
-PEAK_SAMPLING_RTOL = 1e-3
 
 
 def assert_same_point(a, b, engine, channels):
     """Two solves of one operating point agree within what their tolerances leave: the chord
-    tolerance and the phase (START_RTOL), plus the outputs' response to the difference of
+    tolerance (START_RTOL), plus the outputs' response to the difference of
     their held crank.p_max (the exact sensitivity, times the difference, which must lie in the
     feedback's band)."""
     i = engine.model.parameter_index["crank.p_max"]
@@ -50,12 +47,6 @@ def assert_same_point(a, b, engine, channels):
         ya, yb = a.outputs[ch], b.outputs[ch]
         # 1.5: the linearised response of a difference the feedback leaves, with margin
         bound = START_RTOL * abs(yb) + 1.5 * abs(S[ch]["crank.p_max"] * dp)
-        if ch.startswith("Pmax") and a.solution.pin_values is not None:
-            # a peak is read off the stage points (a parabola through three of them): where
-            # the cycle's phase puts them moves it, the cycle means not (the periodic solve
-            # pins the crank angles at its start's phase); between the shipped and a cold
-            # start's phase 3.1e-4 of the peak, under one stage step's sampling error
-            bound += PEAK_SAMPLING_RTOL * abs(yb)
         assert abs(ya - yb) <= bound, (ch, ya, yb, dp, bound)
 
 

@@ -282,10 +282,10 @@ class _CoggingRotor(Component):
         self.equation(self.der(integ), omega_set - w, "governor integral")
 
 
-def test_newton_pins_an_autonomous_orbit_at_the_canonical_phase_whatever_the_guess():
+def test_newton_pins_an_autonomous_orbit_on_the_grid_phase_whatever_the_guess():
     """Where the stage points fall on an autonomous orbit moves its discrete solution by the
-    collocation error; a Newton solve moves its guess along the orbit so that the angle starts
-    the period at 0 (mod its shift), so guesses of any phase give one discrete solution."""
+    collocation error; a Newton solve pins the angle at a whole multiple of its increment per
+    interval, so guesses of different phases give one discrete solution."""
     from dataclasses import replace
 
     s = System("rotor")
@@ -296,26 +296,14 @@ def test_newton_pins_an_autonomous_orbit_at_the_canonical_phase_whatever_the_gue
     kw = dict(shift={"rotor.theta": 2 * math.pi}, pin_phase=True, chord=False)
     a = periodic_steady_state(model, period, n, guess="simulate", **kw)
     j = model.x_names.index("rotor.theta")
-    assert a.pin_values[0] == pytest.approx(0.0, abs=1e-12)  # the canonical phase: 0 rad
-    # guesses 0.3, 7.45 and 19.6 intervals off it (the last two rotated cyclically, the angle
-    # continued by its shift over the period's end)
-    for frac in (0.3, 7.45, 19.6):
-        whole = int(frac)
-        X = np.concatenate(
-            [
-                a.X[2 * whole :],
-                a.X[: 2 * whole] + [2 * math.pi if i == j else 0.0 for i in range(a.X.shape[1])],
-            ]
-        )
-        Z = np.concatenate([a.Z[2 * whole :], a.Z[: 2 * whole]])
-        X[:, j] += (frac - whole) * step + 6 * math.pi  # and three whole periods on
-        guess = replace(a, W=a._solver.guess_from_trajectory(X, Z))
-        W, pins = a._solver.canonical_phase(guess.W)
-        # moved by whole intervals to within half an interval of the phase 0 (not exactly the
-        # fraction left: the speed, and so the angle's advance per interval, varies over the
-        # cycle)
-        assert abs(a._solver.start_phase(W)[0]) < 0.5 * step
+    # on the grid: a whole number of increments (to rounding)
+    k = a.pin_values[0] / step
+    assert abs(k - round(k)) < 1e-9
+    for frac in (0.3, -0.45):  # guesses 0.3 and 0.45 of an interval off the grid's phase
+        X = a.X.copy()
+        X[:, j] += frac * step
+        guess = replace(a, W=a._solver.guess_from_trajectory(X, a.Z))
         b = periodic_steady_state(model, period, n, guess=guess, **kw)
-        assert b.pin_values[0] == pytest.approx(0.0, abs=1e-12)
+        assert b.pin_values[0] == pytest.approx(a.pin_values[0], abs=1e-12)
         # the same discrete solution: every value to the Newton tolerance (1e-9 scaled)
         np.testing.assert_allclose(b.X, a.X, rtol=1e-8, atol=1e-8)
