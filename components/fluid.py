@@ -20,6 +20,11 @@ flow direction with the smooth positive / negative parts of the port mass flow::
 loses through a connection is exactly what the other gains: mass, energy and burnt-gas mass are
 conserved to round-off by construction, for any flow direction and at zero flow.
 
+Size (about 1,100 lines): one library of gas components over private helpers that every one of
+them uses (the symbolic medium, the regularised |m|, the stream weights, the two-port base and
+its quadratic loss); split by component, those helpers would become a public interface of
+their own. The liquid-side components are in :mod:`seatwin.components.liquid`.
+
 Contents
 --------
 Pure functions:
@@ -914,8 +919,9 @@ class HeatExchanger(_TwoPort):
         # m_flow_small, 1e-5 kg/s, made an enthalpy of 1e10 J/kg in a Newton step of a cycle
         # whose compressor flow reverses during a leaking intake valve's blow-back)
         rate = counterflow_heat_rate(UA, C1, C2)  # eps C_min [W/K]
-        q1 = rate / _regabs(m1, eps) * (T1_in - T2_in)
-        self.equation(Q, q1 * _regabs(m1, eps), "Q = eps C_min dT")
+        dT_in = T1_in - T2_in  # [K]
+        q1 = rate / _regabs(m1, eps) * dT_in
+        self.equation(Q, rate * dT_in, "Q = eps C_min dT")
         c_min, c_max = ca.fmin(C1, C2), ca.fmax(C1, C2)
         self.equation(eff, counterflow_effectiveness(UA / c_min, c_min / c_max), "eps(NTU, Cr)")
         self.equation(
@@ -932,7 +938,7 @@ class HeatExchanger(_TwoPort):
             T2_out = self.output("T_coolant_out", "K", "coolant outlet temperature", T_coolant_in)
             self.equation(T2_out, T2_in + Q / C2, "T_coolant_out = T_coolant_in + Q / C")
         else:
-            q2 = rate / _regabs(m2, eps) * (T1_in - T2_in)
+            q2 = rate / _regabs(m2, eps) * dT_in
             self.equation(
                 self.coolant_b.h_outflow,
                 self.coolant_a.in_stream("h_outflow") + q2,

@@ -253,14 +253,15 @@ class EngineEvaluator:
         """The named model variables at one point (``{name: value}``; names the engine does not
         have are left out): their averages over the solved cycle (the collocation
         quadrature), what a steady reading of a pulsating flow or temperature gives."""
-        sol = self.solve(key, row, params).solution
-        out = {}
+        known = []
         for n in names:
             try:
-                out[n] = sol.means([n])[n]
+                self.model.expr(n)
             except KeyError:
                 continue
-        return out
+            known.append(n)
+        # one evaluation of every variable the solution does not hold
+        return self.solve(key, row, params).solution.means(known) if known else {}
 
     def value(self, name: str, params=None) -> float:
         """A parameter's current value; a ``*`` pattern (a strength shared by repeated units,
