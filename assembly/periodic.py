@@ -193,6 +193,9 @@ class PeriodicSolution:
     lu_exact: bool = True  # False: _lu factorises a nearby point's Jacobian (chord solve)
     pin_values: np.ndarray = None  # start values of phase-pinned states (crank angles) [their unit]
     _computed: dict = None  # variables evaluated by values(), by name (the solution is fixed)
+    #: tangent columns dW/dp_i of :meth:`cache_tangents`, valid for this W, p and factorisation
+    #: (not an init field: ``dataclasses.replace`` starts a copy without them)
+    _tangents: dict = field(default=None, init=False, repr=False, compare=False)
 
     @property
     def solver(self):
@@ -289,6 +292,15 @@ class PeriodicSolution:
     def factorised(self) -> bool:
         """Whether the solution holds a factorised cycle Jacobian (its own or a nearby one's)."""
         return self._lu is not None
+
+    def cache_tangents(self, names) -> None:
+        """Compute and keep the tangents dW/dp of the parameters ``names`` with this solution's
+        factorisation, so that every tangent predictor from it (:meth:`PeriodicSolver.predict`)
+        that changes only those parameters costs a matrix-vector product instead of a
+        directional derivative and a back substitution: for a family of points solved from one
+        start (a dataset's samples around their anchor)."""
+        if self._solver is not None and self._lu is not None:
+            self._solver.cache_tangents(self, names)
 
     def factorise(self) -> None:
         """Factorise the cycle Jacobian at this solution itself (once; nothing to do when it
@@ -845,23 +857,69 @@ class PeriodicSolver:
             sol.scale = self.row_scale(J, sol.W)
 
     def predict(self, sol: PeriodicSolution, p_new) -> np.ndarray:
-        """Tangent predictor W + dW/dp (p_new - p): one directional derivative of the residual
-        (forward mode, dR/dp dp) and one back substitution."""
+        """Tangent predictor W + dW/dp (p_new - p): from the tangents of
+        :meth:`cache_tangents` when they cover the changed parameters, else one directional
+        derivative of the residual (forward mode, dR/dp dp) and one back substitution."""
         dp = np.asarray(p_new, float) - sol.p
         if not np.any(dp):
             return sol.W.copy()
         changed = np.nonzero(dp)[0]
-        fs = self._parameter_derivative(changed)
+        cols = self._cached_tangents(sol)
+        if cols is not None and all(int(i) in cols for i in changed):
+            return sol.W + np.column_stack([cols[int(i)] for i in changed]) @ dp[changed]
+        d = self._residual_parameter_derivative(sol, changed, dp[changed][:, None])
+        return sol.W - sol._lu.solve(d[:, 0])
+
+    @staticmethod
+    def _cached_tangents(sol: PeriodicSolution) -> dict | None:
+        cache = sol._tangents
+        if (
+            cache is None
+            or cache["key"] != (id(sol._lu), id(sol.W))
+            or not np.array_equal(cache["p"], sol.p)
+        ):
+            return None
+        return cache["cols"]
+
+    @with_solver_blas
+    def cache_tangents(self, sol: PeriodicSolution, names) -> None:
+        """Keep on ``sol`` the tangent dW/dp_i = -J^-1 dR/dp_i of each parameter in ``names``,
+        with its factorisation (its own or a nearby one's, as the predictor uses), one
+        directional derivative and one back substitution per parameter, so that each column
+        is a function of ``sol`` and its parameter only, whatever other columns are kept
+        (bit for bit: a resumed study predicts as an uninterrupted one)."""
+        if sol._lu is None:
+            raise ValueError("cache_tangents needs a factorised solution (factorise it first)")
+        m = self.model
+        cols = self._cached_tangents(sol)
+        if cols is None:
+            cols = {}
+            sol._tangents = {"key": (id(sol._lu), id(sol.W)), "p": sol.p.copy(), "cols": cols}
+        for name in names:
+            i = int(m.parameter_index[name])
+            if i not in cols:
+                d = self._residual_parameter_derivative(sol, [i], np.ones((1, 1)))
+                cols[i] = -sol._lu.solve(d[:, 0])
+
+    def _residual_parameter_derivative(self, sol: PeriodicSolution, pidx, V) -> np.ndarray:
+        """dR/dp[pidx] V at ``sol`` (rows of the cycle residual x columns of V; V has one row
+        per parameter of ``pidx``), forward mode in those parameters along each column of V,
+        broadcast to every interval (CasADi reads a matrix input column-major)."""
+        V = np.asarray(V, float)
+        k = V.shape[1]
+        fs = self._parameter_derivative(pidx, k)
         self.pin_values = sol.pin_values
         ins = self._interval_inputs(sol.W, sol.p, sol.u)
-        # each group's (n_keep x count): interval-major, groups one after the other
-        d = np.concatenate(
-            [
-                f.evaluate(*g.inputs(ins), np.tile(dp[changed], g.count))[0]
-                for g, f in zip(self.groups, fs, strict=True)
-            ]
-        )
-        return sol.W - sol._lu.solve(d)
+        Vflat = V.ravel(order="F")
+        blocks = []
+        for g, f in zip(self.groups, fs, strict=True):
+            Jp = f.evaluate(*g.inputs(ins), np.tile(Vflat, g.count))[0]
+            # mapped output (n_keep x count k), column-major: interval i's block of k columns
+            # is at [(i k + j) n_keep + row]
+            blocks.append(
+                Jp.reshape(g.count, k, g.n_keep).transpose(0, 2, 1).reshape(g.count * g.n_keep, k)
+            )
+        return np.vstack(blocks)
 
     def _parameter_derivative(self, pidx, n_dir: int = 1) -> list[Tiered]:
         """Mapped dR/dp[pidx] V for the parameters ``pidx`` (forward mode; V has len(pidx) rows
@@ -904,22 +962,7 @@ class PeriodicSolver:
                 f"directions must have one row per parameter of wrt ({len(pidx)}), got shape "
                 f"{V.shape}"
             )
-        k = V.shape[1]
-        # forward mode in the listed parameters along the directions (broadcast to every
-        # interval; CasADi reads a matrix input column-major)
-        fs = self._parameter_derivative(pidx, k)
-        self.pin_values = sol.pin_values
-        ins = self._interval_inputs(sol.W, sol.p, sol.u)
-        Vflat = V.ravel(order="F")
-        blocks = []
-        for g, f in zip(self.groups, fs, strict=True):
-            Jp = f.evaluate(*g.inputs(ins), np.tile(Vflat, g.count))[0]
-            # mapped output (n_keep x count k), column-major: interval i's block of k columns
-            # is at [(i k + j) n_keep + row]
-            blocks.append(
-                Jp.reshape(g.count, k, g.n_keep).transpose(0, 2, 1).reshape(g.count * g.n_keep, k)
-            )
-        return -sol._lu.solve(np.vstack(blocks))
+        return -sol._lu.solve(self._residual_parameter_derivative(sol, pidx, V))
 
 
 class _IntervalGroup:

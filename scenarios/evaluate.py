@@ -67,6 +67,11 @@ LADDER_MM = 0.1
 #: cylinder (0.1 um: the cylinder is solved apart, its outputs are those of the healthy engine
 #: within 1e-6)
 SEED_LEAK = 1e-7
+#: the parameters in which a sample differs from its anchor: the ambient temperature and the
+#: friction law's peak pressure (a feedback of :meth:`Engine.steady`, started from the anchor's
+#: cycle); the anchor keeps their tangents (:meth:`PeriodicSolution.cache_tangents`), so a
+#: sample's tangent predictor is a matrix-vector product
+FAMILY_PARAMETERS = ("amb.T", "crank.p_max")
 #: the load chain of the healthy anchors: load -> parent load (None: a cold start)
 LOAD_PARENT = {75.0: None, 100.0: 75.0, 50.0: 75.0, 25.0: 50.0}
 
@@ -195,6 +200,8 @@ class Anchors:
             dt = time.perf_counter() - t0
             self.solve_seconds += dt
             cost[1] += dt
+        # the tangents of what differs between a sample and its anchor, once per factorisation
+        sol.cache_tangents(FAMILY_PARAMETERS)
         self.factorised[key] = None
         self.factorised.move_to_end(key)
         while len(self.factorised) > self.keep_factorisations:

@@ -7,6 +7,7 @@ from __future__ import annotations
 import logging
 import sys
 import uuid
+from collections import deque
 
 from seatwin.assembly.evaluation import StudyError
 from tqdm import tqdm
@@ -148,11 +149,44 @@ class _Dask:
         for k in killed:
             self._run_batch([(k, args_of[k])], retries, on_done, f"{token}-alone", False)
 
+    def _workers(self) -> list[str]:
+        return sorted(self.client.scheduler_info(n_workers=-1).get("workers", {}))
+
     def _run_batch(self, tasks, retries, on_done, token, defer_killed) -> list[int]:
+        """Run ``tasks`` [(chunk, args)], keeping neighbouring chunks on one worker.
+
+        The chunks are cut into one contiguous segment per worker present at the start, and
+        one chunk per worker is in flight: the scheduler gives a new chunk to the worker that
+        is idle, the one whose chunk just finished, and that chunk is the next of the segment
+        this worker took first. A worker whose segment is done, or that joined later, takes
+        the last chunk of the longest segment left. So a segment's chunks run one after the
+        other on one worker (a model that warm-starts, such as the dataset evaluator with its
+        anchor points, solves what a segment's points share once, on that worker, instead of
+        once on every worker) and no worker waits while chunks are left. Nothing is pinned to
+        a worker address (a worker that dies hands its chunk to another; Dask leaves a task
+        restricted to dead workers unscheduled even when loose), so where a chunk runs is
+        only what the scheduler decides; what it computes never depends on it.
+        """
         from distributed import as_completed
 
+        tasks = list(tasks)
+        n, w = len(tasks), max(1, len(self._workers()))
+        segments = [deque(tasks[i * n // w : (i + 1) * n // w]) for i in range(w)]
+        home: dict[str, int] = {}  # worker address -> its segment
         futures = {}
-        for k, args in tasks:
+        done = as_completed([], with_results=True, raise_errors=False)
+
+        def take(worker, ran_from):
+            i = home.get(worker)
+            if i is None and worker is not None and ran_from not in home.values():
+                home[worker] = i = ran_from  # the segment of the worker's first chunk
+            if i is not None and segments[i]:
+                return segments[i].popleft(), i
+            j = max(range(len(segments)), key=lambda s: len(segments[s]))
+            return (segments[j].pop(), j) if segments[j] else (None, None)
+
+        def submit(item, i) -> None:
+            k, args = item
             fut = self.client.submit(
                 _evaluate_chunk,
                 *args,
@@ -160,12 +194,17 @@ class _Dask:
                 retries=retries,
                 pure=False,
             )
-            futures[fut] = k
+            futures[fut] = (k, i)
+            done.add(fut)
+
+        for i, seg in enumerate(segments):
+            if seg:
+                submit(seg.popleft(), i)
         killed = []
         try:
-            done = as_completed(list(futures), with_results=True, raise_errors=False)
             for fut, res in done:
-                k = futures.pop(fut)
+                k, i = futures.pop(fut)
+                ran_on = next(iter(self.client.who_has([fut]).get(fut.key, ())), None)
                 if fut.status == "finished":
                     on_done(k, res, None)
                 elif fut.status == "error":
@@ -188,6 +227,16 @@ class _Dask:
                         "finished chunks are kept: run the same command again to resume"
                     )
                 fut.release()
+                # the idle worker's next chunk, and one more for every worker that joined
+                item, j = take(ran_on, i)
+                if item is not None:
+                    submit(item, j)
+                want = max(1, len(self._workers())) if any(segments) else 0
+                while len(futures) < want:
+                    item, j = take(None, None)
+                    if item is None:
+                        break
+                    submit(item, j)
         finally:
             if futures:
                 self.client.cancel(list(futures))

@@ -457,12 +457,14 @@ def run_study(
     # Consolidate
     tables = []
     model_s = 0.0
+    pids = []
     for k in range(n_chunks):
         t = pq.read_table(_chunk_path(parts, k))
         info = json.loads((t.schema.metadata or {}).get(CHUNK_META_KEY, b"{}"))
         if "error" in info and k not in failed_chunks:
             failed_chunks.append(k)
         model_s += float(info.get("model_s", 0.0))
+        pids.append(info.get("pid"))
         tables.append(t.replace_schema_metadata(None))
     whole = pa.concat_tables(tables)
     res = whole.to_pandas().set_index("point")
@@ -487,6 +489,8 @@ def run_study(
             "total": n_chunks,
             "evaluated_last_session": len(todo),
             "failed": sorted(failed_chunks),
+            # the process that evaluated each chunk (None: a failed chunk)
+            "pids": pids,
         },
         "executor": {
             "kind": executor.name,

@@ -2,6 +2,7 @@
 warm starts and sensitivities."""
 
 import math
+from dataclasses import replace
 
 import casadi as ca
 import numpy as np
@@ -88,6 +89,37 @@ def test_warm_start_predictor_and_sensitivity():
     np.testing.assert_allclose(dW, (up.W - dn.W) / (2 * h), rtol=1e-5, atol=1e-8)
     # the tangent predictor makes a linear problem converge without any Newton correction
     assert up.iterations == 0
+
+
+def test_cached_tangents_predict_as_the_directional_derivative_and_alone_bit_for_bit():
+    """cache_tangents keeps dW/dp per parameter: the predictor from them equals the one from a
+    directional derivative and a back substitution (the same linear algebra in another order:
+    rounding, 1e-12 of the step), each column is the same bits whatever else was cached (a
+    resumed study must predict as an uninterrupted one), and a copy of the solution or a new
+    factorisation does not carry stale tangents."""
+    model = forced_rc().build()
+    sol = periodic_steady_state(model, 1 / F, 40, stages=3)
+    p_new = model.parameter_vector({"g.G": G * 1.01, "c.C": C * 0.99})
+    solver = sol.solver
+    direct = solver.predict(sol, p_new)
+    sol.cache_tangents(["g.G", "c.C"])
+    cached = solver.predict(sol, p_new)
+    step = np.max(np.abs(direct - sol.W))
+    assert step > 1e-3  # a real step (1 % in G and C moves the stage temperatures ~0.01 K)
+    np.testing.assert_allclose(cached, direct, rtol=0, atol=1e-12 * max(step, 1.0) * 1e3)
+    alone = periodic_steady_state(model, 1 / F, 40, stages=3)
+    alone.cache_tangents(["c.C"])
+    i = model.parameter_index["c.C"]
+    assert np.array_equal(alone._tangents["cols"][i], sol._tangents["cols"][i])
+    # a parameter outside the cached ones: the directional path, same answer
+    p_other = model.parameter_vector({"g.G": G * 1.01, "src.amplitude": AMP * 1.01})
+    before = solver.predict(replace(sol), p_other)
+    assert np.allclose(solver.predict(sol, p_other), before, rtol=0, atol=1e-12)
+    # copies start without tangents, and a new factorisation invalidates them
+    assert replace(sol)._tangents is None
+    sol.lu_exact = False  # as a chord solution: factorise() makes its own factorisation
+    sol.factorise()
+    assert solver._cached_tangents(sol) is None
 
 
 class Branch(System):

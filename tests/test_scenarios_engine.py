@@ -60,10 +60,13 @@ def test_rotated_sample_equals_direct_solve(evaluator):
     assert not direct.meta.get("rotated_from")
     b = flatten_outputs(direct.outputs)
     for k in a:
-        # both stop at the chord tolerance (outputs within 3e-5 of full convergence) and differ
-        # by the grid's phase against the crank angle: two direct solves of one engine from
-        # different guesses differed by 1e-5 in TC speed and 1.4e-4 in Pmax (docs/engine.md)
-        tol = 3e-4 if k.startswith("Pmax") else 1e-4
+        # both stop at the chord tolerance (outputs within 3e-5 of full convergence) and are
+        # two discrete cycles of one engine: the relabelled one's crank angles start where
+        # cylinder 1's cycle is m firing intervals on (0.006 deg CA off the 3 deg grid phase
+        # the direct solve pins, from the speed ripple). Fully converged, with the same
+        # friction peak pressure, they differ by 2.5e-4 in every Pmax and 2.9e-5 in TC speed
+        # (measured; Pmax's sensor uncertainty is 1-2 %); 3.2e-4 at the chord tolerance
+        tol = 5e-4 if k.startswith("Pmax") else 1e-4
         assert a[k] == pytest.approx(b[k], rel=tol), k
     # the leak is where the labels say: cylinder 3's peak pressure is the lowest
     assert int(np.argmin(pt.outputs["Pmax_cyl"])) + 1 == 3

@@ -243,6 +243,25 @@ def _worker_pids(client) -> list[int]:
     return sorted(client.run(os.getpid).values())
 
 
+def test_neighbouring_chunks_run_on_one_worker(client, tmp_path):
+    """Each worker takes the chunks of one contiguous segment (a warm-starting model then
+    solves what neighbouring points share once per segment, not once per worker); a worker
+    done with its own takes the last chunks of the other's. So each worker's chunks form at
+    most two runs of consecutive chunk numbers: its segment and what it took from the end of
+    the other, and both workers take part."""
+    d = design(200)  # 400 points, 20 chunks of 20 points, 10 ms each: ~2 s on 2 workers
+    res, meta = run_study(spec(cost=0.01), d, out=tmp_path / "n.parquet", chunk_size=20,
+                          scheduler=client.scheduler.address, progress=False)  # fmt: skip
+    pids = meta["chunks"]["pids"]
+    assert len(pids) == 20 and None not in pids
+    runs = {pid: sum(1 for k, q in enumerate(pids) if q == pid and (k == 0 or pids[k - 1] != pid))
+            for pid in set(pids)}  # fmt: skip
+    assert len(runs) == 2, pids
+    assert max(runs.values()) <= 2, pids
+    ref, _ = run_study(spec(cost=0.01), d, out=tmp_path / "ref.parquet", workers=0, progress=False)
+    assert_same(res, ref)
+
+
 def test_worker_killed_mid_run_loses_no_points(client, tmp_path):
     d = design(100)  # 200 points, 20 chunks of 10 points, 10 ms each: ~1 s on 2 workers
     out = tmp_path / "k.parquet"
