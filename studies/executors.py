@@ -4,8 +4,10 @@ a running Dask scheduler, with retries of crashing chunks and the progress line.
 
 from __future__ import annotations
 
+import itertools
 import logging
 import sys
+import time
 import uuid
 from collections import deque
 
@@ -17,6 +19,10 @@ from .workers import _evaluate_chunk
 __all__ = [
     "local_cluster",
 ]
+
+#: how often [s] the executor looks for workers that left (their chunks are submitted again
+#: without a restriction) or joined (they take chunks too) while no chunk finishes
+WORKER_CHECK_S = 2.0
 
 
 # --------------------------------------------------------------------------------------------
@@ -156,87 +162,112 @@ class _Dask:
         """Run ``tasks`` [(chunk, args)], keeping neighbouring chunks on one worker.
 
         The chunks are cut into one contiguous segment per worker present at the start, and
-        one chunk per worker is in flight: the scheduler gives a new chunk to the worker that
-        is idle, the one whose chunk just finished, and that chunk is the next of the segment
-        this worker took first. A worker whose segment is done, or that joined later, takes
-        the last chunk of the longest segment left. So a segment's chunks run one after the
-        other on one worker (a model that warm-starts, such as the dataset evaluator with its
-        anchor points, solves what a segment's points share once, on that worker, instead of
-        once on every worker) and no worker waits while chunks are left. Nothing is pinned to
-        a worker address (a worker that dies hands its chunk to another; Dask leaves a task
-        restricted to dead workers unscheduled even when loose), so where a chunk runs is
-        only what the scheduler decides; what it computes never depends on it.
+        one chunk per worker is in flight: a worker whose chunk finished gets the next chunk of
+        its own segment (the segment of the first chunk it ran), and a worker whose segment is
+        done, or that joined later, the last chunk of the longest segment left. So a segment's
+        chunks run one after the other on one worker (a model that warm-starts, such as the
+        dataset evaluator with its anchor points, solves what a segment's points share once,
+        on that worker, instead of once on every worker) and no worker waits while chunks are
+        left. A chunk goes to its worker by a loose restriction (the scheduler may run it
+        elsewhere); Dask leaves a task restricted to workers that have all died unscheduled
+        even when loose, so the chunks of a worker that left are submitted again without one
+        (:data:`WORKER_CHECK_S`). Where a chunk runs never changes what it computes.
         """
         from distributed import as_completed
 
         tasks = list(tasks)
-        n, w = len(tasks), max(1, len(self._workers()))
+        alive = self._workers()
+        n, w = len(tasks), max(1, len(alive))
         segments = [deque(tasks[i * n // w : (i + 1) * n // w]) for i in range(w)]
         home: dict[str, int] = {}  # worker address -> its segment
-        futures = {}
+        futures = {}  # future -> (chunk, args, segment, worker it was given to)
         done = as_completed([], with_results=True, raise_errors=False)
+        attempt = itertools.count(1)
 
-        def take(worker, ran_from):
+        def take(worker):
             i = home.get(worker)
-            if i is None and worker is not None and ran_from not in home.values():
-                home[worker] = i = ran_from  # the segment of the worker's first chunk
             if i is not None and segments[i]:
                 return segments[i].popleft(), i
             j = max(range(len(segments)), key=lambda s: len(segments[s]))
             return (segments[j].pop(), j) if segments[j] else (None, None)
 
-        def submit(item, i) -> None:
+        def submit(item, i, worker, again=False) -> None:
             k, args = item
+            where = {} if worker is None else {"workers": [worker], "allow_other_workers": True}
+            suffix = f"-again{next(attempt)}" if again else ""
             fut = self.client.submit(
                 _evaluate_chunk,
                 *args,
-                key=f"seatwin-study-{token}-chunk-{k}",
+                key=f"seatwin-study-{token}-chunk-{k}{suffix}",
                 retries=retries,
                 pure=False,
+                **where,
             )
-            futures[fut] = (k, i)
+            futures[fut] = (k, args, i, worker)
             done.add(fut)
 
-        for i, seg in enumerate(segments):
+        for i, (seg, worker) in enumerate(zip(segments, alive or [None], strict=False)):
             if seg:
-                submit(seg.popleft(), i)
+                home[worker] = i
+                submit(seg.popleft(), i, worker)
         killed = []
+        replaced = set()
+        last_check = time.monotonic()
         try:
-            for fut, res in done:
-                k, i = futures.pop(fut)
-                ran_on = next(iter(self.client.who_has([fut]).get(fut.key, ())), None)
-                if fut.status == "finished":
-                    on_done(k, res, None)
-                elif fut.status == "error":
-                    exc = res if isinstance(res, BaseException) else fut.exception()
-                    if type(exc).__name__ == "KilledWorker":
-                        if defer_killed:
-                            killed.append(k)
+            while futures:
+                if not done.has_ready():
+                    time.sleep(0.02)
+                    if time.monotonic() - last_check >= WORKER_CHECK_S:
+                        last_check = time.monotonic()
+                        now = set(self._workers())
+                        for fut, (k, args, i, worker) in list(futures.items()):
+                            if worker is not None and worker not in now and not fut.done():
+                                # restricted to a worker that left: again, unrestricted
+                                del futures[fut]
+                                replaced.add(fut.key)
+                                self.client.cancel([fut])
+                                submit((k, args), i, None, again=True)
+                        want = max(1, len(now)) if any(segments) else 0
+                        while len(futures) < want:  # workers that joined take chunks too
+                            item, j = take(None)
+                            if item is None:
+                                break
+                            submit(item, j, None)
+                    continue
+                for fut, res in done.next_batch(block=False):
+                    if fut.key in replaced:
+                        continue
+                    k, args, i, worker = futures.pop(fut)
+                    ran_on = next(iter(self.client.who_has([fut]).get(fut.key, ())), None)
+                    if fut.status == "finished":
+                        on_done(k, res, None)
+                    elif fut.status == "error":
+                        exc = res if isinstance(res, BaseException) else fut.exception()
+                        if type(exc).__name__ == "KilledWorker":
+                            if defer_killed:
+                                killed.append(k)
+                            else:
+                                msg = (
+                                    "chunk lost: the worker process evaluating it died each "
+                                    "time it was tried, also when run alone (crash or out of "
+                                    f"memory): {exc}"
+                                )
+                                on_done(k, None, msg)
                         else:
-                            msg = (
-                                "chunk lost: the worker process evaluating it died each time it "
-                                f"was tried, also when run alone (crash or out of memory): {exc}"
-                            )
+                            msg = f"chunk failed after {retries + 1} attempt(s): {_exc_text(exc)}"
                             on_done(k, None, msg)
                     else:
-                        msg = f"chunk failed after {retries + 1} attempt(s): {_exc_text(exc)}"
-                        on_done(k, None, msg)
-                else:
-                    raise StudyError(
-                        f"chunk {k} was {fut.status} (lost connection to the Dask scheduler?); "
-                        "finished chunks are kept: run the same command again to resume"
-                    )
-                fut.release()
-                # the idle worker's next chunk, and one more for every worker that joined
-                item, j = take(ran_on, i)
-                if item is not None:
-                    submit(item, j)
-                want = max(1, len(self._workers())) if any(segments) else 0
-                while len(futures) < want:
-                    item, j = take(None, None)
-                    if item is None:
-                        break
-                    submit(item, j)
+                        raise StudyError(
+                            f"chunk {k} was {fut.status} (lost connection to the Dask "
+                            "scheduler?); finished chunks are kept: run the same command again "
+                            "to resume"
+                        )
+                    fut.release()
+                    # (a worker that joined later has no segment: it takes from the longest's end)
+                    nxt = ran_on if ran_on is not None else worker
+                    item, j = take(nxt)
+                    if item is not None:
+                        submit(item, j, nxt)
         finally:
             if futures:
                 self.client.cancel(list(futures))
