@@ -22,6 +22,9 @@ Settings (environment variables):
   5.0 GB; a compile that exceeds the limit fails and its function stays in the virtual machine
   (a warning says so), and a marker next to the library keeps later processes from trying again
   with the same or a smaller limit (delete ``<library>.so.oom`` or raise the limit to retry).
+- ``SEATWIN_MAP_THREADS``: threads of each mapped evaluation (a cycle's intervals, its stage
+  points; default 2, :func:`map_threads`). Set to 1 where processes already fill the cores (the
+  batch runner's local cluster does so for its workers: cores // workers).
 - ``SEATWIN_COMPILE_MAX_OPS``: functions with more operations than this stay in the virtual
   machine (default: no limit). A cycle residual has about 55,000 operations and compiles in
   about 10 s; its Jacobian has 530,000 and takes minutes and gigabytes of memory, worth it for a
@@ -71,6 +74,27 @@ def mode() -> str:
     if m not in ("background", "sync"):
         raise ValueError(f"SEATWIN_COMPILE={m!r}: use 'background' (default), 'sync' or 'off'")
     return m
+
+
+def map_threads() -> int:
+    """Threads of each mapped evaluation (``SEATWIN_MAP_THREADS``, default 2)."""
+    text = os.environ.get("SEATWIN_MAP_THREADS", "2").strip()
+    try:
+        n = int(text)
+    except ValueError:
+        raise ValueError(
+            f"SEATWIN_MAP_THREADS={text!r}: give a number of threads, e.g. 1"
+        ) from None
+    if n < 1:
+        raise ValueError(f"SEATWIN_MAP_THREADS={n}: give 1 or more threads")
+    return n
+
+
+def parallel_map(f: ca.Function, n: int) -> ca.Function:
+    """``f`` mapped over ``n`` points on :func:`map_threads` threads (serial for one: the
+    same values, the generated code without threads)."""
+    k = map_threads()
+    return f.map(int(n), "thread", k) if k > 1 else f.map(int(n), "serial")
 
 
 def max_ops() -> float:

@@ -41,7 +41,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from .blas import with_solver_blas
-from .compiled import Tiered
+from .compiled import Tiered, parallel_map
 from .errors import ConvergenceError, SolverError
 from .nearby_lu import NearbyFactorisation
 
@@ -91,15 +91,15 @@ class Symmetry:
 
 
 def mapped_function(model, names, n: int) -> Tiered:
-    """``model.function(names)`` mapped over ``n`` points (two threads), built once per model and
-    kept in its cache (outputs of every solved cycle evaluate it; building a map costs more than
-    calling it), compiled in the background (:mod:`~seatwin.assembly.compiled`)."""
+    """``model.function(names)`` mapped over ``n`` points (:func:`parallel_map`), built once per
+    model and kept in its cache (outputs of every solved cycle evaluate it; building a map costs
+    more than calling it), compiled in the background (:mod:`~seatwin.assembly.compiled`)."""
     base_key = ("tiered_function", tuple(names))
     if base_key not in model._cache:  # one compilation per set of names, whatever the n
         model._cache[base_key] = Tiered(model.function(list(names)))
     key = ("mapped_function", tuple(names), int(n))
     if key not in model._cache:
-        model._cache[key] = model._cache[base_key].derived(lambda f: f.map(int(n), "thread", 2))
+        model._cache[key] = model._cache[base_key].derived(lambda f: parallel_map(f, n))
     return model._cache[key]
 
 
@@ -596,11 +596,12 @@ class PeriodicSolver:
 
     @staticmethod
     def _over(f: ca.Function, n: int) -> ca.Function:
-        """``f`` of one interval mapped over ``n`` intervals, on two threads. (Not with
+        """``f`` of one interval mapped over ``n`` intervals (:func:`parallel_map`: two threads
+        by default). (Not with
         ``reduce_in`` for the inputs that are the same in every interval: that form of ``map``
         takes no thread count and ran the engine's residual in 38 ms against 19 ms; they are
         tiled instead, see :meth:`_interval_inputs`.)"""
-        return f.map(int(n), "thread", 2)
+        return parallel_map(f, n)
 
     def _interval_function(self, keep_local) -> ca.Function:
         return collocation_interval(self.model, self.h, self.s, keep_local)

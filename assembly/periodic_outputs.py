@@ -240,7 +240,7 @@ def _variable_jacobians(sol, names, pidx) -> tuple[np.ndarray, np.ndarray]:
     """
     import casadi as ca
 
-    from .compiled import Tiered
+    from .compiled import Tiered, parallel_map
 
     m = sol.model
     npts = len(sol.t)
@@ -259,7 +259,7 @@ def _variable_jacobians(sol, names, pidx) -> tuple[np.ndarray, np.ndarray]:
         base = ca.Function(
             "y_jac", [t, x, z, u, p], [ca.jacobian(y, ca.vertcat(x, z)), ca.jacobian(y, psel)]
         )
-        fm = Tiered(base, lambda f: f.map(npts, "thread", 2))
+        fm = Tiered(base, lambda f: parallel_map(f, npts))
         # nonzero k of mapped output i (column-major, column = point * width + variable)
         # -> flat position in the (ny, npts, width) array
         where = []

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import itertools
 import logging
+import os
 import sys
 import time
 import uuid
@@ -101,10 +102,17 @@ def local_cluster(workers: int):
     """A Dask ``LocalCluster`` of ``workers`` single-threaded worker processes on 127.0.0.1 and
     its ``Client``: ``(cluster, client)``; close both when done. No dashboard: the scheduler's
     small HTTP server (health, metrics) goes to a free loopback port instead of 8787, which
-    another cluster may hold."""
+    another cluster may hold.
+
+    Each worker's mapped evaluations get cores // workers threads (``SEATWIN_MAP_THREADS``,
+    unless set): two workers on two cores each with two threads ran a dataset sample 17 %
+    slower and its anchors 15 % slower than with one (W8L50DF, DG3 at 75 %, two processes side
+    by side: ``benchmarks/bench_dataset_samples.py``, docs/scenarios.md)."""
     from distributed import Client, LocalCluster
 
+    threads = os.environ.get("SEATWIN_MAP_THREADS") or str(max(1, (os.cpu_count() or 1) // workers))
     cluster = LocalCluster(
+        env={"SEATWIN_MAP_THREADS": threads},
         n_workers=workers,
         threads_per_worker=1,
         processes=True,
