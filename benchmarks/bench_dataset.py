@@ -16,8 +16,9 @@ peak memory, and the extrapolated time of the full ~80,000-sample dataset.
    of 1 and of ``--workers`` worker processes (each builds its engine and solves its anchors,
    as in a real run): wall times and their ratio.
 4. Peak resident memory of this process and of the largest worker, and the full dataset's time
-   extrapolated from the per-sample costs of 2 (per case, 79,980 samples) plus the anchors
-   (all of them, once per worker), divided by the measured speed-up.
+   extrapolated from the per-sample costs of 2 (per case, 79,980 samples) divided by the
+   measured speed-up, plus the anchors of the busiest worker (each worker takes one contiguous
+   segment of every case's design and solves the anchors of its segments).
 
 The figures are of this machine at the time of the run (shared, 2 cores): the extrapolation is
 an estimate, not a measured full run.
@@ -127,7 +128,6 @@ def main() -> int:
     if args.full:
         return full_dataset(args.full, args.workers)
 
-    import pandas as pd
     from seatwin.models.engine_model import W8L50DF
     from seatwin.scenarios.design import CASES, build_design
     from seatwin.scenarios.evaluate import AMBIENT_MID, anchor_plan
@@ -205,18 +205,33 @@ def main() -> int:
             "workers": args.workers,
         }
 
-    # the full design: every case's samples at its median cost, plus every anchor of the full
-    # design (anchor_plan) at the mean cost of its kind, once per worker, over the speed-up
+    # the full design: every case's samples at its mean cost, over the speed-up, plus the
+    # anchors (anchor_plan) at the mean cost of their kind: each worker takes one contiguous
+    # segment of every case's design (docs/studies.md, Where chunks run) and solves the anchors
+    # of its segments; the busiest worker's anchors are counted
     full_designs = build_design(modes, CASES, None, seed=0)
-    plan = anchor_plan(pd.concat(full_designs.values()))
-    n_mid = sum(1 for k in plan if k[4] == AMBIENT_MID)
-    n_level = len(plan) - n_mid
+    workers = args.workers if speedup > 1 else 1
+
+    def anchor_cost(keys) -> tuple[int, int, float]:
+        mid = sum(1 for k in keys if k[4] == AMBIENT_MID)
+        return (
+            mid,
+            len(keys) - mid,
+            mid * mean_anchor["middle"] + (len(keys) - mid) * mean_anchor["level"],
+        )
+
+    per_worker = []
+    for w in range(workers):
+        keys = set()
+        for d in full_designs.values():
+            n = len(d)
+            keys |= anchor_plan(d.iloc[w * n // workers : (w + 1) * n // workers])
+        per_worker.append(anchor_cost(keys))
+    n_mid, n_level, anchors_s = max(per_worker, key=lambda c: c[2])
     full = {c: len(d) for c, d in full_designs.items()}
     # the mean, not the median: the samples that factorise again (0.5-1 s) are the tail
     samples_s = sum(full[c] * per_case[c]["per_sample_mean_ms"] / 1e3 for c in CASES)
-    anchors_s = n_mid * mean_anchor["middle"] + n_level * mean_anchor["level"]
-    workers = args.workers if speedup > 1 else 1
-    est = samples_s / speedup + anchors_s  # every worker solves the anchors of its chunks
+    est = samples_s / speedup + anchors_s
     report["extrapolated_full_dataset"] = {
         "samples": sum(full.values()),
         "sample_cost_s": round(samples_s, 0),
@@ -224,7 +239,7 @@ def main() -> int:
         "workers": workers,
         "estimated_wall_min": round(est / 60.0, 1),
         "note": "estimate from the reduced run (per-case mean sample cost at the measured "
-        "loads, anchors at their measured mean cost, once per worker), not a full "
+        "loads, the busiest worker's anchors at their measured mean cost), not a full "
         "run: --full DIR generates the dataset",
     }
     report["peak_rss_mb"] = {

@@ -210,3 +210,24 @@ def test_compiler_memory_limit_leaves_the_function_interpreted_and_is_remembered
     monkeypatch.setenv("SEATWIN_COMPILE_MAX_MEMORY", "lots")
     with pytest.raises(ValueError, match="SEATWIN_COMPILE_MAX_MEMORY"):
         Tiered(_chain("probe_mem_bad"))
+
+
+def test_map_threads_setting_gives_the_same_values_and_rejects_bad_values(monkeypatch):
+    """SEATWIN_MAP_THREADS sets the threads of a mapped evaluation; one thread is a serial map
+    (the generated code without threads) with the same values, bit for bit (each point is
+    evaluated alone, whatever thread runs it)."""
+    f = _function()
+    X = np.random.default_rng(1).normal(size=(3, 7))
+    P = np.linspace(0.5, 2.0, 7)[None, :]
+    monkeypatch.setenv("SEATWIN_MAP_THREADS", "1")
+    assert compiled.map_threads() == 1
+    serial = np.asarray(compiled.parallel_map(f, 7)(X, P))
+    monkeypatch.setenv("SEATWIN_MAP_THREADS", "3")
+    threaded = np.asarray(compiled.parallel_map(f, 7)(X, P))
+    assert np.array_equal(serial, threaded)
+    monkeypatch.delenv("SEATWIN_MAP_THREADS")
+    assert compiled.map_threads() == 2  # the default
+    for bad in ("two", "0"):
+        monkeypatch.setenv("SEATWIN_MAP_THREADS", bad)
+        with pytest.raises(ValueError, match="SEATWIN_MAP_THREADS"):
+            compiled.map_threads()
