@@ -21,6 +21,11 @@ __all__ = [
     "local_cluster",
 ]
 
+#: chunks per worker below which the executor keeps one queue instead of a segment per worker
+#: (the W8L50DF trust study's steps have one chunk per load, four: in two segments of two its
+#: valve-leak steps took 28 -> 56 s and 59 -> 79 s, the slow part-load chunks together on one
+#: worker; the dataset's cases have about 115 chunks)
+SEGMENT_MIN_CHUNKS = 4
 #: how often [s] the executor looks for workers that left (their chunks are submitted again
 #: without a restriction) or joined (they take chunks too) while no chunk finishes
 WORKER_CHECK_S = 2.0
@@ -186,6 +191,10 @@ class _Dask:
         tasks = list(tasks)
         alive = self._workers()
         n, w = len(tasks), max(1, len(alive))
+        if n < SEGMENT_MIN_CHUNKS * w:
+            # few chunks: one queue, every worker takes the next (the same granularity, and a
+            # slow chunk does not leave its segment's neighbour waiting behind it)
+            alive, w = [], 1
         segments = [deque(tasks[i * n // w : (i + 1) * n // w]) for i in range(w)]
         home: dict[str, int] = {}  # worker address -> its segment
         futures = {}  # future -> (chunk, args, segment, worker it was given to)
@@ -196,6 +205,8 @@ class _Dask:
             i = home.get(worker)
             if i is not None and segments[i]:
                 return segments[i].popleft(), i
+            if not alive:  # one queue, in order
+                return (segments[0].popleft(), 0) if segments[0] else (None, None)
             j = max(range(len(segments)), key=lambda s: len(segments[s]))
             return (segments[j].pop(), j) if segments[j] else (None, None)
 
@@ -214,10 +225,16 @@ class _Dask:
             futures[fut] = (k, args, i, worker)
             done.add(fut)
 
-        for i, (seg, worker) in enumerate(zip(segments, alive or [None], strict=False)):
-            if seg:
-                home[worker] = i
-                submit(seg.popleft(), i, worker)
+        if alive:
+            for i, (seg, worker) in enumerate(zip(segments, alive, strict=False)):
+                if seg:
+                    home[worker] = i
+                    submit(seg.popleft(), i, worker)
+        else:  # one queue: a chunk per worker in flight, each to whichever worker is free
+            for _ in range(max(1, len(self._workers()))):
+                item, j = take(None)
+                if item is not None:
+                    submit(item, j, None)
         killed = []
         replaced = set()
         last_check = time.monotonic()
