@@ -184,7 +184,9 @@ class _Dask:
         left. A chunk goes to its worker by a loose restriction (the scheduler may run it
         elsewhere); Dask leaves a task restricted to workers that have all died unscheduled
         even when loose, so the chunks of a worker that left are submitted again without one
-        (:data:`WORKER_CHECK_S`). Where a chunk runs never changes what it computes.
+        (:data:`WORKER_CHECK_S`). With fewer than :data:`SEGMENT_MIN_CHUNKS` chunks per worker
+        there is one queue instead, taken in order by whichever worker is free. Where a chunk
+        runs never changes what it computes.
         """
         from distributed import as_completed
 
