@@ -77,7 +77,7 @@ def _validation(tmp, which: str) -> pd.DataFrame:
 
 
 def test_engine_version_trust_nonregression_passes(run):
-    res, _, _ = run
+    res, _, tmp = run
     assert res["reference"] == "held-out recordings"
     assert "note" not in res  # the version's base is the study's calibrated file
     # Validation improves (the version is the truth of the reference data); verification
@@ -91,7 +91,20 @@ def test_engine_version_trust_nonregression_passes(run):
     # V&V 20 comparisons of TC_RPM and CA_P, whose errors in the unedited engine (245 rev/min,
     # 0.094 bar) exceed twice the validation uncertainty (2 x 85 rev/min, 2 x 0.035 bar: the
     # set-up's sigmas as u_meas); Exh_T (4.3 K against 2 x 5 K), CA_T and FOC were within
-    assert res["counts"]["improved"] == 4, res["counts"]
+    checks = json.loads((tmp / "trust_nonregression.json").read_text())["checks"]
+    improved = {(c["step"], c["check"], c["key"]): c for c in checks if c["change"] == "improved"}
+    point = "load=75,amb_T=298"
+    expected = {
+        ("Validation", "cell", "environment"),
+        ("Validation", "percentage error", f"CA_P|{point}"),
+        ("Validation", "V&V 20", f"TC_RPM|{point}"),
+        ("Validation", "V&V 20", f"CA_P|{point}"),
+    }
+    assert expected <= set(improved), sorted(improved)
+    # anything else improved is a robustness ratio at 1 that the wall moved across it by less
+    # than the 0.005 above (A2 IV_leak -> Pmax: 1.0006 -> 0.99999 on the grid-phase rule)
+    others = [c for k, c in improved.items() if k not in expected]
+    assert all(c["step"] == "Robustness" and abs(c["delta"]) < 0.005 for c in others), others
     # the cut-down study's robustness at one load fails either way (R >= 1, above), so
     # neither version is trustworthy overall: the comparison, not the verdict, is the point
     assert res["old_trust"] == res["new_trust"] == "not trustworthy"
