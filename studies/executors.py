@@ -23,8 +23,8 @@ __all__ = [
 
 #: chunks per worker below which the executor keeps one queue instead of a segment per worker
 #: (the W8L50DF trust study's steps have one chunk per load, four: in two segments of two its
-#: valve-leak steps took 28 -> 56 s and 59 -> 79 s, the slow part-load chunks together on one
-#: worker; the dataset's cases have about 115 chunks)
+#: valve-leak steps A1 and A2 took 56 and 79 s, the slow part-load chunks together on one
+#: worker, against 19 and 51 s from one queue; the dataset's cases have about 115 chunks)
 SEGMENT_MIN_CHUNKS = 4
 #: how often [s] the executor looks for workers that left (their chunks are submitted again
 #: without a restriction) or joined (they take chunks too) while no chunk finishes
