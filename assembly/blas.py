@@ -32,18 +32,23 @@ _done = False
 _limit = None
 
 
-def blas_threads() -> int:
-    """BLAS threads for the solvers (``SEATWIN_BLAS_THREADS``, default 1; 0: unchanged)."""
-    text = os.environ.get("SEATWIN_BLAS_THREADS", "1").strip()
+def thread_count(variable: str, default: int, minimum: int, hint: str = "") -> int:
+    """A number of threads from the environment variable ``variable`` (``default`` when unset),
+    at least ``minimum``; a clear error naming the variable otherwise (``hint``: what a value
+    means, added to the message)."""
+    text = os.environ.get(variable, str(default)).strip()
     try:
         n = int(text)
     except ValueError:
-        raise ValueError(
-            f"SEATWIN_BLAS_THREADS={text!r}: give a number of threads (0 leaves BLAS alone)"
-        ) from None
-    if n < 0:
-        raise ValueError(f"SEATWIN_BLAS_THREADS={n}: give 0 or more threads")
+        raise ValueError(f"{variable}={text!r}: give a number of threads{hint}") from None
+    if n < minimum:
+        raise ValueError(f"{variable}={n}: give {minimum} or more threads{hint}")
     return n
+
+
+def blas_threads() -> int:
+    """BLAS threads for the solvers (``SEATWIN_BLAS_THREADS``, default 1; 0: unchanged)."""
+    return thread_count("SEATWIN_BLAS_THREADS", 1, 0, " (0 leaves BLAS alone)")
 
 
 def use_solver_blas() -> None:

@@ -58,6 +58,8 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from .blas import thread_count
+
 _log = logging.getLogger("seatwin.compiled")
 
 #: compiler optimisation flags: -O1 compiles a 3 MB residual in about 10 s and runs it as fast
@@ -78,16 +80,7 @@ def mode() -> str:
 
 def map_threads() -> int:
     """Threads of each mapped evaluation (``SEATWIN_MAP_THREADS``, default 2)."""
-    text = os.environ.get("SEATWIN_MAP_THREADS", "2").strip()
-    try:
-        n = int(text)
-    except ValueError:
-        raise ValueError(
-            f"SEATWIN_MAP_THREADS={text!r}: give a number of threads, e.g. 1"
-        ) from None
-    if n < 1:
-        raise ValueError(f"SEATWIN_MAP_THREADS={n}: give 1 or more threads")
-    return n
+    return thread_count("SEATWIN_MAP_THREADS", 2, 1)
 
 
 def parallel_map(f: ca.Function, n: int) -> ca.Function:

@@ -21,7 +21,7 @@ while all their parameters equal the representative's (except the listed phase p
 otherwise the whole group is solved like any other part. This is how identical cylinders are
 computed once.
 
-Size (about 1,300 lines): one solver whose parts share the collocation layout. The interval
+Size (about 1,400 lines): one solver whose parts share the collocation layout. The interval
 groups' row and column maps, the symmetry reduction over one firing interval, the Newton and
 chord steps, the sensitivities and the solution's column evaluation all index the same cycle
 vector W; split apart, each would need that private layout as a public interface.
@@ -597,10 +597,9 @@ class PeriodicSolver:
     @staticmethod
     def _over(f: ca.Function, n: int) -> ca.Function:
         """``f`` of one interval mapped over ``n`` intervals (:func:`parallel_map`: two threads
-        by default). (Not with
-        ``reduce_in`` for the inputs that are the same in every interval: that form of ``map``
-        takes no thread count and ran the engine's residual in 38 ms against 19 ms; they are
-        tiled instead, see :meth:`_interval_inputs`.)"""
+        by default). Not with ``reduce_in`` for the inputs that are the same in every interval:
+        that form of ``map`` takes no thread count and ran the engine's residual in 38 ms
+        against 19 ms; they are tiled instead, see :meth:`_interval_inputs`."""
         return parallel_map(f, n)
 
     def _interval_function(self, keep_local) -> ca.Function:

@@ -193,6 +193,7 @@ class _Dask:
         tasks = list(tasks)
         alive = self._workers()
         n, w = len(tasks), max(1, len(alive))
+        in_flight = w  # one chunk per worker present at the start
         if n < SEGMENT_MIN_CHUNKS * w:
             # few chunks: one queue, every worker takes the next (the same granularity, and a
             # slow chunk does not leave its segment's neighbour waiting behind it)
@@ -233,7 +234,7 @@ class _Dask:
                     home[worker] = i
                     submit(seg.popleft(), i, worker)
         else:  # one queue: a chunk per worker in flight, each to whichever worker is free
-            for _ in range(max(1, len(self._workers()))):
+            for _ in range(in_flight):
                 item, j = take(None)
                 if item is not None:
                     submit(item, j, None)
