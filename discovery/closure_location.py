@@ -69,9 +69,11 @@ def candidates(scores, hypotheses, J, G, cal_names, rt, theta0, n_top=2, z_min=2
     "reason", "beta", "scale", "start"}``, without repeats: the constant refit starts from the
     strength ``beta`` (of scale ``scale``) with the priors at ``start`` (None: their
     commissioning values). A hypothesis a moved prior absorbs has no score estimate (the prior
-    takes its constant form): it starts at zero strength, the commissioning model, whose
-    points are solved. ``J`` (n x p) and ``G`` (n x h) are the whitened signatures of the priors
-    ``cal_names`` and of ``hypotheses`` at zero strength."""
+    takes its constant form): it starts from the re-tune's optimum with that prior's shift
+    handed to the strength (``beta = g.j / g.g * shift``, g and j the whitened signatures of
+    the strength and the prior) and the prior at its commissioning value. ``J`` (n x p) and
+    ``G`` (n x h) are the whitened signatures of the priors ``cal_names`` and of
+    ``hypotheses`` at zero strength."""
     out: dict = {}
 
     def eligible(h, beta):
@@ -105,12 +107,15 @@ def candidates(scores, hypotheses, J, G, cal_names, rt, theta0, n_top=2, z_min=2
             # an inserted element needs a positive strength: the one along the prior's shift
             if abs(c) < ALIAS_COS or gg <= 0.0 or not eligible(h, np.sign(c) * z):
                 continue
+            # the start: the re-tune's optimum with the prior's shift handed to the strength
+            # (whose signature is the prior's), the prior back at its commissioning value
+            beta = float(g @ jp) / gg * (rt.values[p] - theta0[p])
             out[h.key] = {
                 "hypothesis": h,
                 "reason": f"re-tune moved {p} by {z:+.1f} posterior sigma (signature cos {c:+.3f})",
-                "beta": 0.0,
+                "beta": beta,
                 "scale": 1.0 / np.sqrt(gg),
-                "start": None,
+                "start": {**rt.values, p: theta0[p]},
             }
     return list(out.values())
 

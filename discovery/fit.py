@@ -12,6 +12,15 @@ Li 1999) within the bounds, with the Jacobian from the model's exact sensitiviti
 optimum ``F = J^T J`` of the whitened residuals (data and prior rows) is the Fisher information
 and ``cov = F^-1`` the linearised covariance; ``u(theta_k) = sqrt(cov_kk)``.
 
+The fit stops at the first accepted point where the Gauss-Newton step within the bounds (the
+linear least-squares problem ``min ||r + J d||`` over feasible ``d``) would lower S by less than
+``max(DECREMENT_ABS, DECREMENT_REL * S)``: S is then that close to its linearised minimum and
+every parameter within the square root of it in posterior standard deviations of the
+linearised optimum (0.17 at S = 300, the engine's refits). Past that point the trust region
+compares noise: two solves of one parameter vector of the engine, each to its solver's
+tolerance, differ by about 0.007 in S near S = 300 and by up to 0.3 near S = 2200, and its fits
+spent 10-25 evaluations there, rejecting steps until the step was below ``xtol``.
+
 A trial point where the model has no solution (the evaluator raises a solver error or finds an
 implausible root) gives non-finite residuals, which the trust region rejects like a step that
 does not reduce the objective (its radius shrinks to a quarter of the step); the result's
@@ -20,10 +29,18 @@ does not reduce the objective (its radius shrinks to a quarter of the step); the
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import least_squares
+from scipy.optimize import least_squares, lsq_linear
+
+_log = logging.getLogger("seatwin.discovery.fit")
+
+#: the fit stops where the feasible Gauss-Newton step would lower the objective S (a
+#: chi-square) by less than max(DECREMENT_ABS, DECREMENT_REL * S) (module docstring)
+DECREMENT_ABS = 1e-3
+DECREMENT_REL = 1e-4
 
 
 @dataclass
@@ -39,6 +56,11 @@ class FitResult:
     success: bool
     message: str = ""
     start: dict = field(default_factory=dict)
+    #: whitened residuals at the optimum: the data rows (point by point, channel by channel)
+    #: then the prior rows [-]
+    residuals: np.ndarray | None = None
+    #: their derivatives d residual / d parameter, one column per name [1 / parameter unit]
+    jacobian: np.ndarray | None = None
 
     @property
     def chi2(self) -> float:
@@ -119,6 +141,26 @@ def fit(evaluator, rec, params: list[dict], base_params=None, max_nfev: int = 30
     def evaluate(x):
         return residual(x), jacobian(x)
 
+    def decrement(x) -> float:
+        """How much the feasible Gauss-Newton step from x would lower S."""
+        r, J = evaluate(x)
+        step = lsq_linear(J, -r, bounds=(lo - x, hi - x), method="bvls")
+        return float(r @ r - np.sum((r + J @ step.x) ** 2))
+
+    def stop_at_noise(intermediate_result) -> None:
+        # called after every accepted step, whose Jacobian the trust region has just asked for
+        # (scipy passes the OptimizeResult to a callback whose argument has this name, and
+        # stops on StopIteration: status -2)
+        d = decrement(intermediate_result.x)
+        _log.debug(
+            "accepted step %d: chi2 %.6g, Gauss-Newton decrement %.3g",
+            intermediate_result.nit,
+            2.0 * intermediate_result.cost,
+            d,
+        )
+        if d < max(DECREMENT_ABS, DECREMENT_REL * 2.0 * intermediate_result.cost):
+            raise StopIteration
+
     res = least_squares(
         residual,
         x0,
@@ -130,6 +172,7 @@ def fit(evaluator, rec, params: list[dict], base_params=None, max_nfev: int = 30
         xtol=1e-10,
         ftol=1e-10,
         gtol=1e-10,
+        callback=stop_at_noise,
     )
     r, J = evaluate(res.x)
     n = meas.size
@@ -146,8 +189,16 @@ def fit(evaluator, rec, params: list[dict], base_params=None, max_nfev: int = 30
         float(np.sum(r[n:] ** 2)),
         n,
         count[0],
-        bool(res.success),
-        str(res.message)
+        # stopped at the noise level (status -2 of the callback) is converged
+        bool(res.success or res.status == -2),
+        (
+            "the Gauss-Newton step would lower chi2 by under "
+            f"max({DECREMENT_ABS:g}, {DECREMENT_REL:g} chi2)"
+            if res.status == -2
+            else str(res.message)
+        )
         + (f"; {n_bad[0]} trial point(s) not solved, last: {last_error[0]}" if n_bad[0] else ""),
         {p["name"]: float(p["start"]) for p in params},
+        r,
+        J / scale,
     )

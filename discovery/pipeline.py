@@ -225,6 +225,50 @@ def secant_signatures(aug, rec, channels, Y0, r0, J, G, hypotheses, prior_sigma,
     return G, info
 
 
+#: a sensor hypothesis is refit unless its linearised chi-square at the re-tune's optimum is
+#: over this many times the best physical refit's (:func:`sensor_start`)
+SENSOR_REFIT_FACTOR = 2.0
+
+
+def sensor_start(h, train, rt):
+    """The refit of the sensor hypothesis ``h`` (a bias or a gain of one channel) linearised at
+    the re-tune's optimum ``rt`` (:class:`~seatwin.discovery.fit.FitResult`): ``(values,
+    strength, chi2)``, the Gauss-Newton optimum of the strength and the re-tuned parameters
+    jointly from there and the chi-square it predicts; None when the re-tuned parameters absorb
+    the sensor's signature.
+
+    With the whitened residuals ``r`` and their Jacobian ``J`` of the re-tune at its optimum
+    (data and prior rows) and the sensor's column ``g`` (``-1 / s`` on its channel's rows for
+    a bias b of ``y + b``, ``-y / s`` for a gain g of ``(1 + g) y``, ``y`` the re-tuned
+    prediction), ``g_perp = g - J J^+ g`` and ``r_perp = r - J J^+ r``: strength ``beta =
+    -g_perp^T r / |g_perp|^2``, parameters ``theta - J^+ (r + g beta)``, chi-square ``|r_perp|^2 -
+    (g_perp^T r)^2 / |g_perp|^2``. A sensor's strength enters the prediction linearly, so this
+    is exact but for the curvature of the model in the re-tuned parameters' shift, which the
+    re-tune has just walked."""
+    channels = list(train.channels)
+    kind, ch = h.strength.split(":")[1:3]
+    if kind not in ("bias", "gain") or ch not in channels:
+        return None
+    n = len(train) * len(channels)
+    r, J = np.asarray(rt.residuals, float), np.asarray(rt.jacobian, float)
+    sig = train.sigma[channels].to_numpy()
+    y = train.values[channels].to_numpy() - r[:n].reshape(sig.shape) * sig
+    k = channels.index(ch)
+    g = np.zeros(sig.shape)
+    g[:, k] = -(1.0 if kind == "bias" else y[:, k]) / sig[:, k]
+    g = np.concatenate([g.ravel(), np.zeros(r.size - n)])
+    cg, *_ = np.linalg.lstsq(J, g, rcond=None)
+    cr, *_ = np.linalg.lstsq(J, r, rcond=None)
+    gp, rp = g - J @ cg, r - J @ cr
+    gg = float(gp @ gp)
+    if gg <= 1e-12 * max(float(g @ g), 1e-300):
+        return None
+    beta = -float(gp @ r) / gg
+    shift = -(cr + cg * beta)
+    values = {name: rt.values[name] + float(shift[i]) for i, name in enumerate(rt.names)}
+    return values, beta, float(rp @ rp) - float(gp @ r) ** 2 / gg
+
+
 def _typical_flow(setup) -> float:
     return float(setup.environment.get("typical_flow", 1.0))
 
@@ -374,9 +418,32 @@ def discover(
         picks = [s for s in pos if not s.hypothesis.is_sensor][:confirm] + [
             s for s in pos if s.hypothesis.is_sensor
         ][:confirm]
-        for s in sorted(picks, key=lambda s: -s.score):
+        # the physical ones first: a sensor hypothesis is refit only if its linearised
+        # chi-square at the re-tune's optimum can compete with theirs (sensor_start)
+        result["refits_skipped"] = []
+        for s in sorted(picks, key=lambda s: (s.hypothesis.is_sensor, -s.score)):
             h = s.hypothesis
+            start, beta = None, s.beta
             if h.is_sensor:
+                lin = sensor_start(h, train, rt) if rt is not None else None
+                best_chi2 = min((c[1].chi2 for c in confirmed), default=np.inf)
+                if lin is not None:
+                    start, beta, chi2_lin = lin
+                    if chi2_lin > SENSOR_REFIT_FACTOR * best_chi2:
+                        say(
+                            f"  {h.key}: not refit, its linearised chi2 at the re-tune "
+                            f"{chi2_lin:.1f} is over {SENSOR_REFIT_FACTOR:g} x the best "
+                            f"refit's {best_chi2:.1f}"
+                        )
+                        result["refits_skipped"].append(
+                            {
+                                "hypothesis": h.kind,
+                                "location": h.location,
+                                "chi2_linearised": chi2_lin,
+                                "best_chi2": best_chi2,
+                            }
+                        )
+                        continue
                 # a sensor fault edits no physics: the unedited model's evaluator, its engine
                 # and stored points shared by the sensor hypotheses' refits, each started from
                 # its own points only
@@ -386,7 +453,7 @@ def discover(
                 ev = evaluator(vs_sys, setup, vs_links, reference=base)
                 if hasattr(ev, "starts"):  # its points start from the augmented model's
                     ev.starts = aug
-            pars = _prior_params(setup, ev) + [_strength_param(h, s.beta, s.uncertainty)]
+            pars = _prior_params(setup, ev, start) + [_strength_param(h, beta, s.uncertainty)]
             try:
                 fr = fit(ev, train, pars)
             except Exception as err:  # a version that cannot be solved is not adopted
