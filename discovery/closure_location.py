@@ -40,7 +40,7 @@ from .evaluate import evaluator
 from .fit import fit
 from .hypotheses import apply_closure, closure_insertable
 from .locate import ALIAS_COS
-from .version import base_system, edited_system
+from .version import base_system
 
 
 def moved_priors(rt, theta0, names, z_min=2.0) -> dict:
@@ -153,10 +153,9 @@ def select(ctx, cands, confirmed, alpha, say) -> tuple[dict | None, list[dict]]:
             if done is not None and _interior(done[1], done[0]):
                 _, fr, ev = done
             else:
-                sys_, links = edited_system(setup, [h], ctx["parameter_file"], ctx["typical_flow"])
-                ev = evaluator(sys_, setup, links, reference=ctx["base"])
-                if hasattr(ev, "starts"):
-                    ev.starts = ctx["aug"]
+                ev = ctx["physical_evaluator"](
+                    setup, h, ctx["parameter_file"], ctx["base"], ctx["aug"]
+                )
                 pars = ctx["prior_params"](setup, ev, c["start"]) + [
                     ctx["strength_param"](h, c["beta"], c["scale"])
                 ]

@@ -225,38 +225,40 @@ def secant_signatures(aug, rec, channels, Y0, r0, J, G, hypotheses, prior_sigma,
     return G, info
 
 
-#: a sensor hypothesis is refit unless its linearised chi-square at the re-tune's optimum is
-#: over this many times the best physical refit's (:func:`sensor_start`)
-SENSOR_REFIT_FACTOR = 2.0
+def physical_evaluator(setup, h, parameter_file, base, aug):
+    """The evaluator a physical hypothesis ``h`` is refit on: a fork of the augmented model's
+    when it has forks (:meth:`seatwin.discovery.engine.EngineEvaluator.fork`: an engine, whose
+    every edited version costs a build and the first solves of its cycle Jacobian, 5-8 s), the
+    other hypotheses held at zero strength, where it equals the one-edit version within the
+    solvers' tolerance; else the one-edit version's own, its points started from the augmented
+    model's."""
+    if hasattr(aug, "fork"):
+        return aug.fork()
+    sys_, links = edited_system(setup, [h], parameter_file, _typical_flow(setup))
+    ev = evaluator(sys_, setup, links, reference=base)
+    if hasattr(ev, "starts"):
+        ev.starts = aug
+    return ev
 
 
-def sensor_start(h, train, rt):
-    """The refit of the sensor hypothesis ``h`` (a bias or a gain of one channel) linearised at
-    the re-tune's optimum ``rt`` (:class:`~seatwin.discovery.fit.FitResult`): ``(values,
-    strength, chi2)``, the Gauss-Newton optimum of the strength and the re-tuned parameters
-    jointly from there and the chi-square it predicts; None when the re-tuned parameters absorb
-    the sensor's signature.
+#: a hypothesis is refit unless its linearised chi-square at the re-tune's optimum is over
+#: this many times the best refit's so far (:func:`linearised_refit`)
+REFIT_FACTOR = 2.0
 
-    With the whitened residuals ``r`` and their Jacobian ``J`` of the re-tune at its optimum
-    (data and prior rows) and the sensor's column ``g`` (``-1 / s`` on its channel's rows for
-    a bias b of ``y + b``, ``-y / s`` for a gain g of ``(1 + g) y``, ``y`` the re-tuned
-    prediction), ``g_perp = g - J J^+ g`` and ``r_perp = r - J J^+ r``: strength ``beta =
-    -g_perp^T r / |g_perp|^2``, parameters ``theta - J^+ (r + g beta)``, chi-square ``|r_perp|^2 -
-    (g_perp^T r)^2 / |g_perp|^2``. A sensor's strength enters the prediction linearly, so this
-    is exact but for the curvature of the model in the re-tuned parameters' shift, which the
-    re-tune has just walked."""
-    channels = list(train.channels)
-    kind, ch = h.strength.split(":")[1:3]
-    if kind not in ("bias", "gain") or ch not in channels:
-        return None
-    n = len(train) * len(channels)
+
+def linearised_refit(g, rt):
+    """A refit with one more parameter, linearised at the re-tune's optimum ``rt``
+    (:class:`~seatwin.discovery.fit.FitResult`): ``(values, strength, chi2)``, the
+    Gauss-Newton optimum of the new strength and the re-tuned parameters jointly from there and
+    the chi-square it predicts; None when the re-tuned parameters absorb the column ``g``.
+
+    ``g``: d r / d strength of the whitened residuals (data rows, then zeros for the prior
+    rows). With the re-tune's residuals ``r`` and Jacobian ``J`` at its optimum, ``g_perp = g -
+    J J^+ g`` and ``r_perp = r - J J^+ r``: strength ``beta = -g_perp^T r / |g_perp|^2``,
+    parameters ``theta - J^+ (r + g beta)``, chi-square ``|r_perp|^2 - (g_perp^T r)^2 /
+    |g_perp|^2``."""
     r, J = np.asarray(rt.residuals, float), np.asarray(rt.jacobian, float)
-    sig = train.sigma[channels].to_numpy()
-    y = train.values[channels].to_numpy() - r[:n].reshape(sig.shape) * sig
-    k = channels.index(ch)
-    g = np.zeros(sig.shape)
-    g[:, k] = -(1.0 if kind == "bias" else y[:, k]) / sig[:, k]
-    g = np.concatenate([g.ravel(), np.zeros(r.size - n)])
+    g = np.concatenate([np.asarray(g, float).ravel(), np.zeros(r.size - np.size(g))])
     cg, *_ = np.linalg.lstsq(J, g, rcond=None)
     cr, *_ = np.linalg.lstsq(J, r, rcond=None)
     gp, rp = g - J @ cg, r - J @ cr
@@ -267,6 +269,46 @@ def sensor_start(h, train, rt):
     shift = -(cr + cg * beta)
     values = {name: rt.values[name] + float(shift[i]) for i, name in enumerate(rt.names)}
     return values, beta, float(rp @ rp) - float(gp @ r) ** 2 / gg
+
+
+def sensor_start(h, train, rt):
+    """:func:`linearised_refit` of the sensor hypothesis ``h`` (a bias or a gain of one
+    channel), None for another kind. Its column: ``-1 / s`` on the channel's rows for a bias b
+    of ``y + b``, ``-y / s`` for a gain g of ``(1 + g) y``, ``y`` the re-tuned prediction. A
+    sensor's strength enters the prediction linearly, so this is exact but for the curvature
+    of the model in the re-tuned parameters' shift, which the re-tune has just walked."""
+    channels = list(train.channels)
+    kind, ch = h.strength.split(":")[1:3]
+    if kind not in ("bias", "gain") or ch not in channels:
+        return None
+    n = len(train) * len(channels)
+    r = np.asarray(rt.residuals, float)
+    sig = train.sigma[channels].to_numpy()
+    y = train.values[channels].to_numpy() - r[:n].reshape(sig.shape) * sig
+    k = channels.index(ch)
+    g = np.zeros(sig.shape)
+    g[:, k] = -(1.0 if kind == "bias" else y[:, k]) / sig[:, k]
+    return linearised_refit(g, rt)
+
+
+def physical_linearised(aug, train, rt, hypotheses) -> dict:
+    """``{hypothesis key: linearised_refit}`` of physical hypotheses at the re-tune's optimum,
+    from the augmented model's sensitivities to their strengths there (its points at the
+    re-tune's values are stored: one back substitution per strength and point). An orifice
+    scored on its secant (``signature = "secant"``) is left out: its derivative at zero
+    strength misleads (:func:`secant_signatures`)."""
+    hs = [h for h in hypotheses if getattr(h, "signature", "") != "secant"]
+    if not hs:
+        return {}
+    channels = train.channels
+    _, D = aug.predict(train.conditions, channels, rt.values, [h.strength for h in hs])
+    sig = train.sigma[channels].to_numpy()
+    out = {}
+    for k, h in enumerate(hs):
+        lin = linearised_refit(-D[:, :, k] / sig, rt)
+        if lin is not None:
+            out[h.key] = lin
+    return out
 
 
 def _typical_flow(setup) -> float:
@@ -418,41 +460,50 @@ def discover(
         picks = [s for s in pos if not s.hypothesis.is_sensor][:confirm] + [
             s for s in pos if s.hypothesis.is_sensor
         ][:confirm]
-        # the physical ones first: a sensor hypothesis is refit only if its linearised
-        # chi-square at the re-tune's optimum can compete with theirs (sensor_start)
+        # the best first, physical before sensor: a hypothesis whose chi-square linearised at
+        # the re-tune's optimum is over REFIT_FACTOR times the best refit's so far is not
+        # refit (it could be adopted only if the linearisation were off by that factor); a
+        # sensor one starts at its linearised optimum there
         result["refits_skipped"] = []
+        lin_phys = (
+            physical_linearised(
+                aug, train, rt, [s.hypothesis for s in picks if not s.hypothesis.is_sensor]
+            )
+            if rt is not None
+            else {}
+        )
         for s in sorted(picks, key=lambda s: (s.hypothesis.is_sensor, -s.score)):
             h = s.hypothesis
             start, beta = None, s.beta
+            lin = (
+                (sensor_start(h, train, rt) if h.is_sensor else lin_phys.get(h.key))
+                if rt is not None
+                else None
+            )
+            best_chi2 = min((c[1].chi2 for c in confirmed), default=np.inf)
+            if lin is not None and lin[2] > REFIT_FACTOR * best_chi2:
+                say(
+                    f"  {h.key}: not refit, its linearised chi2 at the re-tune {lin[2]:.1f} is "
+                    f"over {REFIT_FACTOR:g} x the best refit's {best_chi2:.1f}"
+                )
+                result["refits_skipped"].append(
+                    {
+                        "hypothesis": h.kind,
+                        "location": h.location,
+                        "chi2_linearised": lin[2],
+                        "best_chi2": best_chi2,
+                    }
+                )
+                continue
             if h.is_sensor:
-                lin = sensor_start(h, train, rt) if rt is not None else None
-                best_chi2 = min((c[1].chi2 for c in confirmed), default=np.inf)
                 if lin is not None:
-                    start, beta, chi2_lin = lin
-                    if chi2_lin > SENSOR_REFIT_FACTOR * best_chi2:
-                        say(
-                            f"  {h.key}: not refit, its linearised chi2 at the re-tune "
-                            f"{chi2_lin:.1f} is over {SENSOR_REFIT_FACTOR:g} x the best "
-                            f"refit's {best_chi2:.1f}"
-                        )
-                        result["refits_skipped"].append(
-                            {
-                                "hypothesis": h.kind,
-                                "location": h.location,
-                                "chi2_linearised": chi2_lin,
-                                "best_chi2": best_chi2,
-                            }
-                        )
-                        continue
+                    start, beta = lin[0], lin[1]
                 # a sensor fault edits no physics: the unedited model's evaluator, its engine
                 # and stored points shared by the sensor hypotheses' refits, each started from
                 # its own points only
                 ev = base.fork() if hasattr(base, "fork") else base
             else:
-                vs_sys, vs_links = edited_system(setup, [h], parameter_file, _typical_flow(setup))
-                ev = evaluator(vs_sys, setup, vs_links, reference=base)
-                if hasattr(ev, "starts"):  # its points start from the augmented model's
-                    ev.starts = aug
+                ev = physical_evaluator(setup, h, parameter_file, base, aug)
             pars = _prior_params(setup, ev, start) + [_strength_param(h, beta, s.uncertainty)]
             try:
                 fr = fit(ev, train, pars)
@@ -539,6 +590,7 @@ def discover(
                     "typical_flow": _typical_flow(setup),
                     "prior_params": _prior_params,
                     "strength_param": _strength_param,
+                    "physical_evaluator": physical_evaluator,
                     "whitened": whitened,
                 }
                 chosen, reports = cloc.select(
