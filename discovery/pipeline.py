@@ -226,14 +226,8 @@ def secant_signatures(aug, rec, channels, Y0, r0, J, G, hypotheses, prior_sigma,
 
 
 def physical_evaluator(setup, h, parameter_file, base, aug):
-    """The evaluator a physical hypothesis ``h`` is refit on: a fork of the augmented model's
-    when it has forks (:meth:`seatwin.discovery.engine.EngineEvaluator.fork`: an engine, whose
-    every edited version costs a build and the first solves of its cycle Jacobian, 5-8 s), the
-    other hypotheses held at zero strength, where it equals the one-edit version within the
-    solvers' tolerance; else the one-edit version's own, its points started from the augmented
-    model's."""
-    if hasattr(aug, "fork"):
-        return aug.fork()
+    """The evaluator a physical hypothesis ``h`` is refit on: its one-edit version's (its own
+    engine and warm starts), each condition started from the augmented model's point there."""
     sys_, links = edited_system(setup, [h], parameter_file, _typical_flow(setup))
     ev = evaluator(sys_, setup, links, reference=base)
     if hasattr(ev, "starts"):

@@ -155,16 +155,6 @@ def test_an_edited_engine_started_from_the_augmented_models_point_equals_its_own
     plain = evaluator(*_edited(setup, blowby), reference=ref)
     b = plain.solve(KEY, ROW, params)  # mapped from the unedited engine's point, completed
     assert_same_point(a, b, plain.engine, setup.channel_names)
-    # a physical hypothesis is refit on a fork of the augmented engine, the other strength
-    # (the wall heat loss) held at zero: the one-edit version's point within the same bounds
-    # (the zero-strength element leaves the outputs within 2e-6, docs/discovery.md)
-    from seatwin.discovery.pipeline import physical_evaluator
-
-    fork = physical_evaluator(setup, blowby, None, ref, aug)
-    assert fork.engine is aug.engine
-    other = {blowby.strength: 1.2e-5}
-    assert_same_point(fork.solve(KEY, ROW, other), plain.solve(KEY, ROW, other), plain.engine,
-                      setup.channel_names)  # fmt: skip
 
 
 def test_a_fit_asks_for_sensitivities_only_where_the_trust_region_accepts():
