@@ -137,6 +137,8 @@ class EngineEvaluator:
             self._remember(key, pt)
             return pt, store
         guess = self._mapped_start(key, load, amb, over) if key not in self._ops else None
+        if guess is not None:
+            guess = self._continuation_start(guess, load, amb, over)
         if guess is None and self._history:
             # a fork: the nearest of its own points (the service's distance)
             service = self.engine.service
@@ -187,7 +189,8 @@ class EngineEvaluator:
 
     def _mapped_start(self, key, load, amb, over):
         """The start at conditions ``key`` from :attr:`starts`' stored points there (the
-        nearest in its settings), mapped onto this model; None when it has none."""
+        nearest in its settings), mapped onto this model, with that point as ``source``
+        (``(guess, source)``); None when it has none."""
         if self.starts is None:
             return None
         found = [pt for (k, _), (pt, _) in self.starts._points.items() if k == key]
@@ -195,7 +198,28 @@ class EngineEvaluator:
             return None
         settings = self.engine.settings(load, amb, over)
         dist = self.starts.engine.service.distance_to(settings, ())
-        return self.engine.service.mapped_guess(min(found, key=dist), settings)
+        source = min(found, key=dist)
+        return self.engine.service.mapped_guess(source, settings), source
+
+    def _continuation_start(self, mapped, load, amb, over):
+        """The start of a solve at ``over`` from a mapped point ``(guess, source)``: this
+        engine solved first at the source's own values of ``over``'s parameters (a strength at
+        zero where the augmented point holds it so), where the mapped guess is already a
+        solution (a Newton step or two), and that point returned: a solved point of this engine,
+        from which the solve at ``over`` continues in the parameters with a tangent predictor and
+        chord steps (a Newton solve from the mapped guess at a new strength took up to 18 s at
+        25 % load). The mapped guess itself when the values are the same or that solve fails."""
+        guess, source = mapped
+        at_source = {k: self.starts.value(k, source.overrides) for k in over}
+        if all(np.isclose(at_source[k], v, rtol=1e-12, atol=0.0) for k, v in over.items()):
+            return guess
+        from seatwin.assembly.errors import ConvergenceError
+
+        try:
+            return self.engine.steady(load, amb, at_source, guess=guess)
+        except ConvergenceError as err:
+            _log.debug("mapped point not solved at its own parameters (%s): Newton from it", err)
+            return guess
 
     def sensitivities(self, store, names) -> dict:
         """``{parameter: {output: d output / d parameter}}`` of the stored point ``store`` for

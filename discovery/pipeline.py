@@ -288,7 +288,8 @@ def sensor_start(h, train, rt):
 def physical_linearised(aug, train, rt, hypotheses) -> dict:
     """``{hypothesis key: linearised_refit}`` of physical hypotheses at the re-tune's optimum,
     from the augmented model's sensitivities to their strengths there (its points at the
-    re-tune's values are stored: one back substitution per strength and point). An orifice
+    re-tune's values are stored: one factorisation per point and one back substitution per
+    strength). An orifice
     scored on its secant (``signature = "secant"``) is left out: its derivative at zero
     strength misleads (:func:`secant_signatures`)."""
     hs = [h for h in hypotheses if getattr(h, "signature", "") != "secant"]

@@ -155,6 +155,16 @@ def test_an_edited_engine_started_from_the_augmented_models_point_equals_its_own
     plain = evaluator(*_edited(setup, blowby), reference=ref)
     b = plain.solve(KEY, ROW, params)  # mapped from the unedited engine's point, completed
     assert_same_point(a, b, plain.engine, setup.channel_names)
+    # at a strength the augmented point does not hold, the edited engine first solves at the
+    # point's own (1e-5, where the mapped guess is a solution) and continues from there in the
+    # strength; the same point as a solve continued from the plain engine's own
+    again = evaluator(one, setup, links1, reference=ref)
+    again.starts = aug
+    other = {blowby.strength: 1.3e-5}
+    c = again.solve(KEY, ROW, other)
+    held = [pt.settings.get(blowby.strength) for pt in again.engine.service.points]
+    assert held == [1.0e-5, 1.3e-5]
+    assert_same_point(c, plain.solve(KEY, ROW, other), plain.engine, setup.channel_names)
 
 
 def test_a_fit_asks_for_sensitivities_only_where_the_trust_region_accepts():
