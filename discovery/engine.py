@@ -208,9 +208,14 @@ class EngineEvaluator:
         solution (a Newton step or two), and that point returned: a solved point of this engine,
         from which the solve at ``over`` continues in the parameters with a tangent predictor and
         chord steps (a Newton solve from the mapped guess at a new strength took up to 18 s at
-        25 % load). The mapped guess itself when the values are the same or that solve fails."""
+        25 % load). The mapped guess itself when the values are the same, when the source's model
+        lacks one of the parameters (a closure's coefficients: which values make the guess a
+        solution is not known) or when that solve fails."""
         guess, source = mapped
-        at_source = {k: self.starts.value(k, source.overrides) for k in over}
+        try:
+            at_source = {k: self.starts.value(k, source.overrides) for k in over}
+        except KeyError:
+            return guess
         if all(np.isclose(at_source[k], v, rtol=1e-12, atol=0.0) for k, v in over.items()):
             return guess
         from seatwin.assembly.errors import ConvergenceError

@@ -211,3 +211,26 @@ def _edited(setup, h):
     """(system, setup, links) of a fresh copy of the model with ``h`` inserted."""
     system, links = edited_system(setup, [h])
     return system, setup, links
+
+
+def test_a_parameter_the_augmented_model_lacks_starts_from_the_mapped_guess():
+    """A closure's coefficients are parameters of its own version only: which values make the
+    augmented model's mapped point a solution is not known, so the solve starts from the mapped
+    guess itself (Newton), not from a first solve at the source's values (which would ask the
+    augmented model for a parameter it does not have)."""
+    from types import SimpleNamespace
+
+    from seatwin.discovery.engine import EngineEvaluator
+
+    class Augmented:
+        def value(self, name, params=None):
+            if name == "comp.disc_closure_0":
+                raise KeyError(name)
+            return 0.0
+
+    ev = object.__new__(EngineEvaluator)
+    ev.starts = Augmented()
+    guess = object()
+    source = SimpleNamespace(overrides={})
+    over = {"comp.eff_scale": 1.0, "comp.disc_closure_0": 0.12}
+    assert ev._continuation_start((guess, source), 75.0, 298.0, over) is guess
