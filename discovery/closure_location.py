@@ -181,7 +181,7 @@ def select(ctx, cands, confirmed, alpha, say) -> tuple[dict | None, list[dict]]:
         # a closure of the constant alone is the constant-strength version (nothing to insert)
         if used and set(used) != {"1"} and closure_insertable(h, used):
             try:
-                entry["version"] = _insert(ctx, h, fr, cl, used)
+                entry["version"] = _insert(ctx, h, fr, cl, used, ev)
             except Exception as err:
                 rep["error"] = f"closure refit: {err}"
         if entry["version"] is not None:
@@ -204,18 +204,30 @@ def select(ctx, cands, confirmed, alpha, say) -> tuple[dict | None, list[dict]]:
     return best, reports
 
 
-def _insert(ctx, h, fr, cl, used):
+def _insert(ctx, h, fr, cl, used, ev):
     """The closure ``used`` (feature -> coefficient) of ``h`` written into the model and its
     coefficients refit (free) with the existing parameters (priors), started from the
-    regression's values. Returns ``(evaluator, values, names, used, fit)`` and completes ``cl``
-    (its ``form``, ``refit``, training chi-square and whether it explains the data)."""
+    regression's values. On an engine each condition starts from the constant-strength
+    version's point there (``ev``, the evaluator of the refit ``fr``): the closure with its
+    constant term at that strength and the others at zero is that version, so the engine solves
+    there first (the mapped point a solution) and continues to the regression's coefficients
+    (:meth:`seatwin.discovery.engine.EngineEvaluator._continuation_start`). Returns
+    ``(evaluator, values, names, used, fit)`` and completes ``cl`` (its ``form``, ``refit``,
+    training chi-square and whether it explains the data)."""
     setup, train = ctx["setup"], ctx["train"]
     channels = train.channels
     sysc = base_system(setup, ctx["parameter_file"])
     names = apply_closure(sysc, h, used, cl["m_ref"])
     evc = evaluator(sysc, setup, {}, reference=ctx["base"])
     if hasattr(evc, "starts"):
-        evc.starts = ctx["aug"]
+        if hasattr(ev, "starts"):
+            evc.starts = ev
+            evc.start_map = {
+                nm: (h.strength, 0.0) if f == "1" else (None, 0.0)
+                for f, nm in zip(used, names, strict=True)
+            }
+        else:
+            evc.starts = ctx["aug"]
     pars = ctx["prior_params"](setup, evc, fr.values) + [
         {
             "name": nm,

@@ -70,6 +70,11 @@ class EngineEvaluator:
         #: variable names (:meth:`OperatingPointService.mapped_guess`), instead of from another
         #: condition of this one
         self.starts = None
+        #: ``{parameter: (parameter of the starts' model or None, value)}``: what a parameter of
+        #: this model that the starts' model lacks stands for there (a closure coefficient: the
+        #: constant term is the constant strength, the others 0), for
+        #: :meth:`_continuation_start`
+        self.start_map: dict = {}
         #: shipped solved points imported as warm starts (``shipped_points``)
         self.n_shipped = 0
         if shipped_points:
@@ -208,12 +213,21 @@ class EngineEvaluator:
         solution (a Newton step or two), and that point returned: a solved point of this engine,
         from which the solve at ``over`` continues in the parameters with a tangent predictor and
         chord steps (a Newton solve from the mapped guess at a new strength took up to 18 s at
-        25 % load). The mapped guess itself when the values are the same, when the source's model
-        lacks one of the parameters (a closure's coefficients: which values make the guess a
-        solution is not known) or when that solve fails."""
+        25 % load). A parameter the source's model lacks takes the value :attr:`start_map`
+        gives it (a closure's coefficients: the constant strength of the version the closure
+        was regressed from, and zeros). The mapped guess itself when the values are the same,
+        when the source's model lacks a parameter :attr:`start_map` does not name (which values
+        make the guess a solution is not known) or when that solve fails."""
         guess, source = mapped
+
+        def at_source_of(k):
+            if k in self.start_map:
+                name, value = self.start_map[k]
+                return value if name is None else self.starts.value(name, source.overrides)
+            return self.starts.value(k, source.overrides)
+
         try:
-            at_source = {k: self.starts.value(k, source.overrides) for k in over}
+            at_source = {k: at_source_of(k) for k in over}
         except KeyError:
             return guess
         if all(np.isclose(at_source[k], v, rtol=1e-12, atol=0.0) for k, v in over.items()):

@@ -229,8 +229,45 @@ def test_a_parameter_the_augmented_model_lacks_starts_from_the_mapped_guess():
             return 0.0
 
     ev = object.__new__(EngineEvaluator)
-    ev.starts = Augmented()
+    ev.starts, ev.start_map = Augmented(), {}
     guess = object()
     source = SimpleNamespace(overrides={})
     over = {"comp.eff_scale": 1.0, "comp.disc_closure_0": 0.12}
     assert ev._continuation_start((guess, source), 75.0, 298.0, over) is guess
+
+
+def test_a_closure_starts_from_the_constant_version_it_was_regressed_from():
+    """The closure with its constant term at the constant version's strength and its other
+    terms at zero is that version: with ``start_map`` saying so, the closure's engine solves
+    first at those values (where the mapped point is a solution) and continues from there."""
+    from types import SimpleNamespace
+
+    from seatwin.discovery.engine import EngineEvaluator
+
+    class Constant:  # the constant-strength version's evaluator
+        def value(self, name, params=None):
+            if name.startswith("comp.disc_closure"):
+                raise KeyError(name)
+            return float(params[name])
+
+    calls = []
+
+    class Engine:
+        def steady(self, load, amb, over, guess=None):
+            calls.append((load, amb, dict(over), guess))
+            return "solved at the source"
+
+    ev = object.__new__(EngineEvaluator)
+    ev.starts, ev.engine = Constant(), Engine()
+    ev.start_map = {
+        "comp.disc_closure_0": ("comp.disc_eff_loss", 0.0),
+        "comp.disc_closure_1": (None, 0.0),
+    }
+    source = SimpleNamespace(overrides={"comp.eff_scale": 1.001, "comp.disc_eff_loss": 0.05})
+    over = {"comp.eff_scale": 1.0, "comp.disc_closure_0": 0.118, "comp.disc_closure_1": -0.045}
+    guess = object()
+    assert ev._continuation_start((guess, source), 75.0, 298.0, over) == "solved at the source"
+    assert calls == [
+        (75.0, 298.0, {"comp.eff_scale": 1.001, "comp.disc_closure_0": 0.05,
+                       "comp.disc_closure_1": 0.0}, guess)
+    ]  # fmt: skip
