@@ -40,6 +40,7 @@ from .evaluate import evaluator
 from .fit import fit
 from .hypotheses import apply_closure, closure_insertable
 from .locate import ALIAS_COS
+from .refits import physical_evaluator, prior_params, strength_param
 from .version import base_system
 
 
@@ -122,7 +123,7 @@ def candidates(scores, hypotheses, J, G, cal_names, rt, theta0, n_top=2, z_min=2
 
 def _interior(fr, h) -> bool:
     """Whether the strength of the refit ``fr`` of ``h`` is off the bounds of a one-sided
-    hypothesis (:func:`seatwin.discovery.pipeline._strength_param`: 0, and 0.99 for a
+    hypothesis (:func:`seatwin.discovery.refits.strength_param`: 0, and 0.99 for a
     fraction); then the free-sign refit has the same optimum."""
     if h.sign <= 0:
         return True
@@ -134,8 +135,7 @@ def _interior(fr, h) -> bool:
 def select(ctx, cands, confirmed, alpha, say) -> tuple[dict | None, list[dict]]:
     """Fit every candidate of :func:`candidates` (module docstring) and return ``(best,
     reports)``. ``ctx``: the chain's context (``setup``, ``parameter_file``, ``base``, ``aug``,
-    ``train``, ``seed``, ``alpha``, ``typical_flow`` and the functions ``prior_params``,
-    ``strength_param``, ``whitened``). ``confirmed``: ``{hypothesis key: (h, fit, evaluator)}``
+    ``train``, ``seed``, ``alpha`` and the function ``whitened``). ``confirmed``: ``{hypothesis key: (h, fit, evaluator)}``
     of the refits done, reused when their strength is off its bounds. ``best`` holds ``h``,
     ``fit``, ``evaluator``, ``closure`` (the sparse closure's dict) and ``version`` (``(evc,
     values, names, used)`` of the inserted closure, or None)."""
@@ -153,11 +153,9 @@ def select(ctx, cands, confirmed, alpha, say) -> tuple[dict | None, list[dict]]:
             if done is not None and _interior(done[1], done[0]):
                 _, fr, ev = done
             else:
-                ev = ctx["physical_evaluator"](
-                    setup, h, ctx["parameter_file"], ctx["base"], ctx["aug"]
-                )
-                pars = ctx["prior_params"](setup, ev, c["start"]) + [
-                    ctx["strength_param"](h, c["beta"], c["scale"])
+                ev = physical_evaluator(setup, h, ctx["parameter_file"], ctx["base"], ctx["aug"])
+                pars = prior_params(setup, ev, c["start"]) + [
+                    strength_param(h, c["beta"], c["scale"])
                 ]
                 fr = fit(ev, train, pars)
         except Exception as err:  # a version that cannot be solved is not a candidate
@@ -219,16 +217,13 @@ def _insert(ctx, h, fr, cl, used, ev):
     sysc = base_system(setup, ctx["parameter_file"])
     names = apply_closure(sysc, h, used, cl["m_ref"])
     evc = evaluator(sysc, setup, {}, reference=ctx["base"])
-    if hasattr(evc, "starts"):
-        if hasattr(ev, "starts"):
-            evc.starts = ev
-            evc.start_map = {
-                nm: (h.strength, 0.0) if f == "1" else (None, 0.0)
-                for f, nm in zip(used, names, strict=True)
-            }
-        else:
-            evc.starts = ctx["aug"]
-    pars = ctx["prior_params"](setup, evc, fr.values) + [
+    if hasattr(evc, "starts"):  # an engine evaluator, and so is the candidate's ev
+        evc.starts = ev
+        evc.start_map = {
+            nm: (h.strength, 0.0) if f == "1" else (None, 0.0)
+            for f, nm in zip(used, names, strict=True)
+        }
+    pars = prior_params(setup, evc, fr.values) + [
         {
             "name": nm,
             "start": xi,

@@ -192,12 +192,11 @@ class _Dask:
 
         tasks = list(tasks)
         alive = self._workers()
-        n, w = len(tasks), max(1, len(alive))
-        in_flight = w  # one chunk per worker present at the start
-        if n < SEGMENT_MIN_CHUNKS * w:
-            # few chunks: one queue, every worker takes the next (the same granularity, and a
-            # slow chunk does not leave its segment's neighbour waiting behind it)
-            alive, w = [], 1
+        n, in_flight = len(tasks), max(1, len(alive))  # one chunk per worker at the start
+        # few chunks: one queue, every worker takes the next (the same granularity, and a slow
+        # chunk does not leave its segment's neighbour waiting behind it)
+        one_queue = not alive or n < SEGMENT_MIN_CHUNKS * in_flight
+        w = 1 if one_queue else in_flight
         segments = [deque(tasks[i * n // w : (i + 1) * n // w]) for i in range(w)]
         home: dict[str, int] = {}  # worker address -> its segment
         futures = {}  # future -> (chunk, args, segment, worker it was given to)
@@ -208,7 +207,7 @@ class _Dask:
             i = home.get(worker)
             if i is not None and segments[i]:
                 return segments[i].popleft(), i
-            if not alive:  # one queue, in order
+            if one_queue:  # in order
                 return (segments[0].popleft(), 0) if segments[0] else (None, None)
             j = max(range(len(segments)), key=lambda s: len(segments[s]))
             return (segments[j].pop(), j) if segments[j] else (None, None)
@@ -228,7 +227,7 @@ class _Dask:
             futures[fut] = (k, args, i, worker)
             done.add(fut)
 
-        if alive:
+        if not one_queue:
             for i, (seg, worker) in enumerate(zip(segments, alive, strict=False)):
                 if seg:
                     home[worker] = i
