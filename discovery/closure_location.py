@@ -135,8 +135,9 @@ def _interior(fr, h) -> bool:
 def select(ctx, cands, confirmed, alpha, say) -> tuple[dict | None, list[dict]]:
     """Fit every candidate of :func:`candidates` (module docstring) and return ``(best,
     reports)``. ``ctx``: the chain's context (``setup``, ``parameter_file``, ``base``, ``aug``,
-    ``train``, ``seed``, ``alpha`` and the function ``whitened``). ``confirmed``: ``{hypothesis key: (h, fit, evaluator)}``
-    of the refits done, reused when their strength is off its bounds. ``best`` holds ``h``,
+    ``train``, ``seed``, ``alpha`` and the function ``whitened``). ``confirmed``:
+    ``{hypothesis key: (h, fit, evaluator)}`` of the refits done, reused when their strength is
+    off its bounds. ``best`` holds ``h``,
     ``fit``, ``evaluator``, ``closure`` (the sparse closure's dict) and ``version`` (``(evc,
     values, names, used)`` of the inserted closure, or None)."""
     setup, train = ctx["setup"], ctx["train"]
